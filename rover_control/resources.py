@@ -1,0 +1,41 @@
+"""Where the package's config files are, however it was installed.
+
+Looked up in order: the name as a path; the colcon/ament install (share/rover_control/config,
+found through the ament index when it is importable); the pip install prefix
+(sys.prefix/share/rover_control/config); the source checkout (../config next to this package).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import sys
+
+PACKAGE = 'rover_control'
+
+
+def config_dirs() -> list:
+    """Candidate config directories, most specific first."""
+    dirs = []
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        dirs.append(Path(get_package_share_directory(PACKAGE)) / 'config')
+    except Exception:  # noqa: BLE001 - no ament index (pip install): try the others
+        pass
+    dirs.append(Path(sys.prefix) / 'share' / PACKAGE / 'config')
+    dirs.append(Path(__file__).resolve().parent.parent / 'config')
+    return dirs
+
+
+def config_path(name: str) -> Path:
+    """Absolute path of config file ``name`` (a path, or a file name in the package config)."""
+    p = Path(os.path.expanduser(name))
+    if p.is_file():
+        return p.resolve()
+    tried = [str(p)]
+    for d in config_dirs():
+        candidate = d / name
+        if candidate.is_file():
+            return candidate.resolve()
+        tried.append(str(candidate))
+    raise FileNotFoundError(f'config file {name!r} not found; looked in: ' + ', '.join(tried))

@@ -1,0 +1,609 @@
+"""The pybullet plant: the rover and its terrain, standing in for the robot hardware.
+
+No rclpy here: ``rover_sim.plant_node`` wraps this class. The plant owns one pybullet client in
+DIRECT mode (headless), a fixed physics step, explicit solver settings and one seeded
+``numpy.random.Generator`` that feeds all sensor noise, so the same seed and the same commands
+give the same trajectory.
+
+Actuation: every wheel joint is torque controlled (pybullet's default velocity motor disabled,
+commands clamped to the motor torque limit); every steering joint is position controlled, its
+target moving at most ``steering_rate_limit`` rad/s; passive joints are free. ``hold()`` drops
+the drive torque and brakes every wheel (a velocity motor holding zero speed with at most the
+motor torque), which is what the plant does when its commands go stale.
+
+Loop closures: a 'gear' constraint of the description becomes a pybullet JOINT_GEAR
+constraint with position correction, so the rocker differential holds q_left = -q_right and the
+body pitch is the mean of the two rocker pitches.
+
+Friction: pybullet multiplies the lateral friction coefficients of the two touching bodies. The
+ground is given coefficient 1.0 and each wheel the wheel-ground coefficient ``friction``, so
+the contact is Coulomb friction with mu = ``friction`` (isotropic: cone friction enabled). Other
+rover links touch the ground with ``body_friction``.
+
+Sensors, all in SI units: joint positions (rad) and rates (rad/s) with optional Gaussian noise;
+an IMU at the base_link origin giving orientation (with noise), angular velocity (rad/s, body
+frame, noise + constant bias) and specific force (m/s^2, body frame, the control period's mean
+acceleration minus gravity, noise + constant bias). Truth for tests: base_link pose and twist,
+and per-wheel contacts (contact angle, normal force, traction force), averaged over the physics
+steps of the last control period.
+
+Contact angle of a wheel: the angle, in the wheel's plane, between the ground tangent at the
+contact and the horizontal; positive when the ground rises ahead of the wheel (a wheel on a
+20 degree upward slope has +20 degrees). From the force-weighted mean contact normal n (ground
+to wheel), the axle a and the wheel's horizontal heading f = a x z / |a x z|, with u = f x a:
+rho = atan2(-n.f, n.u).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+import math
+import os
+import tempfile
+from typing import Optional
+
+import numpy as np
+import pybullet as pb
+from pybullet_utils.bullet_client import BulletClient
+
+from rover_control.geometry import RoverModel
+from rover_control.urdf import rover_urdf
+from rover_sim.terrain import Terrain
+
+GRAVITY = 9.81  # m/s^2
+
+
+class PlantError(ValueError):
+    """A plant setting or command is invalid; the message says which and why."""
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Plant settings. Units: s, m, rad, N m; noise figures are standard deviations."""
+
+    time_step: float = 1.0 / 400.0        # s, fixed physics step
+    solver_iterations: int = 50            # pybullet numSolverIterations
+    friction: float = 0.8                  # wheel-ground Coulomb coefficient
+    body_friction: float = 0.3             # other rover links against the ground
+    seed: int = 0                          # feeds all sensor noise
+    start_x: float = 0.0                   # m, spawn position of base_link on the terrain
+    start_y: float = 0.0                   # m
+    start_yaw: float = 0.0                 # rad
+    gyro_noise: float = 0.002              # rad/s, white, per sample
+    gyro_bias: float = 0.0005              # rad/s, std of the constant bias drawn at reset
+    accel_noise: float = 0.02              # m/s^2, white, per sample
+    accel_bias: float = 0.01               # m/s^2, std of the constant bias drawn at reset
+    orientation_noise: float = 0.002       # rad, per axis, on the reported attitude
+    joint_position_noise: float = 0.0005   # rad, on every reported joint angle
+    joint_velocity_noise: float = 0.005    # rad/s, on every reported joint rate
+    settle_time: float = 0.5               # s simulated with wheels braked at reset
+
+    def validated(self) -> 'PlantConfig':
+        """Return self, or raise PlantError naming the first bad field."""
+        if not 1e-4 <= self.time_step <= 0.02:
+            raise PlantError(f'time_step {self.time_step} s outside [1e-4, 0.02]')
+        if not 1 <= self.solver_iterations <= 1000:
+            raise PlantError(f'solver_iterations {self.solver_iterations} outside [1, 1000]')
+        if not 0.0 <= self.friction <= 5.0:
+            raise PlantError(f'friction {self.friction} outside [0, 5]')
+        if not 0.0 <= self.body_friction <= 5.0:
+            raise PlantError(f'body_friction {self.body_friction} outside [0, 5]')
+        for name in ('gyro_noise', 'gyro_bias', 'accel_noise', 'accel_bias',
+                     'orientation_noise', 'joint_position_noise', 'joint_velocity_noise',
+                     'settle_time'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise PlantError(f'{name} must be finite and >= 0, got {value}')
+        for name in ('start_x', 'start_y', 'start_yaw'):
+            if not math.isfinite(getattr(self, name)):
+                raise PlantError(f'{name} must be finite')
+        return self
+
+
+@dataclass
+class JointSample:
+    """Joint names (model order), positions (rad), rates (rad/s), applied efforts (N m)."""
+
+    names: tuple
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+
+@dataclass
+class ImuSample:
+    """IMU at the base_link origin: orientation quaternion (x, y, z, w, world), angular
+    velocity (rad/s, body), specific force (m/s^2, body; +9.81 up when at rest)."""
+
+    orientation: np.ndarray
+    angular_velocity: np.ndarray
+    linear_acceleration: np.ndarray
+
+
+@dataclass
+class BaseState:
+    """Truth: base_link position (m, world), orientation (x, y, z, w), linear velocity of the
+    base_link origin and angular velocity (world frame, m/s and rad/s)."""
+
+    position: np.ndarray
+    orientation: np.ndarray
+    linear_velocity: np.ndarray
+    angular_velocity: np.ndarray
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """3x3 rotation body -> world."""
+        return np.array(pb.getMatrixFromQuaternion(self.orientation.tolist())).reshape(3, 3)
+
+
+@dataclass
+class ContactSample:
+    """Truth per wheel (wheel order), averaged over the last control period.
+
+    angle: contact angle, rad (the last in-contact value while a wheel is in the air);
+    normal_force, traction_force: N (traction along the contact tangent, + driving forward);
+    lateral_force: N along the axle; in_contact: bool; normal: (n, 3) unit ground normals
+    (world); point: (n, 3) mean contact points (world, m); body_contacts: count of non-wheel
+    links touching the ground.
+    """
+
+    angle: np.ndarray
+    normal_force: np.ndarray
+    traction_force: np.ndarray
+    lateral_force: np.ndarray
+    in_contact: np.ndarray
+    normal: np.ndarray
+    point: np.ndarray
+    body_contacts: int = 0
+
+
+@dataclass
+class CommandReport:
+    """What became of a command: the values applied and which were clamped."""
+
+    applied: np.ndarray
+    clamped: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+
+def quat_to_matrix(q) -> np.ndarray:
+    """3x3 rotation from a unit quaternion (x, y, z, w)."""
+    return np.array(pb.getMatrixFromQuaternion(list(q))).reshape(3, 3)
+
+
+def matrix_to_quat(r: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of a 3x3 rotation matrix (Shepperd's method)."""
+    m = np.asarray(r, dtype=float)
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0.0:
+        s = math.sqrt(tr + 1.0) * 2.0
+        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4]
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2.0
+        q = [s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
+    elif m[1, 1] > m[2, 2]:
+        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2.0
+        q = [(m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
+    else:
+        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2.0
+        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4, (m[1, 0] - m[0, 1]) / s]
+    q = np.array(q)
+    return q / np.linalg.norm(q)
+
+
+def euler_from_quat(q) -> np.ndarray:
+    """(roll, pitch, yaw), rad, of a quaternion (x, y, z, w); REP 103 fixed-axis convention."""
+    return np.array(pb.getEulerFromQuaternion(list(q)))
+
+
+class RoverPlant:
+    """The rover on a terrain in pybullet.
+
+    Args:
+        model: the rover description (rover_control.geometry.RoverModel).
+        terrain: the ground (rover_sim.terrain.Terrain).
+        config: PlantConfig; validated here.
+    """
+
+    def __init__(self, model: RoverModel, terrain: Terrain, config: PlantConfig = PlantConfig()):
+        self.model = model
+        self.terrain = terrain
+        self.config = config.validated()
+        self.client = BulletClient(connection_mode=pb.DIRECT)
+        self._urdf_path = self._write_urdf()
+        self.reset()
+
+    # -- set-up -------------------------------------------------------------------------------
+    def _write_urdf(self) -> str:
+        fd, path = tempfile.mkstemp(prefix=f'{self.model.name}_', suffix='.urdf')
+        with os.fdopen(fd, 'w') as f:
+            f.write(rover_urdf(self.model))
+        return path
+
+    def reset(self, config: Optional[PlantConfig] = None):
+        """Rebuild the world from scratch (same seed -> same noise), optionally new settings."""
+        if config is not None:
+            self.config = config.validated()
+        cfg = self.config
+        c = self.client
+        c.resetSimulation()
+        c.setGravity(0.0, 0.0, -GRAVITY)
+        c.setPhysicsEngineParameter(fixedTimeStep=cfg.time_step,
+                                    numSolverIterations=cfg.solver_iterations,
+                                    numSubSteps=0, deterministicOverlappingPairs=1,
+                                    enableConeFriction=1, solverResidualThreshold=1e-9,
+                                    erp=0.2, contactERP=0.2, frictionERP=0.2)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.ground = self.terrain.build(c, friction=1.0)
+        self._ground_set = set(self.ground)
+        self.body = c.loadURDF(self._urdf_path, useFixedBase=False,
+                               flags=c.URDF_USE_INERTIA_FROM_FILE)
+        self._index = {}
+        for i in range(c.getNumJoints(self.body)):
+            self._index[c.getJointInfo(self.body, i)[1].decode()] = i
+        missing = set(self.model.joints) - set(self._index)
+        if missing:
+            raise PlantError(f'URDF lacks joints {sorted(missing)}')
+        m = self.model
+        self.joint_names = m.movable_joints
+        self._joint_ids = [self._index[n] for n in self.joint_names]
+        self._wheel_ids = [self._index[w.joint] for w in m.wheels]
+        self._steer_wheels = m.steered_wheels
+        self._steer_ids = [self._index[w.steering] for w in self._steer_wheels]
+        self._steer_lo = np.array([m.joints[w.steering].lower for w in self._steer_wheels])
+        self._steer_hi = np.array([m.joints[w.steering].upper for w in self._steer_wheels])
+        self._link_wheel = {self._index[w.joint]: k for k, w in enumerate(m.wheels)}
+        self._wheel_axes = [m.joints[w.joint].axis for w in m.wheels]
+        dyn = c.getDynamicsInfo(self.body, -1)
+        self._base_com_local = np.array(dyn[3])
+        # Free every joint (pybullet adds a velocity motor to each), then set friction.
+        c.setJointMotorControlArray(self.body, self._joint_ids, c.VELOCITY_CONTROL,
+                                    forces=[0.0] * len(self._joint_ids))
+        for link in [-1] + list(range(c.getNumJoints(self.body))):
+            mu = cfg.friction if link in self._link_wheel else cfg.body_friction
+            c.changeDynamics(self.body, link, lateralFriction=mu, rollingFriction=0.0,
+                             spinningFriction=0.0, restitution=0.0, linearDamping=0.0,
+                             angularDamping=0.0)
+        for jid in self._wheel_ids:  # the motors' no-load speed
+            c.changeDynamics(self.body, jid, maxJointVelocity=m.wheel_max_speed)
+        self.constraints = []
+        for con in m.constraints:
+            self.constraints.append(self._add_constraint(con))
+        self.time = 0.0
+        self.steps = 0
+        self._target_time = 0.0
+        n = len(m.wheels)
+        self._torque = np.zeros(n)
+        self._holding = True
+        self._steer_target = np.zeros(len(self._steer_ids))
+        self._steer_cmd = np.zeros(len(self._steer_ids))
+        self._gyro_bias = self.rng.normal(0.0, cfg.gyro_bias, 3) if cfg.gyro_bias else np.zeros(3)
+        self._accel_bias = (self.rng.normal(0.0, cfg.accel_bias, 3) if cfg.accel_bias
+                            else np.zeros(3))
+        self._spawn()
+        self._last_angle = np.array([self.terrain.profile_angle(cfg.start_x)] * n)
+        self._begin_period()
+        self._prev_velocity = self.base_state().linear_velocity
+        if cfg.settle_time > 0:
+            self.advance(cfg.settle_time)
+        self.time = 0.0  # the run starts once the rover has settled
+        self.steps = 0
+        self._target_time = 0.0
+
+    def _add_constraint(self, con) -> int:
+        c = self.client
+        if con.kind == 'gear':
+            a, b = (self._index[j] for j in con.joints)
+            axis = self.model.joints[con.joints[0]].axis.tolist()
+            cid = c.createConstraint(self.body, a, self.body, b, c.JOINT_GEAR, axis,
+                                     [0, 0, 0], [0, 0, 0])
+            # pybullet's gear row is qdot_a + gearRatio * qdot_b = 0, so gearRatio = -ratio.
+            c.changeConstraint(cid, gearRatio=-con.ratio, maxForce=1e4, erp=0.2)
+            return cid
+        la, lb = (self._link_of(name) for name in con.links)
+        cid = c.createConstraint(self.body, la, self.body, lb, c.JOINT_POINT2POINT, [0, 0, 0],
+                                 list(con.point_a), list(con.point_b))
+        c.changeConstraint(cid, maxForce=1e5)
+        return cid
+
+    def _link_of(self, link_name: str) -> int:
+        if link_name == self.model.root:
+            return -1
+        for joint in self.model.joints.values():
+            if joint.child == link_name:
+                return self._index[joint.name]
+        raise PlantError(f'no link {link_name!r}')
+
+    def _spawn(self):
+        """Place the rover, suspension level, wheels 3 mm above the ground, pitched and rolled
+        to the plane through the ground beneath its wheels."""
+        cfg = self.config
+        centres = self.model.wheel_centres()
+        r = self.model.wheel_radius
+        cy, sy = math.cos(cfg.start_yaw), math.sin(cfg.start_yaw)
+        yaw_m = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+        pts = (yaw_m @ centres.T).T + np.array([cfg.start_x, cfg.start_y, 0.0])
+        ground = np.array([self.terrain.height(p[0], p[1]) for p in pts])
+        # Least-squares plane z = a + b x + c y through the ground points (body axes).
+        local = centres[:, :2]
+        coeffs, *_ = np.linalg.lstsq(np.c_[np.ones(len(local)), local], ground, rcond=None)
+        pitch = -math.atan(coeffs[1])
+        roll = math.atan(coeffs[2] * math.cos(pitch))
+        rot = quat_to_matrix(pb.getQuaternionFromEuler([roll, pitch, cfg.start_yaw]))
+        world = (rot @ centres.T).T + np.array([cfg.start_x, cfg.start_y, 0.0])
+        clearance = min(world[k, 2] - r - self.terrain.height(world[k, 0], world[k, 1])
+                        for k in range(len(world)))
+        origin = np.array([cfg.start_x, cfg.start_y, 0.003 - clearance])
+        quat = matrix_to_quat(rot)
+        self.client.resetBasePositionAndOrientation(
+            self.body, (origin + rot @ self._base_com_local).tolist(), quat.tolist())
+        for jid in self._joint_ids:
+            self.client.resetJointState(self.body, jid, 0.0, 0.0)
+
+    # -- commands -----------------------------------------------------------------------------
+    def command_torques(self, torques) -> CommandReport:
+        """Set the wheel motor torques (N m, wheel order), clamped to the torque limit."""
+        tau = np.asarray(torques, dtype=float).reshape(-1)
+        if tau.shape != (len(self._wheel_ids),) or not np.all(np.isfinite(tau)):
+            raise PlantError(f'need {len(self._wheel_ids)} finite wheel torques, got {tau!r}')
+        limit = self.model.wheel_torque_limit
+        applied = np.clip(tau, -limit, limit)
+        self._torque = applied
+        if self._holding:  # release the brake: a velocity motor left on would fight the torque
+            self.client.setJointMotorControlArray(self.body, self._wheel_ids,
+                                                  self.client.VELOCITY_CONTROL,
+                                                  forces=[0.0] * len(self._wheel_ids))
+        self._holding = False
+        return CommandReport(applied=applied.copy(), clamped=np.abs(tau) > limit)
+
+    def hold(self):
+        """Zero drive torque and brake every wheel (until the next command_torques)."""
+        self._torque = np.zeros(len(self._wheel_ids))
+        self._holding = True
+
+    @property
+    def holding(self) -> bool:
+        """True while the wheels are braked by hold()."""
+        return self._holding
+
+    def command_steering(self, angles) -> CommandReport:
+        """Set steering targets (rad, steered-wheel order), clamped to the joint limits."""
+        a = np.asarray(angles, dtype=float).reshape(-1)
+        if a.shape != (len(self._steer_ids),) or not np.all(np.isfinite(a)):
+            raise PlantError(f'need {len(self._steer_ids)} finite steering angles, got {a!r}')
+        applied = np.clip(a, self._steer_lo, self._steer_hi)
+        self._steer_target = applied
+        return CommandReport(applied=applied.copy(), clamped=applied != a)
+
+    @property
+    def wheel_torques(self) -> np.ndarray:
+        """The drive torques being applied, N m (zeros while holding)."""
+        return self._torque.copy()
+
+    # -- stepping -----------------------------------------------------------------------------
+    def step(self):
+        """One physics step with the current commands."""
+        c = self.client
+        dt = self.config.time_step
+        if self._holding:
+            c.setJointMotorControlArray(
+                self.body, self._wheel_ids, c.VELOCITY_CONTROL,
+                targetVelocities=[0.0] * len(self._wheel_ids),
+                forces=[self.model.wheel_torque_limit] * len(self._wheel_ids))
+        else:
+            c.setJointMotorControlArray(self.body, self._wheel_ids, c.TORQUE_CONTROL,
+                                        forces=self._torque.tolist())
+        if len(self._steer_ids):
+            max_step = self.model.steering_rate_limit * dt
+            self._steer_cmd = self._steer_cmd + np.clip(self._steer_target - self._steer_cmd,
+                                                        -max_step, max_step)
+            n = len(self._steer_ids)
+            c.setJointMotorControlArray(
+                self.body, self._steer_ids, c.POSITION_CONTROL,
+                targetPositions=self._steer_cmd.tolist(), targetVelocities=[0.0] * n,
+                forces=[self.model.steering_torque_limit] * n,
+                positionGains=[self.model.steering_position_gain] * n,
+                velocityGains=[1.0] * n)
+        c.stepSimulation()
+        self.steps += 1
+        self.time = self.steps * dt
+        self._accumulate_contacts()
+
+    def advance(self, duration: float) -> int:
+        """Step until ``duration`` s more have been simulated (on the time-step grid).
+
+        Returns the number of physics steps taken. Sensor readings then describe this period.
+        """
+        if not (math.isfinite(duration) and duration >= 0):
+            raise PlantError(f'duration must be finite and >= 0, got {duration}')
+        # An absolute target keeps periods that are not a whole number of steps from drifting.
+        self._target_time += duration
+        target = int(round(self._target_time / self.config.time_step))
+        self._begin_period()
+        n = 0
+        while self.steps < target:
+            self.step()
+            n += 1
+        self._end_period()
+        return n
+
+    def _begin_period(self):
+        n = len(self._wheel_ids)
+        self._acc = {'n': 0, 'normal_sum': np.zeros((n, 3)), 'force': np.zeros(n),
+                     'friction': np.zeros((n, 3)), 'point': np.zeros((n, 3)), 'body': 0}
+        self._period_start_time = self.time
+        self._period_v0 = None
+
+    def _accumulate_contacts(self):
+        acc = self._acc
+        acc['n'] += 1
+        body_contacts = 0
+        for cp in self.client.getContactPoints(bodyA=self.body):
+            if cp[2] not in self._ground_set:
+                continue
+            k = self._link_wheel.get(cp[3])
+            if k is None:
+                body_contacts += 1
+                continue
+            fn = cp[9]
+            normal = np.array(cp[7])
+            acc['normal_sum'][k] += fn * normal
+            acc['force'][k] += fn
+            acc['friction'][k] += cp[10] * np.array(cp[11]) + cp[12] * np.array(cp[13])
+            acc['point'][k] += fn * np.array(cp[6])
+        acc['body'] = max(acc['body'], body_contacts)
+
+    def _end_period(self):
+        state = self.base_state()
+        elapsed = self.time - self._period_start_time
+        if elapsed > 0:
+            self._accel_world = (state.linear_velocity - self._prev_velocity) / elapsed
+        else:
+            self._accel_world = np.zeros(3)
+        self._prev_velocity = state.linear_velocity
+        self._period_contacts = self._contacts_from_acc()
+
+    # -- sensors ------------------------------------------------------------------------------
+    def base_state(self) -> BaseState:
+        """Truth pose and twist of base_link (world frame)."""
+        c = self.client
+        com, quat = c.getBasePositionAndOrientation(self.body)
+        v_com, w = c.getBaseVelocity(self.body)
+        rot = quat_to_matrix(quat)
+        offset = rot @ self._base_com_local
+        w = np.array(w)
+        return BaseState(position=np.array(com) - offset, orientation=np.array(quat),
+                         linear_velocity=np.array(v_com) - np.cross(w, offset),
+                         angular_velocity=w)
+
+    def joint_state(self, noisy: bool = True) -> JointSample:
+        """Every movable joint (model order): angle, rate and applied effort.
+
+        Wheel effort is the drive torque applied (or the brake torque while holding); steering
+        effort is the position motor's torque; passive joints report 0.
+        """
+        states = self.client.getJointStates(self.body, self._joint_ids)
+        pos = np.array([s[0] for s in states])
+        vel = np.array([s[1] for s in states])
+        effort = np.array([s[3] for s in states])
+        for k, jid in enumerate(self._wheel_ids):
+            i = self._joint_ids.index(jid)
+            if not self._holding:
+                effort[i] = self._torque[k]
+        cfg = self.config
+        if noisy and cfg.joint_position_noise > 0:
+            pos = pos + self.rng.normal(0.0, cfg.joint_position_noise, pos.shape)
+        if noisy and cfg.joint_velocity_noise > 0:
+            vel = vel + self.rng.normal(0.0, cfg.joint_velocity_noise, vel.shape)
+        return JointSample(names=self.joint_names, position=pos, velocity=vel, effort=effort)
+
+    def imu(self, noisy: bool = True) -> ImuSample:
+        """IMU reading for the last control period (see the module docstring)."""
+        cfg = self.config
+        state = self.base_state()
+        rot = state.rotation
+        gyro = rot.T @ state.angular_velocity
+        accel = rot.T @ (self._accel_world + np.array([0.0, 0.0, GRAVITY]))
+        quat = state.orientation
+        if noisy:
+            gyro = gyro + self._gyro_bias + (self.rng.normal(0.0, cfg.gyro_noise, 3)
+                                             if cfg.gyro_noise else 0.0)
+            accel = accel + self._accel_bias + (self.rng.normal(0.0, cfg.accel_noise, 3)
+                                                if cfg.accel_noise else 0.0)
+            if cfg.orientation_noise:
+                d = self.rng.normal(0.0, cfg.orientation_noise, 3)
+                quat = matrix_to_quat(rot @ quat_to_matrix(pb.getQuaternionFromEuler(d)))
+        return ImuSample(orientation=np.asarray(quat, dtype=float), angular_velocity=gyro,
+                         linear_acceleration=accel)
+
+    def _contacts_from_acc(self) -> ContactSample:
+        acc = self._acc
+        n = len(self._wheel_ids)
+        steps = max(acc['n'], 1)
+        states = self.client.getLinkStates(self.body, self._wheel_ids,
+                                            computeForwardKinematics=1)
+        angle = self._last_angle.copy()
+        normal = np.zeros((n, 3))
+        point = np.zeros((n, 3))
+        traction = np.zeros(n)
+        lateral = np.zeros(n)
+        force = acc['force'] / steps
+        in_contact = force > 1e-6
+        for k in range(n):
+            rot = quat_to_matrix(states[k][5])
+            axle = rot @ self._wheel_axes[k]
+            if not in_contact[k]:
+                continue
+            nvec = acc['normal_sum'][k] / np.linalg.norm(acc['normal_sum'][k])
+            heading = np.cross(axle, [0.0, 0.0, 1.0])
+            heading /= max(np.linalg.norm(heading), 1e-12)
+            up = np.cross(heading, axle)
+            angle[k] = math.atan2(-nvec @ heading, nvec @ up)
+            normal[k] = nvec
+            point[k] = acc['point'][k] / acc['force'][k]
+            tangent = np.cross(axle, nvec)
+            tangent /= max(np.linalg.norm(tangent), 1e-12)
+            friction = acc['friction'][k] / steps
+            traction[k] = friction @ tangent
+            lateral[k] = friction @ axle
+        self._last_angle = angle
+        return ContactSample(angle=angle, normal_force=force, traction_force=traction,
+                             lateral_force=lateral, in_contact=in_contact, normal=normal,
+                             point=point, body_contacts=acc['body'])
+
+    def contacts(self) -> ContactSample:
+        """Truth contacts of the last control period (see ContactSample)."""
+        return self._period_contacts
+
+    def joint_positions(self) -> dict:
+        """Noise-free joint angles by name, rad (for tests and truth)."""
+        js = self.joint_state(noisy=False)
+        return dict(zip(js.names, js.position))
+
+    def pitch_plane_angles(self) -> tuple:
+        """Truth angles in the body's pitch plane: (body, rockers), rad, REP 103 sign
+        (positive nose down).
+
+        Each is the angle, about the body's y axis, from the horizontal line of the body's x-z
+        plane to a link's x axis: the body's own x axis, and every link hung from the root by
+        a passive joint (the rockers, joint order). A working differential makes the body
+        angle the mean of the rocker angles. Without roll the body angle is its pitch.
+        """
+        body_rot = self.base_state().rotation
+        y_b = body_rot[:, 1]
+        h = np.cross(y_b, [0.0, 0.0, 1.0])
+        h /= np.linalg.norm(h)
+        u = np.cross(h, y_b)
+
+        def angle(x_axis):
+            return -math.atan2(x_axis @ u, x_axis @ h)
+
+        rockers = []
+        for name, joint in self.model.joints.items():
+            if joint.parent == self.model.root and joint.kind == 'passive':
+                rot = quat_to_matrix(self.client.getLinkState(
+                    self.body, self._index[name], computeForwardKinematics=1)[5])
+                rockers.append(angle(rot[:, 0]))
+        return angle(body_rot[:, 0]), np.array(rockers)
+
+    def set_friction(self, friction: float):
+        """Change the wheel-ground friction coefficient now."""
+        if not 0.0 <= friction <= 5.0:
+            raise PlantError(f'friction {friction} outside [0, 5]')
+        for jid in self._wheel_ids:
+            self.client.changeDynamics(self.body, jid, lateralFriction=friction)
+        self.config = replace(self.config, friction=friction)
+
+    def close(self):
+        """Disconnect pybullet and remove the temporary URDF."""
+        try:
+            self.client.disconnect()
+        except Exception:  # noqa: BLE001 - already disconnected
+            pass
+        if os.path.exists(self._urdf_path):
+            os.unlink(self._urdf_path)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

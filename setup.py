@@ -1,0 +1,40 @@
+"""ament_python package rover_control: metadata identical to package.xml."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'rover_control'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml'))),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='rover_control developers',
+    maintainer_email='rover-control@example.org',
+    description=('Rough-terrain control for wheeled rovers: wheel-ground contact-angle '
+                 'estimation, rocker-bogie kinematics and odometry, slip estimation with LQ '
+                 'traction control, quasi-static torque optimisation (OSQP), and a pybullet '
+                 'plant standing in for the hardware.'),
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'plant = rover_sim.plant_node:main',
+            'contact_angle_estimator = rover_control.contact_angle_node:main',
+            'kinematics = rover_control.kinematics_node:main',
+            'traction_controller = rover_control.traction_node:main',
+            'torque_optimizer = rover_control.torque_optimizer_node:main',
+            'rover_bench = rover_control.bench.cli:main',
+            'rover_scenario = rover_control.scenario:main',
+            'rover_demo = rover_control.demo:main',
+        ],
+    },
+)
