@@ -1,0 +1,232 @@
+"""ROS glue shared by every node: declared parameters, diagnostics, input watchdogs, main().
+
+Nodes stay thin: they turn messages into numpy arrays, call a pure module, and publish. What
+they have in common lives here:
+
+* ``Param`` / ``ParamSet``: every tunable number is a declared parameter with a description, a
+  unit and a range (FloatingPointRange / IntegerRange), read-only where structural. rclpy checks
+  ranges and read-only before any callback; ``ParamSet`` adds one-of checks for strings and an
+  optional cross-parameter ``validate`` hook, both refusing with a reason so the old value
+  stays. ``ParamSet.values`` is the snapshot a node reads once per tick; ``version`` counts
+  accepted changes (a node re-designs gains when it moves).
+* ``Diagnostics``: one DiagnosticStatus per node on ``diagnostics``, with key/values, counters
+  of rejected input, published at 1 Hz and at once when the level changes.
+* ``InputWatch``: receipt time of each input on the node's clock; says which are stale.
+* ``run(node_class)``: the demo_nodes_py main(): init, spin, clean shutdown on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+import sys
+from types import SimpleNamespace
+from typing import Any, Callable, Iterable, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR
+STALE = DiagnosticStatus.STALE
+
+
+@dataclass(frozen=True)
+class Param:
+    """A parameter's contract: name, default (its type is the parameter's type), description,
+    unit, range [lo, hi] for numbers, allowed values for strings, read-only flag."""
+
+    name: str
+    default: Any
+    description: str
+    unit: str = ''
+    lo: Optional[float] = None
+    hi: Optional[float] = None
+    choices: tuple = ()
+    read_only: bool = False
+
+    def descriptor(self) -> ParameterDescriptor:
+        text = self.description
+        if self.unit:
+            text += f' [{self.unit}]'
+        if self.choices:
+            text += ' (one of: ' + ', '.join(map(str, self.choices)) + ')'
+        d = ParameterDescriptor(name=self.name, description=text, read_only=self.read_only)
+        if self.lo is not None or self.hi is not None:
+            lo = self.lo if self.lo is not None else -sys.float_info.max
+            hi = self.hi if self.hi is not None else sys.float_info.max
+            if isinstance(self.default, bool):
+                pass
+            elif isinstance(self.default, int):
+                d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+                d.additional_constraints = f'{int(lo)} <= value <= {int(hi)}'
+            elif isinstance(self.default, float):
+                d.floating_point_range = [FloatingPointRange(from_value=float(lo),
+                                                             to_value=float(hi), step=0.0)]
+                d.additional_constraints = f'{lo:g} <= value <= {hi:g}'
+        return d
+
+
+class ParamSet:
+    """Declares ``specs`` on ``node`` and keeps a snapshot of their values.
+
+    Args:
+        node: the rclpy node.
+        specs: the Param list.
+        validate: optional cross-parameter check ``validate(values) -> reason or None`` called
+            with the would-be snapshot (a SimpleNamespace) before a change is accepted.
+    Raises:
+        ValueError at construction when a start-up value breaks a choice or ``validate``.
+    """
+
+    def __init__(self, node: Node, specs: Iterable[Param],
+                 validate: Optional[Callable[[SimpleNamespace], Optional[str]]] = None):
+        self._node = node
+        self.specs = {p.name: p for p in specs}
+        self._validate = validate
+        for p in self.specs.values():
+            node.declare_parameter(p.name, p.default, p.descriptor())
+        values = {n: node.get_parameter(n).value for n in self.specs}
+        reason = self._check(values)
+        if reason:
+            raise ValueError(f'{node.get_name()}: bad parameters: {reason}')
+        self.values = SimpleNamespace(**values)
+        self.version = 0
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _check(self, values: dict) -> Optional[str]:
+        for name, value in values.items():
+            spec = self.specs[name]
+            if spec.choices and value not in spec.choices:
+                return f'{name}={value!r} not one of {list(spec.choices)}'
+            if isinstance(value, float) and not math.isfinite(value):
+                return f'{name} must be finite'
+        if self._validate is not None:
+            return self._validate(SimpleNamespace(**values))
+        return None
+
+    def _on_set(self, params) -> SetParametersResult:
+        proposed = dict(vars(self.values))
+        for p in params:
+            if p.name in self.specs:
+                proposed[p.name] = p.value
+        reason = self._check(proposed)
+        if reason:
+            self._node.get_logger().warning(f'parameter change refused: {reason}')
+            return SetParametersResult(successful=False, reason=reason)
+        self.values = SimpleNamespace(**proposed)
+        self.version += 1
+        return SetParametersResult(successful=True)
+
+
+class Diagnostics:
+    """The node's health on ``diagnostics`` (diagnostic_msgs/DiagnosticArray).
+
+    ``update(level, message, **values)`` sets the current status; ``reject(kind, reason)``
+    counts a rejected input, logs it (throttled) and keeps the last reason; both publish at once
+    when the level changes, otherwise ``publish()`` runs at ``period`` s on the node's clock.
+    """
+
+    def __init__(self, node: Node, hardware_id: str = 'rover', period: float = 1.0):
+        self._node = node
+        self._pub = node.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.name = f'{node.get_name()}'
+        self.hardware_id = hardware_id
+        self.level = OK
+        self.message = 'starting'
+        self.values: dict = {}
+        self.rejected: dict = {}
+        self.last_rejection = ''
+        self._timer = node.create_timer(period, self.publish)
+
+    def update(self, level: int, message: str, **values):
+        changed = level != self.level
+        self.level, self.message = level, message
+        self.values.update({k: v for k, v in values.items()})
+        if changed:
+            self.publish()
+
+    def reject(self, kind: str, reason: str):
+        self.rejected[kind] = self.rejected.get(kind, 0) + 1
+        self.last_rejection = f'{kind}: {reason}'
+        self._node.get_logger().warning(f'rejected {kind}: {reason}',
+                                        throttle_duration_sec=1.0)
+
+    def status(self) -> DiagnosticStatus:
+        s = DiagnosticStatus(level=self.level, name=self.name, message=self.message,
+                             hardware_id=self.hardware_id)
+        kv = [KeyValue(key=k, value=_fmt(v)) for k, v in self.values.items()]
+        kv += [KeyValue(key=f'rejected.{k}', value=str(n)) for k, n in self.rejected.items()]
+        if self.last_rejection:
+            kv.append(KeyValue(key='last_rejection', value=self.last_rejection))
+        s.values = kv
+        return s
+
+    def publish(self):
+        msg = DiagnosticArray()
+        msg.header.stamp = self._node.get_clock().now().to_msg()
+        msg.status = [self.status()]
+        self._pub.publish(msg)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f'{v:.6g}'
+    return str(v)
+
+
+class InputWatch:
+    """Receipt times of a node's inputs (node clock, s) and which are older than a timeout."""
+
+    def __init__(self, node: Node, names: Iterable[str]):
+        self._clock = node.get_clock()
+        self.last = {n: None for n in names}
+
+    def mark(self, name: str):
+        self.last[name] = self.now()
+
+    def now(self) -> float:
+        return self._clock.now().nanoseconds * 1e-9
+
+    def age(self, name: str) -> float:
+        """Seconds since ``name`` last arrived (inf if never)."""
+        t = self.last[name]
+        return math.inf if t is None else max(self.now() - t, 0.0)
+
+    def stale(self, timeout: float, names: Optional[Iterable[str]] = None) -> list:
+        """The inputs (of ``names``, default all) not received within ``timeout`` s."""
+        return [n for n in (names or self.last) if self.age(n) > timeout]
+
+
+def stamp_seconds(stamp) -> float:
+    """builtin_interfaces/Time -> float seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def run(node_class, args=None) -> int:
+    """main() of every node: init, construct, spin; Ctrl-C and shutdown end it cleanly.
+
+    A ValueError from the constructor (bad parameters, bad config) is printed as one clear
+    line and the process exits with status 2.
+    """
+    rclpy.init(args=args)
+    node = None
+    status = 0
+    try:
+        node = node_class()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, FileNotFoundError) as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        status = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
