@@ -1,0 +1,28 @@
+# Parameters of the `plant` node (ros2 run rover_control plant --ros-args --params-file this).
+# Every parameter, its unit and range: README "Parameters", or the node's descriptors
+# (ros2 param describe /plant <name>).
+plant:
+  ros__parameters:
+    rover_config: rover_6w.yaml
+    terrain: flat                  # flat | slope | step | ditch | rough | hills | course
+    terrain_course: ''             # used when terrain is 'course'
+    terrain_feature_x: 1.0         # m from the start to the obstacle
+    terrain_slope_deg: 20.0
+    terrain_step_height: 0.10      # m
+    terrain_ditch_depth: 0.032     # m
+    terrain_ditch_width: 0.073     # m
+    terrain_rough_amplitude: 0.04  # m
+    terrain_rough_wavelength: 0.3  # m
+    terrain_seed: 0
+    friction: 0.8                  # wheel-ground Coulomb coefficient (live)
+    time_step: 0.0025              # s
+    control_rate: 100.0            # Hz
+    real_time_factor: 1.0          # 0 = as fast as possible (live)
+    lockstep: false
+    command_timeout: 0.25          # s without a valid wheel_torque_cmd -> brake (live)
+    seed: 0
+    gyro_noise: 0.002              # rad/s
+    accel_noise: 0.02              # m/s^2
+    orientation_noise: 0.002       # rad
+    joint_position_noise: 0.0005   # rad
+    joint_velocity_noise: 0.005    # rad/s

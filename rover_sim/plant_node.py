@@ -1,0 +1,357 @@
+"""The ``plant`` node: the pybullet rover (rover_sim.plant) on ROS 2 topics, in place of hardware.
+
+Subscribes ``wheel_torque_cmd`` and ``steering_cmd``; publishes, once per control period,
+``/clock`` (sim time), ``joint_states``, ``imu``, ``ground_truth/odom``,
+``ground_truth/contacts`` and, at 1 Hz, ``diagnostics``. All stamps are sim time: run the
+other nodes with ``use_sim_time:=true``.
+
+Threads: rclpy callbacks run in the main thread and only validate and store commands; one
+physics thread owns pybullet, applies the stored commands at the start of each control period,
+steps, and publishes. Pacing: ``real_time_factor`` 1.0 keeps sim time with the wall clock,
+N runs N times faster, 0 runs as fast as the CPU allows. With ``lockstep`` the physics thread
+waits (up to ``lockstep_timeout`` s of wall time) for a ``wheel_torque_cmd`` stamped with the
+latest published state before stepping, so a batch run at any speed sees the controllers
+exactly as a real-time one would, and the same seed and commands give the same trajectory.
+
+Safety: a command with NaN/inf, the wrong length or unknown/missing wheel names is rejected
+(diagnostic + throttled log) and never applied; torques beyond the limit are clamped and
+counted; when no valid ``wheel_torque_cmd`` has arrived for ``command_timeout`` s (sim time) the
+plant drops to zero torque and brakes the wheels, and releases them when commands return.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+import math
+import threading
+import time
+
+from geometry_msgs.msg import Quaternion, Vector3
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+
+from rover_control.geometry import load_rover
+from rover_control.node_common import Diagnostics, ERROR, OK, Param, ParamSet, run, WARN
+from rover_control.wheel_msgs import read_wheel_array, wheel_array, WheelArrayError
+from rover_sim.plant import PlantConfig, PlantError, RoverPlant
+from rover_sim.terrain import named_course, Terrain, TerrainError
+
+_DEFAULT = PlantConfig()
+TERRAINS = ('flat', 'slope', 'step', 'ditch', 'rough', 'hills', 'course')
+
+PARAMS = [
+    Param('rover_config', 'rover_6w.yaml', 'rover description file (path or name in config/)',
+          read_only=True),
+    Param('terrain', 'flat', 'terrain kind', choices=TERRAINS, read_only=True),
+    Param('terrain_course', '', "course string when terrain is 'course' (see rover_sim.terrain)",
+          read_only=True),
+    Param('terrain_feature_x', 1.0, 'distance from the start to the obstacle', 'm', 0.0, 50.0,
+          read_only=True),
+    Param('terrain_slope_deg', 20.0, 'slope angle', 'deg', -45.0, 45.0, read_only=True),
+    Param('terrain_slope_length', 4.0, 'slope length along x', 'm', 0.1, 50.0, read_only=True),
+    Param('terrain_step_height', 0.10, 'step height (negative: down)', 'm', -0.5, 0.5,
+          read_only=True),
+    Param('terrain_ditch_depth', 0.032, 'ditch depth', 'm', 0.001, 0.5, read_only=True),
+    Param('terrain_ditch_width', 0.073, 'ditch width', 'm', 0.001, 2.0, read_only=True),
+    Param('terrain_rough_amplitude', 0.04, 'rough ground peak height', 'm', 0.0, 0.3,
+          read_only=True),
+    Param('terrain_rough_wavelength', 0.3, 'rough ground bump length', 'm', 0.02, 5.0,
+          read_only=True),
+    Param('terrain_rough_length', 4.0, 'rough / hills patch length', 'm', 0.2, 50.0,
+          read_only=True),
+    Param('terrain_seed', 0, 'seed of random terrain', '', 0, 2 ** 31 - 1, read_only=True),
+    Param('terrain_resolution', 0.02, 'heightfield spacing', 'm', 0.002, 0.1, read_only=True),
+    Param('friction', _DEFAULT.friction, 'wheel-ground Coulomb friction coefficient', '',
+          0.0, 5.0),
+    Param('body_friction', _DEFAULT.body_friction, 'friction of other links on the ground', '',
+          0.0, 5.0, read_only=True),
+    Param('time_step', _DEFAULT.time_step, 'physics step', 's', 1e-4, 0.02, read_only=True),
+    Param('solver_iterations', _DEFAULT.solver_iterations, 'pybullet solver iterations', '',
+          1, 1000, read_only=True),
+    Param('control_rate', 100.0, 'rate of the published state and of command sampling', 'Hz',
+          1.0, 1000.0, read_only=True),
+    Param('real_time_factor', 1.0, 'sim seconds per wall second; 0 = as fast as possible', '',
+          0.0, 1000.0),
+    Param('lockstep', False, 'wait each period for the wheel_torque_cmd answering the last '
+          'joint_states (stamp >= its stamp)', read_only=True),
+    Param('lockstep_timeout', 0.5, 'longest wall-time wait for that answer', 's', 0.001, 60.0),
+    Param('command_timeout', 0.25, 'hold the wheels when wheel_torque_cmd is older', 's',
+          0.01, 10.0),
+    Param('seed', 0, 'seed of all sensor noise', '', 0, 2 ** 31 - 1, read_only=True),
+    Param('start_x', 0.0, 'spawn x of base_link', 'm', -3.0, 100.0, read_only=True),
+    Param('start_y', 0.0, 'spawn y of base_link', 'm', -10.0, 10.0, read_only=True),
+    Param('start_yaw', 0.0, 'spawn heading', 'rad', -math.pi, math.pi, read_only=True),
+    Param('gyro_noise', _DEFAULT.gyro_noise, 'gyro white noise (1 sigma)', 'rad/s', 0.0, 1.0),
+    Param('gyro_bias', _DEFAULT.gyro_bias, 'gyro constant bias (1 sigma, drawn at start)',
+          'rad/s', 0.0, 1.0, read_only=True),
+    Param('accel_noise', _DEFAULT.accel_noise, 'accelerometer white noise (1 sigma)', 'm/s^2',
+          0.0, 10.0),
+    Param('accel_bias', _DEFAULT.accel_bias, 'accelerometer constant bias (1 sigma, drawn at '
+          'start)', 'm/s^2', 0.0, 10.0, read_only=True),
+    Param('orientation_noise', _DEFAULT.orientation_noise, 'attitude noise per axis (1 sigma)',
+          'rad', 0.0, 1.0),
+    Param('joint_position_noise', _DEFAULT.joint_position_noise,
+          'encoder angle noise (1 sigma)', 'rad', 0.0, 1.0),
+    Param('joint_velocity_noise', _DEFAULT.joint_velocity_noise,
+          'encoder rate noise (1 sigma)', 'rad/s', 0.0, 10.0),
+    Param('world_frame', 'world', 'frame of the ground truth', read_only=True),
+    Param('base_frame', 'base_link', 'frame of the rover body (and the IMU)', read_only=True),
+]
+_LIVE_NOISE = ('gyro_noise', 'accel_noise', 'orientation_noise', 'joint_position_noise',
+               'joint_velocity_noise')
+
+
+def sim_time_msg(t: float):
+    """Sim time (s) as builtin_interfaces/Time."""
+    return Time(nanoseconds=int(round(t * 1e9))).to_msg()
+
+
+def make_terrain(v) -> Terrain:
+    """The Terrain the parameters describe (raises TerrainError with a reason)."""
+    course = named_course(v.terrain, feature_x=v.terrain_feature_x,
+                          slope_deg=v.terrain_slope_deg, slope_length=v.terrain_slope_length,
+                          step_height=v.terrain_step_height, ditch_depth=v.terrain_ditch_depth,
+                          ditch_width=v.terrain_ditch_width,
+                          rough_amplitude=v.terrain_rough_amplitude,
+                          rough_wavelength=v.terrain_rough_wavelength,
+                          rough_length=v.terrain_rough_length, seed=v.terrain_seed,
+                          course=v.terrain_course)
+    return Terrain(course, resolution=v.terrain_resolution, seed=v.terrain_seed)
+
+
+class PlantNode(Node):
+    """Thin ROS wrapper of RoverPlant; see the module docstring."""
+
+    def __init__(self):
+        super().__init__('plant')
+        self.params = ParamSet(self, PARAMS)
+        v = self.params.values
+        self.model = load_rover(v.rover_config)
+        try:
+            terrain = make_terrain(v)
+        except TerrainError as exc:
+            raise ValueError(f'terrain: {exc}') from None
+        config = PlantConfig(time_step=v.time_step, solver_iterations=v.solver_iterations,
+                             friction=v.friction, body_friction=v.body_friction, seed=v.seed,
+                             start_x=v.start_x, start_y=v.start_y, start_yaw=v.start_yaw,
+                             gyro_noise=v.gyro_noise, gyro_bias=v.gyro_bias,
+                             accel_noise=v.accel_noise, accel_bias=v.accel_bias,
+                             orientation_noise=v.orientation_noise,
+                             joint_position_noise=v.joint_position_noise,
+                             joint_velocity_noise=v.joint_velocity_noise)
+        try:
+            self.plant = RoverPlant(self.model, terrain, config)
+        except PlantError as exc:
+            raise ValueError(str(exc)) from None
+        self.period = 1.0 / v.control_rate
+        self.wheel_names = self.model.wheel_names
+        self.steer_names = tuple(w.name for w in self.model.steered_wheels)
+
+        self.pub_clock = self.create_publisher(Clock, '/clock', 10)
+        self.pub_joints = self.create_publisher(JointState, 'joint_states', 10)
+        self.pub_imu = self.create_publisher(Imu, 'imu', 10)
+        self.pub_odom = self.create_publisher(Odometry, 'ground_truth/odom', 10)
+        self.pub_contacts = self.create_publisher(JointState, 'ground_truth/contacts', 10)
+        self.diag = Diagnostics(self)
+        self.create_subscription(JointState, 'wheel_torque_cmd', self._on_torque, 10)
+        self.create_subscription(JointState, 'steering_cmd', self._on_steering, 10)
+
+        self._lock = threading.Condition()
+        self._torque = None          # latest valid torques (not yet applied)
+        self._torque_stamp = -math.inf
+        self._torque_time = None     # sim time a valid command last arrived
+        self._steering = None
+        self._published_stamp = -math.inf
+        self._stop = threading.Event()
+        self.clamped = 0
+        self.missed_lockstep = 0
+        self._applied_friction = v.friction
+        self._thread = threading.Thread(target=self._physics_loop, name='physics', daemon=True)
+        self.get_logger().info(
+            f'plant: {self.model.name} on {terrain.course!r}, friction {v.friction}, '
+            f'step {v.time_step:g} s, {v.control_rate:g} Hz, real-time factor '
+            f'{v.real_time_factor:g}{", lockstep" if v.lockstep else ""}')
+        self._thread.start()
+
+    # -- commands (executor thread): validate and store --------------------------------------
+    def _on_torque(self, msg: JointState):
+        try:
+            tau = read_wheel_array(msg, self.wheel_names, ('effort',))['effort']
+        except WheelArrayError as exc:
+            self.diag.reject('wheel_torque_cmd', str(exc))
+            return
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        with self._lock:
+            self._torque = tau
+            self._torque_stamp = stamp
+            self._torque_time = self.plant.time
+            self._lock.notify_all()
+
+    def _on_steering(self, msg: JointState):
+        try:
+            angles = read_wheel_array(msg, self.steer_names, ('position',))['position']
+        except WheelArrayError as exc:
+            self.diag.reject('steering_cmd', str(exc))
+            return
+        with self._lock:
+            self._steering = angles
+
+    # -- physics thread -----------------------------------------------------------------------
+    def _physics_loop(self):
+        wall0 = time.monotonic()
+        sim0 = self.plant.time
+        rtf_seen = self.params.values.real_time_factor
+        try:
+            self._publish_state()
+            while not self._stop.is_set():
+                v = self.params.values
+                if v.real_time_factor != rtf_seen:  # re-anchor pacing on a live change
+                    wall0, sim0, rtf_seen = time.monotonic(), self.plant.time, v.real_time_factor
+                if v.lockstep:
+                    self._wait_for_answer(v.lockstep_timeout)
+                self._apply_commands(v)
+                self.plant.advance(self.period)
+                self._publish_state()
+                if rtf_seen > 0:
+                    delay = wall0 + (self.plant.time - sim0) / rtf_seen - time.monotonic()
+                    if delay > 0:
+                        self._stop.wait(delay)
+                    elif delay < -1.0:  # far behind (CPU starved): don't try to catch up
+                        wall0, sim0 = time.monotonic(), self.plant.time
+        except Exception as exc:  # noqa: BLE001 - report, never die silently
+            self.diag.update(ERROR, f'physics thread stopped: {exc!r}')
+            self.get_logger().error(f'physics thread stopped: {exc!r}')
+            raise
+
+    def _wait_for_answer(self, timeout: float):
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            while self._torque_stamp < self._published_stamp - 1e-9 and not self._stop.is_set():
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    self.missed_lockstep += 1
+                    return
+                self._lock.wait(remaining)
+
+    def _apply_commands(self, v):
+        with self._lock:
+            torque, self._torque = self._torque, None
+            steering, self._steering = self._steering, None
+            last = self._torque_time
+        if v.friction != self._applied_friction:
+            self.plant.set_friction(v.friction)
+            self._applied_friction = v.friction
+        noise = {k: getattr(v, k) for k in _LIVE_NOISE}
+        if any(getattr(self.plant.config, k) != x for k, x in noise.items()):
+            self.plant.config = replace(self.plant.config, **noise)
+        if steering is not None:
+            report = self.plant.command_steering(steering)
+            if report.clamped.any():
+                self.diag.reject('steering_cmd', 'angles beyond the joint limits clamped for '
+                                 f'{[n for n, c in zip(self.steer_names, report.clamped) if c]}')
+        stale = last is None or self.plant.time - last > v.command_timeout
+        if torque is not None and not stale:
+            report = self.plant.command_torques(torque)
+            if report.clamped.any():
+                self.clamped += 1
+        elif stale and not self.plant.holding:
+            self.plant.hold()
+
+    def _publish_state(self):
+        p = self.plant
+        t = p.time
+        stamp = sim_time_msg(t)
+        v = self.params.values
+        self.pub_clock.publish(Clock(clock=stamp))
+
+        js = p.joint_state()
+        msg = JointState()
+        msg.header.stamp = stamp
+        msg.name = list(js.names)
+        msg.position, msg.velocity, msg.effort = (js.position.tolist(), js.velocity.tolist(),
+                                                  js.effort.tolist())
+        self.pub_joints.publish(msg)
+
+        imu = p.imu()
+        cfg = p.config
+        im = Imu()
+        im.header.stamp = stamp
+        im.header.frame_id = v.base_frame
+        im.orientation = Quaternion(x=imu.orientation[0], y=imu.orientation[1],
+                                    z=imu.orientation[2], w=imu.orientation[3])
+        im.angular_velocity = Vector3(x=imu.angular_velocity[0], y=imu.angular_velocity[1],
+                                      z=imu.angular_velocity[2])
+        im.linear_acceleration = Vector3(x=imu.linear_acceleration[0],
+                                         y=imu.linear_acceleration[1],
+                                         z=imu.linear_acceleration[2])
+        im.orientation_covariance = _diag3(cfg.orientation_noise ** 2)
+        im.angular_velocity_covariance = _diag3(cfg.gyro_noise ** 2 + cfg.gyro_bias ** 2)
+        im.linear_acceleration_covariance = _diag3(cfg.accel_noise ** 2 + cfg.accel_bias ** 2)
+        self.pub_imu.publish(im)
+
+        base = p.base_state()
+        od = Odometry()
+        od.header.stamp = stamp
+        od.header.frame_id = v.world_frame
+        od.child_frame_id = v.base_frame
+        pos, q = base.position, base.orientation
+        od.pose.pose.position.x, od.pose.pose.position.y, od.pose.pose.position.z = (
+            float(pos[0]), float(pos[1]), float(pos[2]))
+        od.pose.pose.orientation = Quaternion(x=q[0], y=q[1], z=q[2], w=q[3])
+        rot = base.rotation
+        lin, ang = rot.T @ base.linear_velocity, rot.T @ base.angular_velocity
+        od.twist.twist.linear = Vector3(x=lin[0], y=lin[1], z=lin[2])
+        od.twist.twist.angular = Vector3(x=ang[0], y=ang[1], z=ang[2])
+        self.pub_odom.publish(od)  # truth: exact, so its covariances are honestly zero
+
+        c = p.contacts()
+        self.pub_contacts.publish(wheel_array(self.wheel_names, stamp, v.world_frame,
+                                              position=c.angle,
+                                              velocity=c.in_contact.astype(float),
+                                              effort=c.normal_force))
+        with self._lock:
+            self._published_stamp = t
+        self._update_diagnostics(v, c)
+
+    def _update_diagnostics(self, v, contacts):
+        p = self.plant
+        with self._lock:
+            last = self._torque_time
+        if last is None:
+            level, message = OK, 'holding: no wheel_torque_cmd yet'
+        elif p.holding:
+            level, message = WARN, (f'holding: wheel_torque_cmd stale '
+                                    f'({p.time - last:.2f} s > {v.command_timeout} s)')
+        elif self.clamped:
+            level, message = WARN, 'running; some torques clamped to the motor limit'
+        else:
+            level, message = OK, 'running'
+        self.diag.update(level, message, sim_time=p.time, holding=p.holding,
+                         torque_clamped_commands=self.clamped,
+                         lockstep_missed=self.missed_lockstep,
+                         wheels_in_contact=int(contacts.in_contact.sum()),
+                         body_contacts=contacts.body_contacts, friction=p.config.friction)
+
+    def destroy_node(self):
+        self._stop.set()
+        with self._lock:
+            self._lock.notify_all()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+        self.plant.close()
+        return super().destroy_node()
+
+
+def _diag3(var: float) -> list:
+    return [float(var), 0.0, 0.0, 0.0, float(var), 0.0, 0.0, 0.0, float(var)]
+
+
+def main(args=None):
+    return run(PlantNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,162 @@
+"""The plant node over ROS: rates, names, units, stale-command hold, rejection, parameters."""
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+
+from rover_control.geometry import load_rover
+from rover_control.wheel_msgs import wheel_array
+
+MODEL = load_rover('rover_6w.yaml')
+WHEELS = MODEL.wheel_names
+
+
+def start_plant(processes, config_dir, **params):
+    return processes.start_node('plant', params_files=[config_dir / 'plant.yaml'],
+                                params=params)
+
+
+def stamp(msg):
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def plant_status(diag):
+    for msg in reversed(diag.messages):
+        for s in msg.status:
+            if s.name == 'plant':
+                return s, {kv.key: kv.value for kv in s.values}
+    return None, {}
+
+
+def wheel_rates(js_msg):
+    return np.array([js_msg.velocity[js_msg.name.index(w.joint)] for w in MODEL.wheels])
+
+
+def test_publishes_documented_topics_at_the_control_rate(processes, ros, config_dir):
+    start_plant(processes, config_dir)
+    topics = {'joint_states': JointState, 'imu': Imu, 'ground_truth/odom': Odometry,
+              'ground_truth/contacts': JointState, '/clock': Clock}
+    rec = {t: ros.record(t, m) for t, m in topics.items()}
+    assert ros.wait_for(lambda: all(len(r) for r in rec.values()), 30.0), processes.logs()
+    for r in rec.values():
+        r.clear()
+    ros.spin_for(2.0)
+    js = rec['joint_states']
+    # about 100 Hz of wall time (real-time pacing), and exactly 10 ms apart in sim time
+    assert 170 <= len(js) <= 230
+    dt = np.diff([stamp(m) for m in js.messages])
+    assert np.allclose(dt, 0.01, atol=1e-6)
+    assert list(js.last.name) == list(MODEL.movable_joints)
+    assert len(js.last.position) == len(js.last.velocity) == len(js.last.effort) == 14
+    imu = rec['imu'].last
+    assert imu.header.frame_id == 'base_link'
+    assert imu.linear_acceleration.z == pytest.approx(9.81, abs=0.2)   # m/s^2, at rest
+    assert imu.orientation.w == pytest.approx(1.0, abs=1e-3)
+    assert imu.angular_velocity_covariance[0] > 0
+    odom = rec['ground_truth/odom'].last
+    assert (odom.header.frame_id, odom.child_frame_id) == ('world', 'base_link')
+    assert odom.pose.pose.position.z == pytest.approx(0.20, abs=0.005)   # m above flat ground
+    contacts = rec['ground_truth/contacts'].last
+    assert list(contacts.name) == list(WHEELS)
+    assert list(contacts.velocity) == [1.0] * 6                   # all in contact
+    assert sum(contacts.effort) == pytest.approx(MODEL.total_mass * 9.81, rel=0.03)   # N
+    clock = [c.clock.sec + c.clock.nanosec * 1e-9 for c in rec['/clock'].messages]
+    assert np.all(np.diff(clock) > 0)
+
+
+def test_stale_commands_hold_the_wheels_and_fresh_ones_release_them(processes, ros,
+                                                                     config_dir):
+    start_plant(processes, config_dir)
+    js = ros.record('joint_states', JointState)
+    diag = ros.record('diagnostics', DiagnosticArray)
+    pub = ros.publisher('wheel_torque_cmd', JointState)
+    assert ros.wait_for(lambda: len(js) > 0, 30.0), processes.logs()
+
+    def drive(seconds, torque=0.4):
+        t_end = ros.node.get_clock().now().nanoseconds * 1e-9 + seconds
+        while ros.node.get_clock().now().nanoseconds * 1e-9 < t_end:
+            pub.publish(wheel_array(WHEELS, js.last.header.stamp, effort=[torque] * 6))
+            ros.spin_for(0.01)
+
+    drive(1.0)
+    assert np.all(wheel_rates(js.last) > 0.5), 'torque commands were not applied'
+    ros.spin_for(1.0)                      # commands stop: stale after 0.25 s -> brake
+    assert np.all(np.abs(wheel_rates(js.last)) < 0.05)
+    status, values = plant_status(diag)
+    assert values.get('holding') == 'True' and 'stale' in status.message
+    drive(0.5)                             # fresh commands release the brake
+    assert np.all(wheel_rates(js.last) > 0.2)
+
+
+@pytest.mark.parametrize('names, effort, reason', [
+    (WHEELS, [0.5, 0.5, math.nan, 0.5, 0.5, 0.5], 'not finite'),
+    (WHEELS[:5], [0.5] * 5, 'missing'),
+    (WHEELS, [0.5] * 4, 'values for'),
+    (WHEELS[:5] + ('spare_wheel',), [0.5] * 6, 'unknown'),
+])
+def test_bad_commands_are_rejected_and_never_applied(processes, ros, config_dir, names, effort,
+                                                     reason):
+    start_plant(processes, config_dir)
+    js = ros.record('joint_states', JointState)
+    diag = ros.record('diagnostics', DiagnosticArray)
+    pub = ros.publisher('wheel_torque_cmd', JointState)
+    assert ros.wait_for(lambda: len(js) > 0, 30.0), processes.logs()
+    bad = JointState(name=list(names), effort=list(effort))
+    for _ in range(50):
+        pub.publish(bad)
+        ros.spin_for(0.01)
+    ros.spin_for(1.2)  # let a periodic diagnostics message go out
+    assert np.all(np.abs(wheel_rates(js.last)) < 0.05)
+    status, values = plant_status(diag)
+    assert int(values.get('rejected.wheel_torque_cmd', 0)) >= 40
+    assert reason in values['last_rejection']
+
+
+def test_parameters_are_checked_and_live(processes, ros, config_dir):
+    start_plant(processes, config_dir)
+    assert ros.wait_for_node('plant', 30.0), processes.logs()
+    res = ros.set_parameters('plant', friction=7.0)['friction']
+    assert not res.successful and 'range' in res.reason
+    assert ros.get_parameters('plant', 'friction')['friction'] == pytest.approx(0.8)
+    res = ros.set_parameters('plant', terrain='ditch')['terrain']
+    assert not res.successful and 'read-only' in res.reason
+    assert ros.set_parameters('plant', friction=0.3)['friction'].successful
+    assert ros.get_parameters('plant', 'friction')['friction'] == pytest.approx(0.3)
+    diag = ros.record('diagnostics', DiagnosticArray)
+    assert ros.wait_for(lambda: plant_status(diag)[1].get('friction') == '0.3', 5.0)
+
+
+def test_bad_start_up_parameters_exit_with_a_reason(processes, ros, config_dir):
+    proc = start_plant(processes, config_dir, terrain='course', terrain_course='wobble:1')
+    proc.proc.wait(30)
+    assert proc.returncode == 2
+    assert 'unknown feature' in proc.log_text()
+
+
+def test_lockstep_runs_are_reproducible(processes, ros, config_dir):
+    """Same seed, same command policy -> the same trajectory, at any speed."""
+    def run(name):
+        start_plant(processes, config_dir, real_time_factor=0.0, lockstep=True,
+                    terrain='rough', terrain_feature_x=0.3)
+        js = ros.record('joint_states', JointState)
+        pub = ros.publisher('wheel_torque_cmd', JointState)
+
+        def answer(msg):   # a fixed policy of the state, stamped with that state
+            tau = 0.3 + 0.1 * np.tanh(wheel_rates(msg))
+            pub.publish(wheel_array(WHEELS, msg.header.stamp, effort=tau))
+        ros.node.create_subscription(JointState, 'joint_states', answer, 100)
+        assert ros.wait_for(lambda: len(js) >= 150, 60.0), processes.logs()
+        processes.stop('plant')
+        return {stamp(m): list(m.position) for m in js.messages}
+
+    a = run('a')
+    b = run('b')
+    common = sorted(set(a) & set(b))[:150]
+    assert len(common) >= 100
+    assert all(a[t] == b[t] for t in common)
+    assert a[common[-1]] != a[common[0]]   # it moved
