@@ -62,7 +62,7 @@ class PlantConfig:
     """Plant settings. Units: s, m, rad, N m; noise figures are standard deviations."""
 
     time_step: float = 1.0 / 400.0        # s, fixed physics step
-    solver_iterations: int = 50            # pybullet numSolverIterations
+    solver_iterations: int = 50            # pybullet numSolverIterations (upper bound)
     friction: float = 0.8                  # wheel-ground Coulomb coefficient
     body_friction: float = 0.3             # other rover links against the ground
     seed: int = 0                          # feeds all sensor noise
@@ -165,6 +165,18 @@ class CommandReport:
     clamped: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
 
+def _cross(a, b) -> np.ndarray:
+    """a x b for 3-vectors (numpy's cross is slow for single vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a x b for (n, 3) arrays."""
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+
+
 def quat_to_matrix(q) -> np.ndarray:
     """3x3 rotation from a unit quaternion (x, y, z, w)."""
     return np.array(pb.getMatrixFromQuaternion(list(q))).reshape(3, 3)
@@ -209,6 +221,7 @@ class RoverPlant:
         self.terrain = terrain
         self.config = config.validated()
         self.client = BulletClient(connection_mode=pb.DIRECT)
+        self._cid = self.client._client
         self._urdf_path = self._write_urdf()
         self.reset()
 
@@ -230,7 +243,7 @@ class RoverPlant:
         c.setPhysicsEngineParameter(fixedTimeStep=cfg.time_step,
                                     numSolverIterations=cfg.solver_iterations,
                                     numSubSteps=0, deterministicOverlappingPairs=1,
-                                    enableConeFriction=1, solverResidualThreshold=1e-9,
+                                    enableConeFriction=1, solverResidualThreshold=1e-6,
                                     erp=0.2, contactERP=0.2, frictionERP=0.2)
         self.rng = np.random.default_rng(cfg.seed)
         self.ground = self.terrain.build(c, friction=1.0)
@@ -252,7 +265,7 @@ class RoverPlant:
         self._steer_lo = np.array([m.joints[w.steering].lower for w in self._steer_wheels])
         self._steer_hi = np.array([m.joints[w.steering].upper for w in self._steer_wheels])
         self._link_wheel = {self._index[w.joint]: k for k, w in enumerate(m.wheels)}
-        self._wheel_axes = [m.joints[w.joint].axis for w in m.wheels]
+        self._wheel_axes = np.array([m.joints[w.joint].axis for w in m.wheels])
         dyn = c.getDynamicsInfo(self.body, -1)
         self._base_com_local = np.array(dyn[3])
         # Free every joint (pybullet adds a velocity motor to each), then set friction.
@@ -271,23 +284,29 @@ class RoverPlant:
         self.time = 0.0
         self.steps = 0
         self._target_time = 0.0
+        self._base_cache = None
         n = len(m.wheels)
         self._torque = np.zeros(n)
+        self._torque_list = self._torque.tolist()
         self._holding = True
         self._steer_target = np.zeros(len(self._steer_ids))
         self._steer_cmd = np.zeros(len(self._steer_ids))
+        self._steer_unsent = True   # the position motors need their first target
         self._gyro_bias = self.rng.normal(0.0, cfg.gyro_bias, 3) if cfg.gyro_bias else np.zeros(3)
         self._accel_bias = (self.rng.normal(0.0, cfg.accel_bias, 3) if cfg.accel_bias
                             else np.zeros(3))
         self._spawn()
         self._last_angle = np.array([self.terrain.profile_angle(cfg.start_x)] * n)
         self._begin_period()
+        self._contacts_cache = None
+        self._acc_final = (self._acc, 0, 0)
         self._prev_velocity = self.base_state().linear_velocity
         if cfg.settle_time > 0:
             self.advance(cfg.settle_time)
         self.time = 0.0  # the run starts once the rover has settled
         self.steps = 0
         self._target_time = 0.0
+        self._base_cache = None
 
     def _add_constraint(self, con) -> int:
         c = self.client
@@ -348,6 +367,7 @@ class RoverPlant:
         limit = self.model.wheel_torque_limit
         applied = np.clip(tau, -limit, limit)
         self._torque = applied
+        self._torque_list = applied.tolist()
         if self._holding:  # release the brake: a velocity motor left on would fight the torque
             self.client.setJointMotorControlArray(self.body, self._wheel_ids,
                                                   self.client.VELOCITY_CONTROL,
@@ -358,6 +378,7 @@ class RoverPlant:
     def hold(self):
         """Zero drive torque and brake every wheel (until the next command_torques)."""
         self._torque = np.zeros(len(self._wheel_ids))
+        self._torque_list = self._torque.tolist()
         self._holding = True
 
     @property
@@ -380,30 +401,36 @@ class RoverPlant:
         return self._torque.copy()
 
     # -- stepping -----------------------------------------------------------------------------
+    # The hot path calls pybullet's functions with the client id directly: BulletClient's
+    # attribute lookup costs more than a contact query at these step rates.
     def step(self):
         """One physics step with the current commands."""
-        c = self.client
+        cid = self._cid
         dt = self.config.time_step
+        nw = len(self._wheel_ids)
         if self._holding:
-            c.setJointMotorControlArray(
-                self.body, self._wheel_ids, c.VELOCITY_CONTROL,
-                targetVelocities=[0.0] * len(self._wheel_ids),
-                forces=[self.model.wheel_torque_limit] * len(self._wheel_ids))
+            pb.setJointMotorControlArray(self.body, self._wheel_ids, pb.VELOCITY_CONTROL,
+                                         targetVelocities=[0.0] * nw,
+                                         forces=[self.model.wheel_torque_limit] * nw,
+                                         physicsClientId=cid)
         else:
-            c.setJointMotorControlArray(self.body, self._wheel_ids, c.TORQUE_CONTROL,
-                                        forces=self._torque.tolist())
-        if len(self._steer_ids):
+            pb.setJointMotorControlArray(self.body, self._wheel_ids, pb.TORQUE_CONTROL,
+                                         forces=self._torque_list, physicsClientId=cid)
+        if self._steer_ids and (self._steer_unsent or
+                                not np.array_equal(self._steer_cmd, self._steer_target)):
+            self._steer_unsent = False
             max_step = self.model.steering_rate_limit * dt
             self._steer_cmd = self._steer_cmd + np.clip(self._steer_target - self._steer_cmd,
                                                         -max_step, max_step)
             n = len(self._steer_ids)
-            c.setJointMotorControlArray(
-                self.body, self._steer_ids, c.POSITION_CONTROL,
+            # position targets persist in pybullet: re-sent only while the ramp moves
+            pb.setJointMotorControlArray(
+                self.body, self._steer_ids, pb.POSITION_CONTROL,
                 targetPositions=self._steer_cmd.tolist(), targetVelocities=[0.0] * n,
                 forces=[self.model.steering_torque_limit] * n,
                 positionGains=[self.model.steering_position_gain] * n,
-                velocityGains=[1.0] * n)
-        c.stepSimulation()
+                velocityGains=[1.0] * n, physicsClientId=cid)
+        pb.stepSimulation(physicsClientId=cid)
         self.steps += 1
         self.time = self.steps * dt
         self._accumulate_contacts()
@@ -427,30 +454,38 @@ class RoverPlant:
         return n
 
     def _begin_period(self):
-        n = len(self._wheel_ids)
-        self._acc = {'n': 0, 'normal_sum': np.zeros((n, 3)), 'force': np.zeros(n),
-                     'friction': np.zeros((n, 3)), 'point': np.zeros((n, 3)), 'body': 0}
+        # per wheel: [sum Fn, sum Fn*n (3), sum friction force (3), sum Fn*point (3)]
+        self._acc = [[0.0] * 10 for _ in self._wheel_ids]
+        self._acc_steps = 0
+        self._acc_body = 0
         self._period_start_time = self.time
-        self._period_v0 = None
 
     def _accumulate_contacts(self):
-        acc = self._acc
-        acc['n'] += 1
+        self._acc_steps += 1
         body_contacts = 0
-        for cp in self.client.getContactPoints(bodyA=self.body):
-            if cp[2] not in self._ground_set:
+        ground, wheel_of, acc = self._ground_set, self._link_wheel, self._acc
+        for cp in pb.getContactPoints(bodyA=self.body, physicsClientId=self._cid):
+            if cp[2] not in ground:
                 continue
-            k = self._link_wheel.get(cp[3])
+            k = wheel_of.get(cp[3])
             if k is None:
                 body_contacts += 1
                 continue
-            fn = cp[9]
-            normal = np.array(cp[7])
-            acc['normal_sum'][k] += fn * normal
-            acc['force'][k] += fn
-            acc['friction'][k] += cp[10] * np.array(cp[11]) + cp[12] * np.array(cp[13])
-            acc['point'][k] += fn * np.array(cp[6])
-        acc['body'] = max(acc['body'], body_contacts)
+            fn, n, pt = cp[9], cp[7], cp[6]
+            f1, d1, f2, d2 = cp[10], cp[11], cp[12], cp[13]
+            a = acc[k]
+            a[0] += fn
+            a[1] += fn * n[0]
+            a[2] += fn * n[1]
+            a[3] += fn * n[2]
+            a[4] += f1 * d1[0] + f2 * d2[0]
+            a[5] += f1 * d1[1] + f2 * d2[1]
+            a[6] += f1 * d1[2] + f2 * d2[2]
+            a[7] += fn * pt[0]
+            a[8] += fn * pt[1]
+            a[9] += fn * pt[2]
+        if body_contacts > self._acc_body:
+            self._acc_body = body_contacts
 
     def _end_period(self):
         state = self.base_state()
@@ -460,20 +495,23 @@ class RoverPlant:
         else:
             self._accel_world = np.zeros(3)
         self._prev_velocity = state.linear_velocity
-        self._period_contacts = self._contacts_from_acc()
+        self._acc_final = (self._acc, self._acc_steps, self._acc_body)
 
     # -- sensors ------------------------------------------------------------------------------
     def base_state(self) -> BaseState:
         """Truth pose and twist of base_link (world frame)."""
-        c = self.client
-        com, quat = c.getBasePositionAndOrientation(self.body)
-        v_com, w = c.getBaseVelocity(self.body)
+        if self._base_cache is not None and self._base_cache[0] == self.steps:
+            return self._base_cache[1]
+        com, quat = pb.getBasePositionAndOrientation(self.body, physicsClientId=self._cid)
+        v_com, w = pb.getBaseVelocity(self.body, physicsClientId=self._cid)
         rot = quat_to_matrix(quat)
         offset = rot @ self._base_com_local
         w = np.array(w)
-        return BaseState(position=np.array(com) - offset, orientation=np.array(quat),
-                         linear_velocity=np.array(v_com) - np.cross(w, offset),
-                         angular_velocity=w)
+        state = BaseState(position=np.array(com) - offset, orientation=np.array(quat),
+                          linear_velocity=np.array(v_com) - _cross(w, offset),
+                          angular_velocity=w)
+        self._base_cache = (self.steps, state)
+        return state
 
     def joint_state(self, noisy: bool = True) -> JointSample:
         """Every movable joint (model order): angle, rate and applied effort.
@@ -516,43 +554,47 @@ class RoverPlant:
                          linear_acceleration=accel)
 
     def _contacts_from_acc(self) -> ContactSample:
-        acc = self._acc
-        n = len(self._wheel_ids)
-        steps = max(acc['n'], 1)
-        states = self.client.getLinkStates(self.body, self._wheel_ids,
-                                            computeForwardKinematics=1)
-        angle = self._last_angle.copy()
-        normal = np.zeros((n, 3))
-        point = np.zeros((n, 3))
-        traction = np.zeros(n)
-        lateral = np.zeros(n)
-        force = acc['force'] / steps
+        if self._contacts_cache is not None and self._contacts_cache[0] == self.steps:
+            return self._contacts_cache[1]
+        acc_list, acc_steps, acc_body = self._acc_final
+        steps = max(acc_steps, 1)
+        acc = np.array(acc_list)
+        states = pb.getLinkStates(self.body, self._wheel_ids, computeForwardKinematics=1,
+                                  physicsClientId=self._cid)
+        rots = np.array([pb.getMatrixFromQuaternion(st[5]) for st in states]).reshape(-1, 3, 3)
+        axle = np.einsum('kij,kj->ki', rots, self._wheel_axes)
+        force = acc[:, 0] / steps
         in_contact = force > 1e-6
-        for k in range(n):
-            rot = quat_to_matrix(states[k][5])
-            axle = rot @ self._wheel_axes[k]
-            if not in_contact[k]:
-                continue
-            nvec = acc['normal_sum'][k] / np.linalg.norm(acc['normal_sum'][k])
-            heading = np.cross(axle, [0.0, 0.0, 1.0])
-            heading /= max(np.linalg.norm(heading), 1e-12)
-            up = np.cross(heading, axle)
-            angle[k] = math.atan2(-nvec @ heading, nvec @ up)
-            normal[k] = nvec
-            point[k] = acc['point'][k] / acc['force'][k]
-            tangent = np.cross(axle, nvec)
-            tangent /= max(np.linalg.norm(tangent), 1e-12)
-            friction = acc['friction'][k] / steps
-            traction[k] = friction @ tangent
-            lateral[k] = friction @ axle
+        safe = np.where(in_contact, acc[:, 0], 1.0)
+        nvec = acc[:, 1:4] / np.maximum(np.linalg.norm(acc[:, 1:4], axis=1), 1e-12)[:, None]
+        # heading f = axle x z (horizontal), up u = f x axle, tangent t = axle x n
+        heading = np.stack([axle[:, 1], -axle[:, 0], np.zeros(len(axle))], axis=1)
+        heading /= np.maximum(np.hypot(axle[:, 0], axle[:, 1]), 1e-12)[:, None]
+        up = _cross_rows(heading, axle)
+        tangent = _cross_rows(axle, nvec)
+        tangent /= np.maximum(np.linalg.norm(tangent, axis=1), 1e-12)[:, None]
+        friction = acc[:, 4:7] / steps
+        angle = np.where(in_contact,
+                         np.arctan2(-np.sum(nvec * heading, axis=1), np.sum(nvec * up, axis=1)),
+                         self._last_angle)
         self._last_angle = angle
-        return ContactSample(angle=angle, normal_force=force, traction_force=traction,
-                             lateral_force=lateral, in_contact=in_contact, normal=normal,
-                             point=point, body_contacts=acc['body'])
+        mask = in_contact[:, None]
+        sample = ContactSample(angle=angle, normal_force=force,
+                             traction_force=np.where(in_contact,
+                                                     np.sum(friction * tangent, axis=1), 0.0),
+                             lateral_force=np.where(in_contact,
+                                                    np.sum(friction * axle, axis=1), 0.0),
+                             in_contact=in_contact, normal=np.where(mask, nvec, 0.0),
+                             point=np.where(mask, acc[:, 7:10] / safe[:, None], 0.0),
+                             body_contacts=acc_body)
+        self._contacts_cache = (self.steps, sample)
+        return sample
 
     def contacts(self) -> ContactSample:
-        """Truth contacts of the last control period (see ContactSample)."""
-        return self._period_contacts
+        """Truth contacts of the last control period (see ContactSample); computed on the
+        first call after the period (ask every period for the last-in-contact angles to
+        track)."""
+        return self._contacts_from_acc()
 
     def joint_positions(self) -> dict:
         """Noise-free joint angles by name, rad (for tests and truth)."""
