@@ -32,6 +32,10 @@ wheel:
   mass: 0.35            # kg
   max_speed: 15.0       # rad/s, joint velocity limit
   torque_limit: 3.0     # N*m, motor torque limit, both directions
+  # Gear motor rotor inertia reflected to the wheel axle (gear ratio^2 * rotor inertia; e.g.
+  # 50:1 and 2e-6 kg m^2). Without it a 0.35 kg wheel (6e-4 kg m^2) would spin up to full speed
+  # in 3 ms at full torque, faster than any 100 Hz wheel loop can follow.
+  rotor_inertia: 0.005  # kg*m^2
   # Contact shape in the plant: 'sphere' (one contact point per wheel, as the contact-angle
   # model assumes; 2-3x faster in pybullet) or 'cylinder' (pybullet keeps up to four manifold
   # points on the rim, which adds spurious rolling resistance). The visual is a cylinder.

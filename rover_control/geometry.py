@@ -430,6 +430,7 @@ def rover_from_dict(cfg: dict, source: str = '') -> RoverModel:
         width = float(wheel_cfg['width'])
         wheel_mass = float(wheel_cfg['mass'])
         wheel_collision = str(wheel_cfg.get('collision', 'sphere'))
+        rotor_inertia = float(wheel_cfg.get('rotor_inertia', 0.0))
         steer_cfg = cfg.get('steering', {})
         entries = []
         for entry in cfg['links']:
@@ -440,6 +441,8 @@ def rover_from_dict(cfg: dict, source: str = '') -> RoverModel:
         raise RoverConfigError(f'{source}: missing or malformed entry {exc}') from exc
     if radius <= 0 or width <= 0:
         raise RoverConfigError(f'{source}: wheel radius and width must be positive')
+    if not rotor_inertia >= 0.0:
+        raise RoverConfigError(f'{source}: wheel rotor_inertia must be >= 0 kg m^2')
     if wheel_collision not in ('sphere', 'cylinder'):
         raise RoverConfigError(f'{source}: wheel collision must be sphere or cylinder, '
                                f'got {wheel_collision!r}')
@@ -466,8 +469,19 @@ def rover_from_dict(cfg: dict, source: str = '') -> RoverModel:
             shapes = tuple(_parse_shape(s, where) for s in entry.get('shapes', []))
             collision = shapes
             mass = float(entry.get('mass', 0.0))
-        links[name] = Link(name=name, inertial=_inertial(mass, shapes, where), shapes=shapes,
-                           collision=collision, is_wheel=is_wheel)
+        inertial = _inertial(mass, shapes, where)
+        if is_wheel and rotor_inertia > 0.0:
+            # The gear motor's rotor, reflected through the gearbox (ratio^2 * J_rotor), turns
+            # with the wheel about its axle. A rigid body's inertia must obey the triangle
+            # inequality, so it is added as a thin disc: J about the axle, J/2 about the other
+            # two axes (those only slow the steering a little).
+            axis = _vec(entry.get('joint', {}).get('axis', [0, 1, 0]), 3, where)
+            axis = axis / np.linalg.norm(axis)
+            disc = rotor_inertia * (0.5 * np.eye(3) + 0.5 * np.outer(axis, axis))
+            inertial = Inertial(mass=inertial.mass, com=inertial.com,
+                                inertia=inertial.inertia + disc)
+        links[name] = Link(name=name, inertial=inertial, shapes=shapes, collision=collision,
+                           is_wheel=is_wheel)
         if 'parent' not in entry:
             if root is not None:
                 raise RoverConfigError(f'{where}: two root links ({root!r} and {name!r})')
