@@ -16,13 +16,13 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/rover_demo
+	$(PY) -m rover_control.demo
 
 test: $(STAMP)
 	$(PY) -m pytest
 
 bench: $(STAMP)
-	$(VENV)/bin/rover_bench all
+	$(PY) -m rover_control.bench all
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -128,4 +128,3 @@ class RosClient:
         self.executor.remove_node(self.node)
         self.node.destroy_node()
         self.executor.shutdown()
-

@@ -579,14 +579,13 @@ class RoverPlant:
                          self._last_angle)
         self._last_angle = angle
         mask = in_contact[:, None]
-        sample = ContactSample(angle=angle, normal_force=force,
-                             traction_force=np.where(in_contact,
-                                                     np.sum(friction * tangent, axis=1), 0.0),
-                             lateral_force=np.where(in_contact,
-                                                    np.sum(friction * axle, axis=1), 0.0),
-                             in_contact=in_contact, normal=np.where(mask, nvec, 0.0),
-                             point=np.where(mask, acc[:, 7:10] / safe[:, None], 0.0),
-                             body_contacts=acc_body)
+        traction = np.where(in_contact, np.sum(friction * tangent, axis=1), 0.0)
+        lateral = np.where(in_contact, np.sum(friction * axle, axis=1), 0.0)
+        sample = ContactSample(angle=angle, normal_force=force, traction_force=traction,
+                               lateral_force=lateral, in_contact=in_contact,
+                               normal=np.where(mask, nvec, 0.0),
+                               point=np.where(mask, acc[:, 7:10] / safe[:, None], 0.0),
+                               body_contacts=acc_body)
         self._contacts_cache = (self.steps, sample)
         return sample
 

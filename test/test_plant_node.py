@@ -69,8 +69,8 @@ def test_publishes_documented_topics_at_the_control_rate(processes, ros, config_
     assert np.all(np.diff(clock) > 0)
 
 
-def test_stale_commands_hold_the_wheels_and_fresh_ones_release_them(processes, ros,
-                                                                     config_dir):
+def test_stale_commands_hold_the_wheels_and_fresh_ones_release_them(
+        processes, ros, config_dir):
     start_plant(processes, config_dir)
     js = ros.record('joint_states', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)

@@ -1,0 +1,70 @@
+"""README tables from the code: ``python -m rover_control.docs params`` prints the parameter
+table of every node from its declared ``Param`` specs, so the README cannot drift from them
+(test/test_readme.py checks it)."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+# node name -> module holding its PARAMS list
+NODE_MODULES = {
+    'plant': 'rover_sim.plant_node',
+    'kinematics': 'rover_control.kinematics_node',
+    'contact_angle_estimator': 'rover_control.contact_angle_node',
+    'traction_controller': 'rover_control.traction_node',
+    'torque_optimizer': 'rover_control.torque_optimizer_node',
+}
+
+
+def node_params() -> dict:
+    """{node name: [Param, ...]} for every node whose module exists."""
+    out = {}
+    for node, module in NODE_MODULES.items():
+        try:
+            mod = importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if exc.name == module:
+                continue
+            raise
+        out[node] = list(getattr(mod, 'PARAMS'))
+    return out
+
+
+def _range(p) -> str:
+    if p.choices:
+        return ' \\| '.join(map(str, p.choices))
+    if p.lo is None and p.hi is None:
+        return ''
+    if isinstance(p.default, int) and not isinstance(p.default, bool):
+        return f'[{int(p.lo)}, {int(p.hi)}]'
+    return f'[{p.lo:g}, {p.hi:g}]'
+
+
+def params_table() -> str:
+    """Markdown: one table per node (name, default, unit, range, live, description)."""
+    lines = []
+    for node, params in node_params().items():
+        lines.append(f'#### `{node}`')
+        lines.append('')
+        lines.append('| parameter | default | unit | range | live | description |')
+        lines.append('|---|---|---|---|---|---|')
+        for p in params:
+            default = repr(p.default) if isinstance(p.default, str) else p.default
+            lines.append(f'| `{p.name}` | `{default}` | {p.unit} | {_range(p)} | '
+                         f'{"no" if p.read_only else "yes"} | {p.description} |')
+        lines.append('')
+    return '\n'.join(lines)
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] != ['params']:
+        print('usage: python -m rover_control.docs params', file=sys.stderr)
+        return 2
+    print(params_table())
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
