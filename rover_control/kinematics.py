@@ -1,0 +1,1028 @@
+"""Rocker-bogie kinematics after seed 002 (Thianwiboon & Sangveraphunsiri 2005), sections 4-5.
+
+Pure module (numpy only, no rclpy): ``rover_control.kinematics_node`` wraps it.
+
+* Inverse kinematics (seed 002 section 5): a desired forward speed ``v`` and yaw rate ``w``
+  become six wheel rolling rates and four corner steering angles (``RoverKinematics.inverse``).
+* Forward kinematics (seed 002 section 4): wheel Jacobians along the chain body -> rocker ->
+  bogie -> steering -> axle -> contact frame, stacked and solved by least squares for the body
+  twist; the residual says how consistent the wheels are (``RoverKinematics.forward``).
+* ``wheel_ground_speeds``: each wheel's travelling speed along the ground for a body twist (the
+  ``v`` of the slip ratio, seed 002 section 6), for the traction controller.
+* ``Odometry``: the FK body velocity integrated in 3D with the IMU attitude.
+* ``CommandShaper``: speed / acceleration limits, command timeout and rejection of bad commands.
+
+Frames and units. SI (m, s, rad). Every vector is in ``base_link`` (REP 103: x forward, y left,
+z up; origin at the differential pivot) unless named otherwise; ``attitude`` is the rotation
+base_link -> world (a 3x3 matrix or an (x, y, z, w) quaternion, as an IMU reports it). A positive
+yaw rate ``w`` turns left (REP 103); a positive steering angle turns a wheel about +z of its
+steering joint, i.e. points it left for this rover's +z steering axes (for another axis
+direction the joint angle is computed about that joint's own axis, so the sign follows the
+joint). A positive wheel rolling rate rolls the wheel forward (``RoverModel.wheel_axles``).
+
+Everything about the rover comes from ``rover_control.geometry.RoverModel`` at the current joint
+angles ``q`` (a dict joint name -> rad; missing joints count as 0), so the suspension's motion
+over rough ground moves the wheels in both directions of the kinematics, and a rover with another
+number of wheels works from its own config file.
+
+Inverse kinematics: derivation (seed 002 section 5.2 and figure 9)
+-----------------------------------------------------------------
+The two middle wheels are not steered, so they cannot slip sideways only if the instantaneous
+centre of rotation lies on the line through their axles: ``x = x_c`` (the mean x of the
+unsteered wheel centres; with no unsteered wheel, the mean x of all wheel centres). Commanding
+forward speed ``v`` and yaw rate ``w`` puts the centre at ``C = (x_c, R)`` with ``R = v / w``
+(left of the rover for a left turn). The planar velocity of a body point ``p`` is then
+
+    v(p) = w z x (p - C) = (v - w p_y,  w (p_x - x_c))                             (IK-1)
+
+which never divides by ``w``: straight driving (``w = 0``) and the in-place turn (``v = 0``) are
+the same formula's limits. A wheel rolls without side slip when its heading is parallel to the
+velocity of its steering axis point ``s_i``, so the steering angle is
+
+    psi_i = atan2(w (x_i - x_c), v - w y_i)                                        (IK-2)
+
+which for ``w != 0`` is seed 002's ``psi_i = atan((x_i - x_c) / (R - l_i))`` for the left wheels
+(``y_i = +l_i``) and ``atan((x_i - x_c) / (R + l_i))`` for the right (``y_i = -l_i``), with the
+branch chosen by atan2 instead of by the sign of ``R``. Each wheel is then commanded the speed of
+its point along its heading ``h_i``: ``u_i = v(s_i) . h_i`` (m/s), negative when it rolls
+backward (reverse; flipped wheels; the rear of an in-place turn).
+
+Steering limits. ``psi_i`` and ``psi_i -/+ pi`` with the speed reversed give the same wheel
+motion; the angle inside the joint limits is used (the one nearer the current steering angle
+when both are, else the one with |psi| <= pi/2). When neither is inside, no scaling of ``v`` and
+``w`` together helps (IK-2 depends on ``w / v`` only), so the turn is widened: ``w`` is reduced
+(``R`` grows, the centre stays on the middle-wheel line, every wheel keeps the same centre) to
+the largest fraction of the command for which every steered wheel fits. Wheel speed limit: if a
+rolling rate would exceed ``wheel_max_speed``, ``v`` and ``w`` are scaled down together, which
+keeps every angle.
+
+Contact angles (seed 002 eq. (15)-(17): "wheel speeds follow from each wheel's distance to the
+turning centre and its contact angle"). IK-1 is the motion in the base_link x-y plane, which is
+what ``cmd_vel`` means (REP 103, base frame). A wheel on a bump moves along its ground tangent
+``t_i`` (contact angle ``rho_i`` from the world horizontal in the wheel plane, positive when the
+ground rises ahead), so it must roll at ``|u_i| / |P t_i|`` along the ground for the projection
+``P`` onto the base x-y plane to match: rolling rate ``omega_i = u_i / (r |P t_i|)``. Without
+contact angles the ground is taken parallel to the base x-y plane (``|P t_i| = 1``), which is
+exact on flat ground and on any uniform slope.
+
+Forward kinematics: derivation (seed 002 section 4, eq. (10)-(13))
+-----------------------------------------------------------------
+Seed 002 chains D-H transforms from the robot frame O through the differential D, the bogie
+B_i, the steering S_i and the axle A_i to a contact frame C_i (the axle frame rotated by the
+contact angle) and a motion frame. ``RoverModel.link_poses`` / the joint frames are that chain
+for this description: base_link (O, whose origin is the differential pivot D) -> rocker joint ->
+bogie joint (B_i) -> steering joint (S_i) -> wheel axle joint (A_i); the contact frame is built
+here: with axle ``a_i``, world up ``z_w`` (from the attitude), heading ``f_i = a_i x z_w / |.|``
+and wheel-plane up ``u_i = f_i x a_i``, the contact normal is ``n_i = -sin(rho_i) f_i + cos(rho_i)
+u_i``, the contact point ``c_i = o_i - r n_i`` (``o_i`` the wheel centre) and the rolling tangent
+``t_i = a_i x n_i``. Without a contact angle the normal is base_link's z projected into the wheel
+plane (ground parallel to the body).
+
+Rolling without slip (no longitudinal, lateral or normal motion of the wheel's material point at
+the contact, seed 002's assumption) is, for each wheel, three equations in the body twist
+``(v_b, w_b)`` (linear velocity of the base_link origin and angular velocity, both in base_link):
+
+    v_b + w_b x c_i + sum_j qdot_j k_j x (c_i - p_j) = 0                           (FK-1)
+
+over the joints j on the wheel's chain (rocker, bogie, steering, axle; axis k_j through p_j):
+the wheel Jacobian of seed 002 eq. (13). Stacked for all wheels, ``[I, -[c_i]x] (v_b, w_b) =
+-sum_j qdot_j k_j x (c_i - p_j)`` is 3n equations in 6 unknowns, solved by weighted least squares
+(each wheel's rows weighted by the noise its joint rates carry: ``r sigma_wheel`` and the passive
+joints' lever arms). The gyro, when given, adds ``w_b = gyro`` rows weighted by ``sigma_gyro``;
+the IMU attitude places the contact frames (seed 002 uses the inclinometers the same way). The
+residual of FK-1 (m/s per wheel) is the wheel-consistency (slip) indicator; the twist covariance
+is ``s^2 (A^T W A)^-1`` with ``s^2 = max(1, chi^2 / dof)``, so disagreeing wheels inflate it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import Mapping, Optional, Sequence
+
+import numpy as np
+
+from rover_control.geometry import axis_angle_matrix, RoverModel
+
+EPS_SPEED = 1e-6      # m/s: |v| below this and |w| below EPS_RATE is a zero command
+EPS_RATE = 1e-6       # rad/s
+MAX_TILT = math.radians(75.0)   # IK: ground tangent at most this steep relative to the base
+
+
+class KinematicsError(ValueError):
+    """A kinematics input is malformed (shape, NaN, unknown name); the message says which."""
+
+
+# --------------------------------------------------------------------------------------------
+# Small helpers
+# --------------------------------------------------------------------------------------------
+
+def cross3(a, b) -> np.ndarray:
+    """a x b for two 3-vectors (np.cross is slow on single small vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+def skew(p: np.ndarray) -> np.ndarray:
+    """3x3 matrix [p]x with [p]x u = p x u."""
+    return np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
+
+
+def rotation_from_attitude(attitude) -> np.ndarray:
+    """3x3 rotation base_link -> world from a 3x3 matrix or an (x, y, z, w) quaternion.
+
+    None means level (identity). Raises KinematicsError for any other shape or non-finite input.
+    """
+    if attitude is None:
+        return np.eye(3)
+    a = np.asarray(attitude, dtype=float)
+    if not np.all(np.isfinite(a)):
+        raise KinematicsError('attitude must be finite')
+    if a.shape == (3, 3):
+        return a
+    if a.shape == (4,):
+        norm = np.linalg.norm(a)
+        if norm < 1e-9:
+            raise KinematicsError('attitude quaternion has zero norm')
+        x, y, z, w = a / norm
+        return np.array([
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    raise KinematicsError(f'attitude must be a 3x3 matrix or (x, y, z, w), got shape {a.shape}')
+
+
+def quaternion_from_rotation(r: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of a 3x3 rotation matrix (Shepperd's method)."""
+    m = np.asarray(r, dtype=float)
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0.0:
+        s = math.sqrt(tr + 1.0) * 2.0
+        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4]
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2.0
+        q = [s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
+    elif m[1, 1] > m[2, 2]:
+        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2.0
+        q = [(m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
+    else:
+        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2.0
+        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4, (m[1, 0] - m[0, 1]) / s]
+    q = np.array(q)
+    return q / np.linalg.norm(q)
+
+
+def yaw_of(r: np.ndarray) -> float:
+    """Yaw (rad) of a rotation R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    return math.atan2(r[1, 0], r[0, 0])
+
+
+def rot_z(a: float) -> np.ndarray:
+    """Rotation about z by ``a`` rad."""
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def wrap_angle(a: float) -> float:
+    """``a`` wrapped into (-pi, pi]."""
+    out = math.fmod(a + math.pi, 2.0 * math.pi)
+    if out <= 0.0:
+        out += 2.0 * math.pi
+    return out - math.pi
+
+
+def _finite(name: str, value) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise KinematicsError(f'{name} must be a number, got {value!r}') from None
+    if not math.isfinite(x):
+        raise KinematicsError(f'{name} must be finite, got {x}')
+    return x
+
+
+def _per_wheel(name: str, values, n: int, allow_nan: bool = False) -> Optional[np.ndarray]:
+    if values is None:
+        return None
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    if arr.shape != (n,):
+        raise KinematicsError(f'{name} needs {n} values (one per wheel), got {arr.size}')
+    bad = ~np.isfinite(arr) if not allow_nan else np.isinf(arr)
+    if np.any(bad):
+        raise KinematicsError(f'{name} must be finite, got {arr.tolist()}')
+    return arr
+
+
+# --------------------------------------------------------------------------------------------
+# Results
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class IKResult:
+    """Inverse kinematics output.
+
+    steering: (n_steered,) joint angle targets, rad, in ``steered_names`` order.
+    rolling_rate: (n_wheels,) axle rates, rad/s, + rolls forward (wheel order).
+    ground_speed: (n_wheels,) m/s, each wheel's signed speed along its heading in the base x-y
+        plane (``u_i`` of IK-1), before the contact-angle correction.
+    v, w: the forward speed (m/s) and yaw rate (rad/s) these outputs achieve after limits.
+    x_c: turning-centre line, m (base x).  turning_radius: m (+ left, inf straight, 0 in place).
+    flipped: (n_steered,) bool, wheel turned 180 degrees with its speed reversed.
+    speed_scale: factor applied to v and w for the wheel speed limit (1 = none).
+    yaw_scale: factor applied to w for the steering limits (1 = none).
+    hold: True for a zero command: steering held, speeds zero.
+    """
+
+    steering: np.ndarray
+    rolling_rate: np.ndarray
+    ground_speed: np.ndarray
+    v: float
+    w: float
+    x_c: float
+    turning_radius: float
+    flipped: np.ndarray
+    speed_scale: float = 1.0
+    yaw_scale: float = 1.0
+    hold: bool = False
+    steered_names: tuple = ()
+    wheel_names: tuple = ()
+
+    @property
+    def limited(self) -> bool:
+        """True when a speed or steering limit changed the command."""
+        return self.speed_scale < 1.0 or self.yaw_scale < 1.0
+
+
+@dataclass
+class ContactGeometry:
+    """Per-wheel contact frames (seed 002 contact frame C_i), base_link, wheel order.
+
+    centre, axle, normal, point, tangent: (n, 3); normal from ground to wheel, tangent the
+    rolling direction along the ground (+ forward).
+    """
+
+    centre: np.ndarray
+    axle: np.ndarray
+    normal: np.ndarray
+    point: np.ndarray
+    tangent: np.ndarray
+
+
+@dataclass
+class FKResult:
+    """Forward kinematics output.
+
+    twist: (6,) (v_x, v_y, v_z, w_x, w_y, w_z) of base_link in base_link, m/s and rad/s.
+    covariance: (6, 6) of the twist, same order.
+    residual: (n, 3) FK-1 residual per wheel, m/s (velocity of the wheel's material point at the
+        contact implied by the fitted twist: zero when every wheel rolls without slip).
+    residual_norm: (n,) per-wheel norm, m/s.  residual_rms: m/s over all wheel rows.
+    chi2_dof: weighted residual sum of squares per degree of freedom (about 1 when the wheels
+        agree to within their noise, >> 1 when some slip).
+    ground_speed: (n,) m/s, each wheel's travelling speed along its ground tangent implied by
+        the fitted twist (see ``wheel_ground_speeds``).
+    rolling_speed: (n,) r * omega_i, m/s (the wheel encoders' view).
+    contacts: the ContactGeometry used.
+    """
+
+    twist: np.ndarray
+    covariance: np.ndarray
+    residual: np.ndarray
+    residual_norm: np.ndarray
+    residual_rms: float
+    chi2_dof: float
+    ground_speed: np.ndarray
+    rolling_speed: np.ndarray
+    contacts: ContactGeometry
+
+    @property
+    def linear(self) -> np.ndarray:
+        return self.twist[:3]
+
+    @property
+    def angular(self) -> np.ndarray:
+        return self.twist[3:]
+
+
+@dataclass(frozen=True)
+class FKNoise:
+    """1-sigma noise figures that weight the FK rows and floor the covariance.
+
+    wheel_rate: wheel encoder rate noise, rad/s. joint_rate: passive and steering joint rate
+    noise, rad/s. gyro: gyro noise, rad/s (rows used only when a gyro reading is given).
+    """
+
+    wheel_rate: float = 0.005
+    joint_rate: float = 0.005
+    gyro: float = 0.002
+
+    def validated(self) -> 'FKNoise':
+        for name in ('wheel_rate', 'joint_rate', 'gyro'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise KinematicsError(f'FK noise {name} must be finite and > 0, got {value}')
+        return self
+
+
+# --------------------------------------------------------------------------------------------
+# The kinematics of one rover
+# --------------------------------------------------------------------------------------------
+
+class RoverKinematics:
+    """Inverse and forward kinematics of one RoverModel (see the module docstring).
+
+    Args:
+        model: the rover description.
+
+    Example::
+
+        >>> kin = RoverKinematics(load_rover('rover_6w.yaml'))
+        >>> ik = kin.inverse(0.2, 0.0)              # 0.2 m/s straight ahead
+        >>> ik.rolling_rate.round(3)                # 0.2 / 0.06 on every wheel
+        array([3.333, 3.333, 3.333, 3.333, 3.333, 3.333])
+    """
+
+    def __init__(self, model: RoverModel):
+        self.model = model
+        self.wheel_names = model.wheel_names
+        self.steered = model.steered_wheels
+        self.steered_names = tuple(w.name for w in self.steered)
+        self.steering_joints = tuple(w.steering for w in self.steered)
+        self.radius = float(model.wheel_radius)
+        self.movable = model.movable_joints
+        self._origins = {n: j.origin() for n, j in model.joints.items()}
+        self._wheel_steer_index = {}
+        for k, w in enumerate(model.wheels):
+            if w.steering:
+                self._wheel_steer_index[k] = self.steering_joints.index(w.steering)
+        # Per wheel: the movable joints on its chain (seed 002: rocker, bogie, steering, axle).
+        self._chains = [tuple(j.name for j in model.chain(w.link) if j.kind != 'fixed')
+                        for w in model.wheels]
+        self.lower = np.array([model.joints[j].lower for j in self.steering_joints], dtype=float)
+        self.upper = np.array([model.joints[j].upper for j in self.steering_joints], dtype=float)
+        self._unsteered = [k for k, w in enumerate(model.wheels) if not w.steering]
+
+    # -- geometry at q --------------------------------------------------------------------------
+    def _poses(self, q: Optional[Mapping[str, float]]) -> tuple:
+        """(link poses, joint frames {name: (origin, axis)}) at q, base_link, in one tree walk.
+
+        Same chain as ``RoverModel.link_poses`` / ``joint_frames`` (T_parent_child(q) =
+        origin @ Rot(axis, q)), with the constant joint origins cached.
+        """
+        q = q or {}
+        poses = {self.model.root: np.eye(4)}
+        frames = {}
+        for name, joint in self.model.joints.items():
+            frame = poses[joint.parent] @ self._origins[name]
+            if joint.kind == 'fixed':
+                poses[joint.child] = frame
+                continue
+            frames[name] = (frame[:3, 3], frame[:3, :3] @ joint.axis)
+            angle = float(q.get(name, 0.0))
+            if angle != 0.0:
+                child = frame.copy()
+                child[:3, :3] = frame[:3, :3] @ axis_angle_matrix(joint.axis, angle)
+                poses[joint.child] = child
+            else:
+                poses[joint.child] = frame
+        return poses, frames
+
+    def turning_centre_x(self, q: Optional[Mapping[str, float]] = None, poses=None) -> float:
+        """x_c, m: mean x of the unsteered wheel centres (of all wheels if every one steers)."""
+        poses = poses if poses is not None else self.model.link_poses(q)
+        idx = self._unsteered or list(range(len(self.model.wheels)))
+        return float(np.mean([poses[self.model.wheels[k].link][0, 3] for k in idx]))
+
+    def contact_geometry(self, q: Optional[Mapping[str, float]] = None, attitude=None,
+                         contact_angles=None, poses=None) -> ContactGeometry:
+        """Seed 002 contact frames C_i at joint angles q (see the module docstring).
+
+        contact_angles: (n,) rad or None; a NaN entry means unknown for that wheel (ground
+        taken parallel to the base x-y plane there).
+        """
+        model = self.model
+        n = len(model.wheels)
+        rho = _per_wheel('contact_angles', contact_angles, n, allow_nan=True)
+        poses = poses if poses is not None else model.link_poses(q)
+        rot = rotation_from_attitude(attitude)
+        z_world = rot.T @ np.array([0.0, 0.0, 1.0])     # world up, base_link coordinates
+        z_body = np.array([0.0, 0.0, 1.0])
+        centre = np.empty((n, 3))
+        axle = np.empty((n, 3))
+        normal = np.empty((n, 3))
+        for k, w in enumerate(model.wheels):
+            pose = poses[w.link]
+            centre[k] = pose[:3, 3]
+            a = pose[:3, :3] @ model.joints[w.joint].axis
+            axle[k] = a
+            if rho is not None and math.isfinite(rho[k]):
+                f = cross3(a, z_world)
+                f /= max(np.linalg.norm(f), 1e-12)
+                u = cross3(f, a)
+                normal[k] = -math.sin(rho[k]) * f + math.cos(rho[k]) * u
+            else:
+                nk = z_body - (z_body @ a) * a
+                normal[k] = nk / max(np.linalg.norm(nk), 1e-12)
+        point = centre - self.radius * normal
+        tangent = np.cross(axle, normal)
+        tangent /= np.maximum(np.linalg.norm(tangent, axis=1), 1e-12)[:, None]
+        return ContactGeometry(centre=centre, axle=axle, normal=normal, point=point,
+                               tangent=tangent)
+
+    # -- inverse kinematics (seed 002 section 5) -----------------------------------------------
+    def inverse(self, v: float, w: float, q: Optional[Mapping[str, float]] = None,
+                contact_angles=None, attitude=None, current_steering=None,
+                steering_limits: Optional[tuple] = None) -> IKResult:
+        """Wheel rolling rates and steering angles for forward speed v (m/s), yaw rate w (rad/s).
+
+        Args:
+            v: forward speed of base_link, m/s (+ forward). w: yaw rate, rad/s (+ left).
+            q: current joint angles (rocker, bogie: they move the wheels; steering: the current
+                angles, used only as the default for ``current_steering``).
+            contact_angles: (n_wheels,) rad, NaN for unknown; None: ground parallel to the base.
+            attitude: base_link -> world (for the contact frames); None: level.
+            current_steering: (n_steered,) rad; picks the nearer of the two equivalent angles
+                and is held for a zero command. Default: the steering angles in q, else zeros.
+            steering_limits: (lower, upper) arrays overriding the joint limits, rad.
+        Returns:
+            IKResult. Raises KinematicsError for non-finite or malformed input.
+        """
+        v = _finite('v', v)
+        w = _finite('w', w)
+        model = self.model
+        n, m = len(model.wheels), len(self.steered)
+        lower, upper = self.lower, self.upper
+        if steering_limits is not None:
+            lower = np.broadcast_to(np.asarray(steering_limits[0], dtype=float), (m,))
+            upper = np.broadcast_to(np.asarray(steering_limits[1], dtype=float), (m,))
+            if not np.all(lower < upper):
+                raise KinematicsError('steering_limits need lower < upper')
+        q = dict(q or {})
+        if current_steering is None:
+            current = np.array([float(q.get(j, 0.0)) for j in self.steering_joints])
+        else:
+            current = np.asarray(current_steering, dtype=float).reshape(-1)
+            if current.shape != (m,) or not np.all(np.isfinite(current)):
+                raise KinematicsError(f'current_steering needs {m} finite angles')
+        poses, frames = self._poses(q)
+        x_c = self.turning_centre_x(poses=poses)
+        geo = self._steering_geometry(poses, frames, q)
+
+        if abs(v) < EPS_SPEED and abs(w) < EPS_RATE:
+            return IKResult(steering=np.clip(current, lower, upper), rolling_rate=np.zeros(n),
+                            ground_speed=np.zeros(n), v=0.0, w=0.0, x_c=x_c,
+                            turning_radius=math.inf, flipped=np.zeros(m, dtype=bool),
+                            hold=True, steered_names=self.steered_names,
+                            wheel_names=self.wheel_names)
+
+        yaw_scale = 1.0
+        sol = self._solve(v, w, x_c, geo, current, lower, upper)
+        if sol is None:
+            # Widen the turn: largest fraction of w for which every steered wheel fits.
+            lo_k, hi_k = 0.0, 1.0
+            for _ in range(50):
+                mid = 0.5 * (lo_k + hi_k)
+                if self._solve(v, mid * w, x_c, geo, current, lower, upper) is None:
+                    hi_k = mid
+                else:
+                    lo_k = mid
+            yaw_scale = lo_k
+            w = lo_k * w
+            if abs(v) < EPS_SPEED and abs(w) < EPS_RATE:
+                return IKResult(steering=np.clip(current, lower, upper),
+                                rolling_rate=np.zeros(n), ground_speed=np.zeros(n), v=0.0,
+                                w=0.0, x_c=x_c, turning_radius=math.inf,
+                                flipped=np.zeros(m, dtype=bool), yaw_scale=0.0, hold=True,
+                                steered_names=self.steered_names,
+                                wheel_names=self.wheel_names)
+            sol = self._solve(v, w, x_c, geo, current, lower, upper)
+            if sol is None:  # 0 is always reachable when it is inside the limits
+                raise KinematicsError('no steering solution inside the steering limits '
+                                      f'[{lower.tolist()}, {upper.tolist()}]')
+        steering, flipped, speed, axles = sol
+
+        # Contact-angle correction: roll at |u_i| / |P t_i| along the ground (module docstring).
+        factor = np.ones(n)
+        if contact_angles is not None:
+            rho = _per_wheel('contact_angles', contact_angles, n, allow_nan=True)
+            rot = rotation_from_attitude(attitude)
+            z_world = rot.T @ np.array([0.0, 0.0, 1.0])
+            for k in range(n):
+                if not math.isfinite(rho[k]):
+                    continue
+                a = axles[k]
+                f = cross3(a, z_world)
+                f /= max(np.linalg.norm(f), 1e-12)
+                u = cross3(f, a)
+                nrm = -math.sin(rho[k]) * f + math.cos(rho[k]) * u
+                t = cross3(a, nrm)
+                factor[k] = max(math.hypot(t[0], t[1]), math.cos(MAX_TILT))
+        rate = speed / (self.radius * factor)
+
+        speed_scale = 1.0
+        peak = float(np.max(np.abs(rate))) if n else 0.0
+        if peak > model.wheel_max_speed:
+            speed_scale = model.wheel_max_speed / peak
+            rate = rate * speed_scale
+            speed = speed * speed_scale
+            v, w = v * speed_scale, w * speed_scale
+        radius = math.inf if abs(w) < EPS_RATE else v / w
+        return IKResult(steering=steering, rolling_rate=rate, ground_speed=speed, v=v, w=w,
+                        x_c=x_c, turning_radius=radius, flipped=flipped,
+                        speed_scale=speed_scale, yaw_scale=yaw_scale,
+                        steered_names=self.steered_names, wheel_names=self.wheel_names)
+
+    def _steering_geometry(self, poses, frames, q) -> list:
+        """Per wheel: (steering index, joint origin, joint axis, centre offset and axle at zero
+        steering), or (None, centre, None, None, axle) for an unsteered wheel; base_link."""
+        out = []
+        for k, w in enumerate(self.model.wheels):
+            pose = poses[w.link]
+            centre = pose[:3, 3]
+            axle = pose[:3, :3] @ self.model.joints[w.joint].axis
+            if not w.steering:
+                out.append((None, centre, None, None, axle))
+                continue
+            origin, axis = frames[w.steering]
+            # The poses hold the current steering angle; undo it to get the zero-steer pose.
+            undo = axis_angle_matrix(axis, -float(q.get(w.steering, 0.0)))
+            out.append((self._wheel_steer_index[k], origin, axis, undo @ (centre - origin),
+                        undo @ axle))
+        return out
+
+    def _solve(self, v, w, x_c, geo, current, lower, upper):
+        """IK-1/IK-2 for every wheel, or None when a steered wheel cannot fit its limits.
+
+        Returns (steering (m,), flipped (m,), ground speed (n,), axles (n, 3)).
+        """
+        m = len(self.steered)
+        steering = np.zeros(m)
+        flipped = np.zeros(m, dtype=bool)
+        speed = np.zeros(len(geo))
+        axles = np.zeros((len(geo), 3))
+        z = np.array([0.0, 0.0, 1.0])
+        for k, (s, origin, axis, offset, axle0) in enumerate(geo):
+            if s is None:
+                p = origin  # the wheel centre of an unsteered wheel
+                vel = np.array([v - w * p[1], w * (p[0] - x_c), 0.0])
+                h = cross3(axle0, z)
+                h /= max(np.linalg.norm(h), 1e-12)
+                speed[k] = vel @ h
+                axles[k] = axle0
+                continue
+            h0 = cross3(axle0, z)
+            angle = 0.0
+            for _ in range(8):  # fixed point: the centre moves with the angle if offset
+                rot = axis_angle_matrix(axis, angle)
+                p = origin + rot @ offset
+                vel = np.array([v - w * p[1], w * (p[0] - x_c), 0.0])
+                vp = vel - (vel @ axis) * axis
+                hp = h0 - (h0 @ axis) * axis
+                new = math.atan2(axis @ cross3(hp, vp), hp @ vp)            # IK-2
+                done = abs(wrap_angle(new - angle)) < 1e-13
+                angle = new
+                if done or np.linalg.norm(offset - (offset @ axis) * axis) < 1e-12:
+                    break
+            choice = self._pick(angle, current[s], lower[s], upper[s])
+            if choice is None:
+                return None
+            steering[s], flipped[s] = choice
+            rot = axis_angle_matrix(axis, steering[s])
+            a = rot @ axle0
+            p = origin + rot @ offset
+            vel = np.array([v - w * p[1], w * (p[0] - x_c), 0.0])
+            h = cross3(a, z)
+            h /= max(np.linalg.norm(h), 1e-12)
+            speed[k] = vel @ h
+            axles[k] = a
+        return steering, flipped, speed, axles
+
+    @staticmethod
+    def _pick(angle: float, current: float, lower: float, upper: float):
+        """(angle, flipped) inside [lower, upper]: ``angle`` or ``angle -/+ pi``, or None."""
+        primary = wrap_angle(angle)
+        other = primary - math.pi if primary > 0.0 else primary + math.pi
+        fits = [(a, f) for a, f in ((primary, False), (other, True)) if lower <= a <= upper]
+        if not fits:
+            return None
+        if len(fits) == 1:
+            return fits[0]
+        if math.isfinite(current):
+            return min(fits, key=lambda c: abs(c[0] - current))
+        return min(fits, key=lambda c: abs(c[0]))
+
+    # -- forward kinematics (seed 002 section 4) -----------------------------------------------
+    def _columns(self, frames, point: np.ndarray, k: int) -> list:
+        """[(joint, k_j x (c - p_j))] for the movable joints on wheel k's chain (FK-1)."""
+        out = []
+        for name in self._chains[k]:
+            origin, axis = frames[name]
+            out.append((name, cross3(axis, point - origin)))
+        return out
+
+    def forward(self, q: Mapping[str, float], qdot: Mapping[str, float], attitude=None,
+                contact_angles=None, gyro=None, noise: FKNoise = FKNoise()) -> FKResult:
+        """Body twist from joint angles and rates by stacked wheel Jacobians (FK-1).
+
+        Args:
+            q: joint angles, rad (all movable joints; missing = 0).
+            qdot: joint rates, rad/s (wheel axles, steering, passive; missing = 0).
+            attitude: base_link -> world (places the contact frames); None: level.
+            contact_angles: (n,) rad, NaN for unknown; None: ground parallel to the base.
+            gyro: (3,) body angular velocity, rad/s, fused with weight 1 / noise.gyro; None: the
+                twist comes from the wheels alone.
+            noise: FKNoise.
+        Returns:
+            FKResult (twist in base_link, covariance, residual, ground speeds).
+        """
+        noise = noise.validated()
+        model = self.model
+        n = len(model.wheels)
+        for name, value in qdot.items():
+            if not math.isfinite(float(value)):
+                raise KinematicsError(f'qdot[{name!r}] must be finite')
+        poses, frames = self._poses(q)
+        geo = self.contact_geometry(attitude=attitude, contact_angles=contact_angles,
+                                    poses=poses)
+        rows = []
+        rhs = []
+        sigma = np.empty(n)
+        carrier = np.empty((n, 3))   # contact-point velocity from all joints but the axle
+        rolling = np.empty(n)
+        for k, wheel in enumerate(model.wheels):
+            c = geo.point[k]
+            b = np.zeros(3)
+            var = 0.0
+            carrier[k] = 0.0
+            for name, col in self._columns(frames, c, k):
+                rate = float(qdot.get(name, 0.0))
+                b -= rate * col
+                if name == wheel.joint:
+                    var += noise.wheel_rate ** 2 * float(col @ col)
+                else:
+                    var += noise.joint_rate ** 2 * float(col @ col)
+                    carrier[k] += rate * col
+            rolling[k] = self.radius * float(qdot.get(wheel.joint, 0.0))
+            sigma[k] = math.sqrt(var)
+            rows.append(np.hstack([np.eye(3), -skew(c)]))
+            rhs.append(b)
+        a = np.vstack(rows)
+        b = np.concatenate(rhs)
+        weights = np.repeat(1.0 / sigma, 3)
+        if gyro is not None:
+            g = np.asarray(gyro, dtype=float).reshape(-1)
+            if g.shape != (3,) or not np.all(np.isfinite(g)):
+                raise KinematicsError(f'gyro needs 3 finite rates, got {gyro!r}')
+            a = np.vstack([a, np.hstack([np.zeros((3, 3)), np.eye(3)])])
+            b = np.concatenate([b, g])
+            weights = np.concatenate([weights, np.full(3, 1.0 / noise.gyro)])
+        aw = a * weights[:, None]
+        bw = b * weights
+        twist, *_ = np.linalg.lstsq(aw, bw, rcond=None)
+        res_all = a @ twist - b
+        residual = res_all[:3 * n].reshape(n, 3)
+        chi2 = float(np.sum((res_all * weights) ** 2))
+        dof = max(a.shape[0] - 6, 1)
+        scale2 = max(1.0, chi2 / dof)
+        cov = scale2 * np.linalg.pinv(aw.T @ aw)
+        v_b, w_b = twist[:3], twist[3:]
+        moving = v_b + np.cross(w_b, geo.point) + carrier
+        ground = np.einsum('ij,ij->i', moving, geo.tangent)
+        return FKResult(twist=twist, covariance=0.5 * (cov + cov.T), residual=residual,
+                        residual_norm=np.linalg.norm(residual, axis=1),
+                        residual_rms=float(math.sqrt(np.mean(residual ** 2))),
+                        chi2_dof=chi2 / dof, ground_speed=ground, rolling_speed=rolling,
+                        contacts=geo)
+
+    def wheel_ground_speeds(self, q: Mapping[str, float], twist, contact_angles=None,
+                            attitude=None, qdot: Optional[Mapping[str, float]] = None
+                            ) -> np.ndarray:
+        """Each wheel's travelling speed along its ground tangent for a body twist, m/s.
+
+        The speed is that of the wheel's contact point carried by everything but the wheel's
+        own spin (body twist, rocker, bogie and steering rates), along the contact tangent
+        ``t_i``: ``(v_b + w_b x c_i + sum_{j != axle} qdot_j k_j x (c_i - p_j)) . t_i``. By FK-1 a
+        wheel that rolls without slip has exactly ``r * omega_i`` here, so this is the ``v`` of
+        seed 002's slip ratio S = (r omega - v) / (r omega).
+
+        Args:
+            q: joint angles, rad. twist: (6,) base_link twist in base_link (v_x, v_y, v_z, w_x,
+                w_y, w_z), m/s and rad/s. contact_angles: (n,) rad or None (NaN = unknown).
+            attitude: base_link -> world; None: level. qdot: passive / steering joint rates,
+                rad/s (None: suspension still).
+        Returns:
+            (n_wheels,) m/s in wheel order, + forward.
+        """
+        tw = np.asarray(twist, dtype=float).reshape(-1)
+        if tw.shape != (6,) or not np.all(np.isfinite(tw)):
+            raise KinematicsError(f'twist needs 6 finite values, got {twist!r}')
+        poses, frames = self._poses(q)
+        geo = self.contact_geometry(attitude=attitude, contact_angles=contact_angles,
+                                    poses=poses)
+        out = np.empty(len(self.model.wheels))
+        qdot = qdot or {}
+        for k, wheel in enumerate(self.model.wheels):
+            c = geo.point[k]
+            vel = tw[:3] + cross3(tw[3:], c)
+            for name, col in self._columns(frames, c, k):
+                if name != wheel.joint:
+                    vel = vel + float(qdot.get(name, 0.0)) * col
+            out[k] = vel @ geo.tangent[k]
+        return out
+
+
+def wheel_ground_speeds(model: RoverModel, q: Mapping[str, float], twist, contact_angles=None,
+                        attitude=None, qdot: Optional[Mapping[str, float]] = None
+                        ) -> np.ndarray:
+    """Per-wheel ground speeds (m/s, wheel order) for a base_link twist: see
+    ``RoverKinematics.wheel_ground_speeds``. For repeated calls keep a RoverKinematics."""
+    return RoverKinematics(model).wheel_ground_speeds(q, twist, contact_angles=contact_angles,
+                                                      attitude=attitude, qdot=qdot)
+
+
+def inverse_kinematics(model: RoverModel, v: float, w: float, **kwargs) -> IKResult:
+    """``RoverKinematics(model).inverse(v, w, **kwargs)`` (one-off convenience)."""
+    return RoverKinematics(model).inverse(v, w, **kwargs)
+
+
+def forward_kinematics(model: RoverModel, q, qdot, **kwargs) -> FKResult:
+    """``RoverKinematics(model).forward(q, qdot, **kwargs)`` (one-off convenience)."""
+    return RoverKinematics(model).forward(q, qdot, **kwargs)
+
+
+# --------------------------------------------------------------------------------------------
+# Odometry
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class OdomState:
+    """Odometry at one instant: odom -> base_link.
+
+    position: (3,) m, odom. orientation: (4,) quaternion (x, y, z, w). rotation: 3x3 base_link ->
+    odom. twist: (6,) base_link twist in base_link. pose_covariance: (6, 6) over (x, y, z, roll,
+    pitch, yaw) (nav_msgs/Odometry order). twist_covariance: (6, 6). distance: path length, m.
+    """
+
+    position: np.ndarray
+    orientation: np.ndarray
+    rotation: np.ndarray
+    twist: np.ndarray
+    pose_covariance: np.ndarray
+    twist_covariance: np.ndarray
+    distance: float = 0.0
+    stamp: float = 0.0
+
+
+@dataclass
+class Odometry:
+    """3D dead reckoning: FK body velocity rotated into odom and integrated (trapezoid rule).
+
+    odom starts at the first update: its origin at base_link's position then, its z up and its x
+    the rover's heading then (REP 105). Orientation:
+      heading_source 'imu': the IMU attitude, its yaw taken relative to the first reading (an
+          AHRS-style IMU whose yaw does not drift; roll and pitch are gravity-referenced).
+      heading_source 'fk': roll and pitch from the IMU, yaw integrated from the fused FK yaw
+          rate (world z component of the body angular velocity).
+    Covariance (first-order propagation): position grows by G Sigma_twist G^T dt^2 and by the
+    yaw uncertainty times the lever of each step (e_z x dp); yaw either accumulates the FK yaw
+    rate variance ('fk') or is the IMU's orientation variance ('imu'); roll and pitch carry the
+    IMU's. Never zero: the FK covariance is floored by the wheel noise.
+
+    Args:
+        heading_source: 'imu' or 'fk'.
+        orientation_noise: IMU attitude noise, rad (1-sigma per axis).
+        max_gap: s; a longer time step is not integrated (data gap), only the time advances.
+    """
+
+    heading_source: str = 'imu'
+    orientation_noise: float = 0.002
+    max_gap: float = 0.5
+    _state: Optional[OdomState] = field(default=None, repr=False)
+    _yaw0: float = 0.0
+    _yaw: float = 0.0
+    _cov: np.ndarray = field(default_factory=lambda: np.zeros((4, 4)), repr=False)
+    _v_odom: np.ndarray = field(default_factory=lambda: np.zeros(3), repr=False)
+    _wz: float = 0.0
+
+    def __post_init__(self):
+        if self.heading_source not in ('imu', 'fk'):
+            raise KinematicsError(f"heading_source must be 'imu' or 'fk', got "
+                                  f'{self.heading_source!r}')
+        if not (math.isfinite(self.orientation_noise) and self.orientation_noise > 0):
+            raise KinematicsError('orientation_noise must be finite and > 0')
+
+    @property
+    def state(self) -> Optional[OdomState]:
+        return self._state
+
+    def reset(self):
+        """Forget everything: the next update starts a new odom frame."""
+        self._state = None
+        self._cov = np.zeros((4, 4))
+
+    def _tilt_yaw(self, rot_wb: np.ndarray) -> tuple:
+        yaw = yaw_of(rot_wb)
+        return rot_z(-yaw) @ rot_wb, yaw
+
+    def update(self, stamp: float, fk: FKResult, attitude=None) -> OdomState:
+        """Integrate to ``stamp`` (s) with the FK result and the attitude (base_link -> world).
+
+        A stamp that does not advance, or a gap longer than ``max_gap``, integrates nothing.
+        """
+        stamp = _finite('stamp', stamp)
+        rot_wb = rotation_from_attitude(attitude)
+        tilt, yaw_imu = self._tilt_yaw(rot_wb)
+        sigma_o2 = self.orientation_noise ** 2
+        first = self._state is None
+        if first:
+            self._yaw0 = yaw_imu
+            self._yaw = 0.0
+        dt = 0.0 if first else stamp - self._state.stamp
+        integrate = (not first) and 0.0 < dt <= self.max_gap
+        if first or dt < 0.0:
+            # start (or restart after time went backwards): odom at the rover, facing its x
+            if not first:
+                self._yaw0 = yaw_imu - self._yaw
+            position = np.zeros(3) if first else self._state.position.copy()
+            distance = 0.0 if first else self._state.distance
+            cov = np.diag([0.0, 0.0, 0.0, sigma_o2]) if first else self._cov
+        else:
+            position = self._state.position.copy()
+            distance = self._state.distance
+            cov = self._cov.copy()
+
+        twist = fk.twist
+        sig = fk.covariance
+        wz_world_new = float((tilt @ twist[3:])[2])  # yaw rate: world z of the body rate
+        if self.heading_source == 'imu':
+            yaw = wrap_angle(yaw_imu - self._yaw0)
+        else:
+            yaw = self._yaw + (0.5 * (self._wz + wz_world_new) * dt if integrate else 0.0)
+        rot_ob = rot_z(yaw) @ tilt
+        v_odom = rot_ob @ twist[:3]
+        if integrate:
+            dp = 0.5 * (self._v_odom + v_odom) * dt
+            position = position + dp
+            distance += float(np.linalg.norm(dp))
+            # G maps the body twist to (dp, dyaw) over this step.
+            g = np.zeros((4, 6))
+            g[:3, :3] = rot_ob * dt
+            g[3, 3:] = tilt[2, :] * dt
+            f = np.eye(4)
+            f[:3, 3] = (-dp[1], dp[0], 0.0)   # e_z x dp
+            cov = f @ cov @ f.T + g @ sig @ g.T
+        if self.heading_source == 'imu':
+            cov[3, :3] = 0.0
+            cov[:3, 3] = 0.0
+            cov[3, 3] = sigma_o2
+        self._cov = 0.5 * (cov + cov.T)
+        self._yaw = yaw
+        self._wz = wz_world_new
+        self._v_odom = v_odom
+        pose_cov = np.zeros((6, 6))
+        pose_cov[:3, :3] = self._cov[:3, :3]
+        pose_cov[:3, 5] = self._cov[:3, 3]
+        pose_cov[5, :3] = self._cov[3, :3]
+        pose_cov[3, 3] = pose_cov[4, 4] = sigma_o2
+        pose_cov[5, 5] = self._cov[3, 3]
+        # An unmoved rover still has a floor on its position variance (never zeros).
+        floor = max(float(np.min(np.diag(sig[:3, :3]))), 1e-12) * 1e-4
+        for i in range(3):
+            pose_cov[i, i] = max(pose_cov[i, i], floor)
+        self._state = OdomState(position=position, orientation=quaternion_from_rotation(rot_ob),
+                                rotation=rot_ob, twist=twist.copy(), pose_covariance=pose_cov,
+                                twist_covariance=sig.copy(), distance=distance, stamp=stamp)
+        return self._state
+
+
+# --------------------------------------------------------------------------------------------
+# Command shaping
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class CommandLimits:
+    """Limits on the commanded body velocity.
+
+    max_linear: m/s. max_angular: rad/s. max_linear_accel: m/s^2. max_angular_accel: rad/s^2.
+    timeout: s without a command -> decelerate to zero. reject_factor: a command beyond this
+    multiple of a limit is refused as absurd (a unit mistake, mm/s or deg/s, more likely than
+    intent); within it, commands are clipped to the limits.
+    """
+
+    max_linear: float = 0.5
+    max_angular: float = 1.5
+    max_linear_accel: float = 1.0
+    max_angular_accel: float = 3.0
+    timeout: float = 0.5
+    reject_factor: float = 10.0
+
+    def validated(self) -> 'CommandLimits':
+        for name in ('max_linear', 'max_angular', 'max_linear_accel', 'max_angular_accel',
+                     'timeout'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise KinematicsError(f'{name} must be finite and > 0, got {value}')
+        if not (math.isfinite(self.reject_factor) and self.reject_factor >= 1.0):
+            raise KinematicsError(f'reject_factor must be >= 1, got {self.reject_factor}')
+        return self
+
+
+class CommandShaper:
+    """Turns raw (v, w) commands into a limited, rate-limited, timed-out command.
+
+    ``set_command(v, w, t)`` validates and stores a command received at time t (s);
+    ``step(t)`` moves the output toward the stored command (or toward zero once it is older than
+    ``timeout``) at the acceleration limits and returns (v, w); v and w move by one common
+    fraction of their distance to the target, so the turning radius stays that of the target
+    while ramping from rest (the steering is not made to chase a sweeping radius). ``hold()``
+    sets the output to zero (the drive waits for the steering; it then ramps up from rest).
+    """
+
+    def __init__(self, limits: CommandLimits = CommandLimits()):
+        self.limits = limits.validated()
+        self.target = (0.0, 0.0)
+        self.output = (0.0, 0.0)
+        self.command_time: Optional[float] = None
+        self._last_step: Optional[float] = None
+        self.timed_out = True
+
+    def set_limits(self, limits: CommandLimits):
+        self.limits = limits.validated()
+
+    def check(self, v, w) -> Optional[str]:
+        """Why the command (v, w) is refused, or None if it is acceptable."""
+        lim = self.limits
+        try:
+            v, w = float(v), float(w)
+        except (TypeError, ValueError):
+            return 'not a number'
+        if not (math.isfinite(v) and math.isfinite(w)):
+            return f'non-finite command v={v}, w={w}'
+        if abs(v) > lim.reject_factor * lim.max_linear:
+            return (f'absurd linear speed {v:g} m/s (limit {lim.max_linear:g}, refused beyond '
+                    f'{lim.reject_factor:g}x)')
+        if abs(w) > lim.reject_factor * lim.max_angular:
+            return (f'absurd yaw rate {w:g} rad/s (limit {lim.max_angular:g}, refused beyond '
+                    f'{lim.reject_factor:g}x)')
+        return None
+
+    def set_command(self, v, w, t: float) -> Optional[str]:
+        """Store a command received at t (s); returns the refusal reason, or None."""
+        reason = self.check(v, w)
+        if reason:
+            return reason
+        lim = self.limits
+        self.target = (float(np.clip(float(v), -lim.max_linear, lim.max_linear)),
+                       float(np.clip(float(w), -lim.max_angular, lim.max_angular)))
+        self.command_time = float(t)
+        return None
+
+    def hold(self):
+        """Zero the output now (drive held, e.g. while the steering settles)."""
+        self.output = (0.0, 0.0)
+
+    def step(self, t: float) -> tuple:
+        """The shaped (v, w) at time t (s)."""
+        lim = self.limits
+        t = float(t)
+        dt = 0.0 if self._last_step is None else t - self._last_step
+        if dt < 0.0:    # time went backwards (simulation reset): start from rest
+            self.output = (0.0, 0.0)
+            self.command_time = None
+            dt = 0.0
+        dt = min(dt, 1.0)
+        self._last_step = t
+        self.timed_out = self.command_time is None or t - self.command_time > lim.timeout
+        target = (0.0, 0.0) if self.timed_out else self.target
+        v, w = _slew(self.output, target, (lim.max_linear_accel * dt,
+                                           lim.max_angular_accel * dt))
+        # Clip again: limits may have been lowered live.
+        self.output = (float(np.clip(v, -lim.max_linear, lim.max_linear)),
+                       float(np.clip(w, -lim.max_angular, lim.max_angular)))
+        return self.output
+
+
+def _slew(current: tuple, target: tuple, max_step: tuple) -> tuple:
+    """Move ``current`` toward ``target`` along the straight line between them, as far as the
+    per-axis ``max_step`` allows. Both axes share one fraction, so a ramp from rest keeps the
+    target's turning radius v / w all the way (per-axis slewing would sweep the radius and make
+    the steering chase it)."""
+    frac = 1.0
+    for c, t, m in zip(current, target, max_step):
+        d = abs(t - c)
+        if d > 0.0:
+            frac = min(frac, m / d)
+    return tuple(c + frac * (t - c) for c, t in zip(current, target))
+
+
+def steering_settled(targets: Sequence[float], measured: Sequence[float],
+                     threshold: float) -> tuple:
+    """(settled, worst error rad): every steered wheel within ``threshold`` rad of its target."""
+    t = np.asarray(targets, dtype=float)
+    m = np.asarray(measured, dtype=float)
+    if t.shape != m.shape:
+        raise KinematicsError(f'{t.size} steering targets for {m.size} measured angles')
+    if t.size == 0:
+        return True, 0.0
+    worst = float(np.max(np.abs(t - m)))
+    return worst <= threshold, worst
