@@ -222,19 +222,36 @@ class PlantNode(Node):
                     elif delay < -1.0:  # far behind (CPU starved): don't try to catch up
                         wall0, sim0 = time.monotonic(), self.plant.time
         except Exception as exc:  # noqa: BLE001 - report, never die silently
+            if self._stop.is_set() or not self.context.ok():
+                return  # shutting down (Ctrl-C invalidates the publishers first)
             self.diag.update(ERROR, f'physics thread stopped: {exc!r}')
             self.get_logger().error(f'physics thread stopped: {exc!r}')
             raise
 
     def _wait_for_answer(self, timeout: float):
+        """Lock-step: block until the wheel_torque_cmd answering the last state arrives.
+
+        Until the first command ever arrives the plant waits indefinitely, re-publishing its
+        state every 0.2 s for subscribers that join late (controllers take a repeated stamp
+        as no new information), so a batch run never starts without its controller. After
+        that it waits at most ``timeout`` s of wall time and counts a missed cycle.
+        """
         deadline = time.monotonic() + timeout
-        with self._lock:
-            while self._torque_stamp < self._published_stamp - 1e-9 and not self._stop.is_set():
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
+        republish = time.monotonic() + 0.2
+        while not self._stop.is_set():
+            with self._lock:
+                if self._torque_stamp >= self._published_stamp - 1e-9:
+                    return
+                first = self._torque_time is None
+                now = time.monotonic()
+                if not first and now >= deadline:
                     self.missed_lockstep += 1
                     return
-                self._lock.wait(remaining)
+                self._lock.wait(min(deadline - now if not first else 0.2,
+                                    max(republish - now, 0.0)) + 1e-4)
+            if first and time.monotonic() >= republish:
+                republish = time.monotonic() + 0.2
+                self._republish()
 
     def _apply_commands(self, v):
         with self._lock:
@@ -260,12 +277,18 @@ class PlantNode(Node):
         elif stale and not self.plant.holding:
             self.plant.hold()
 
+    def _republish(self):
+        """Send the last state again, unchanged (no new noise drawn)."""
+        for pub, msg in self._last_msgs:
+            pub.publish(msg)
+
     def _publish_state(self):
         p = self.plant
         t = p.time
         stamp = sim_time_msg(t)
         v = self.params.values
-        self.pub_clock.publish(Clock(clock=stamp))
+        clock = Clock(clock=stamp)
+        self.pub_clock.publish(clock)
 
         js = p.joint_state()
         msg = JointState()
@@ -308,10 +331,11 @@ class PlantNode(Node):
         self.pub_odom.publish(od)  # truth: exact, so its covariances are honestly zero
 
         c = p.contacts()
-        self.pub_contacts.publish(wheel_array(self.wheel_names, stamp, v.world_frame,
-                                              position=c.angle,
-                                              velocity=c.in_contact.astype(float),
-                                              effort=c.normal_force))
+        contacts = wheel_array(self.wheel_names, stamp, v.world_frame, position=c.angle,
+                               velocity=c.in_contact.astype(float), effort=c.normal_force)
+        self.pub_contacts.publish(contacts)
+        self._last_msgs = ((self.pub_clock, clock), (self.pub_joints, msg), (self.pub_imu, im),
+                           (self.pub_odom, od), (self.pub_contacts, contacts))
         with self._lock:
             self._published_stamp = t
         self._update_diagnostics(v, c)

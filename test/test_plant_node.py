@@ -140,16 +140,19 @@ def test_bad_start_up_parameters_exit_with_a_reason(processes, ros, config_dir):
 
 def test_lockstep_runs_are_reproducible(processes, ros, config_dir):
     """Same seed, same command policy -> the same trajectory, at any speed."""
-    def run(name):
-        start_plant(processes, config_dir, real_time_factor=0.0, lockstep=True,
-                    terrain='rough', terrain_feature_x=0.3)
-        js = ros.record('joint_states', JointState)
-        pub = ros.publisher('wheel_torque_cmd', JointState)
+    pub = ros.publisher('wheel_torque_cmd', JointState)
+    js = ros.record('joint_states', JointState)
 
-        def answer(msg):   # a fixed policy of the state, stamped with that state
-            tau = 0.3 + 0.1 * np.tanh(wheel_rates(msg))
-            pub.publish(wheel_array(WHEELS, msg.header.stamp, effort=tau))
-        ros.node.create_subscription(JointState, 'joint_states', answer, 100)
+    def answer(msg):   # a fixed policy of the state, stamped with that state
+        tau = 0.3 + 0.1 * np.tanh(wheel_rates(msg))
+        pub.publish(wheel_array(WHEELS, msg.header.stamp, effort=tau))
+    ros.node.create_subscription(JointState, 'joint_states', answer, 100)
+
+    def run(name):
+        js.clear()
+        # a long lock-step timeout: a loaded machine must not make the plant step unanswered
+        start_plant(processes, config_dir, real_time_factor=0.0, lockstep=True,
+                    lockstep_timeout=10.0, terrain='rough', terrain_feature_x=0.3)
         assert ros.wait_for(lambda: len(js) >= 150, 60.0), processes.logs()
         processes.stop('plant')
         return {stamp(m): list(m.position) for m in js.messages}
