@@ -1,0 +1,1060 @@
+"""Slip estimation and LQ traction control of a wheeled rover (seed 002 section 6).
+
+Pure module (numpy / scipy, no rclpy): ``rover_control.traction_node`` wraps it, the benchmark
+``rover_bench traction`` runs it against the pybullet plant in-process. Units SI (m, s, rad, N,
+N m); vectors in ``base_link`` (REP 103) unless named ``_world``. Per-wheel arrays follow the
+rover config's wheel order.
+
+What is here, and why it is built this way
+==========================================
+
+1. ``BodyVelocityEstimator``: the rover's velocity, not trusting slipping wheels. Seed 002
+   integrates its accelerometer; alone that drifts (a 0.01 m/s^2 bias is 0.05 m/s after 5 s,
+   the whole commanded speed). Here a Kalman filter integrates the gravity-compensated specific
+   force, ``dv/dt = R (f - b) + g`` (attitude R from the IMU), and is corrected per wheel by
+   the rolling constraint ``t_i . (v_b + w_b x c_i + J_i qdot) = r omega_i`` (FK-1 of
+   ``rover_control.kinematics``: contact point c_i, tangent t_i, joint rates qdot), and by the
+   constraints that hold however much a wheel slips along its track: no side slip
+   (``a_i . c_dot_i = 0``) and no penetration (``n_i . c_dot_i = 0``). A wheel's rolling row is
+   used only if (a) it passes a chi-square gate against the IMU-propagated prediction and (b) the
+   wheel's slip limiter is idle (a limited wheel slips on purpose). A slipping wheel fails (a)
+   or (b), so it cannot drag the estimate toward its rim speed; when every wheel slips the IMU
+   carries the estimate alone, with the bias it learned while the wheels agreed, until its own
+   uncertainty has grown to cover the wheels' story (seconds at the plant's noise). State:
+   world-frame velocity of the base_link origin (3) and body-frame accelerometer bias (3).
+
+2. ``slip_ratio``: Yoshida & Hamano (seed 002 eq. (20)),
+   ``S = (r omega - v) / (r omega)`` when ``r omega > v`` (driving, S in (0, 1]) and
+   ``S = (r omega - v) / v`` when ``r omega < v`` (braking, S in [-1, 0)), taken in the
+   direction of travel so reversing works the same way; the denominator never falls below
+   ``speed_floor`` (guard near zero speed: at standstill S stays finite and small, a wheel
+   turning at rim speed ``u`` on a stuck rover reads ``u / speed_floor``, clipped to [-1, 1]).
+   ``v`` is the wheel's travelling speed along the ground, from the body velocity estimate by
+   the rigid-body transfer along the wheel's chain (``WheelGeometry``).
+
+3. Slip dynamics of one wheel, linearised, augmented with the slip-error integral; LQ gains from
+   the continuous algebraic Riccati equation (``scipy.linalg.solve_continuous_are``), with the
+   2x2 closed form alongside (``lq_gains_closed_form``, compared in the tests); scheduled on the
+   wheel's ground speed (``GainSchedule``).
+
+4. ``WheelLoop``: per wheel a speed PI that tracks the wheel-speed set-point, and two slip
+   limiters (driving and braking) that take over only when the slip passes its set-point; the
+   optional feedforward torque is added to the speed PI; the output is clamped to the motor
+   limit, and every integrator is kept consistent with the torque actually applied
+   (anti-windup, below). ``mode``: ``speed_pi`` (the baseline: the speed PI alone) or ``lq``.
+
+5. ``TractionController``: 1 + 2 + 4 for the whole rover, one ``step`` per joint_states sample.
+
+Slip dynamics (seed 002 eq. (18)-(22), derived again because the OCR is garbled)
+------------------------------------------------------------------------------
+One wheel of radius ``r`` and spin inertia ``J`` (wheel plus reflected rotor) carries a share
+``m`` of the rover's mass at ground speed ``v`` and turns at ``omega``::
+
+    m dv/dt = F_t - F_load            J domega/dt = tau - r F_t          F_t = F_z mu(S)
+
+``F_load`` (grade, the rest of the rover) is what the paper leaves out; it is unknown, as is
+``mu``, and the integral action below removes both. Driving (``r omega > v > 0``):
+``S = 1 - v / (r omega)`` and, with ``r omega = v / (1 - S)``,
+
+    dS/dt = (1/v) [ (1-S)^2 r tau / J - (1-S) ((1-S) r^2/J + 1/m) F_t + (1-S) F_load / m ]
+
+Braking (``v > r omega >= 0``): ``S = r omega / v - 1`` and
+
+    dS/dt = (1/v) [ r tau / J - (r^2/J + (1+S)/m) F_t + (1+S) F_load / m ]
+
+(the paper's eq. (21) is the braking line with ``F_load = 0``). ``v`` is treated as a parameter
+(the whole rover's inertia is behind it; the slip loop is much faster than the rover's speed
+changes). Linearised about an equilibrium ``(S*, tau*)`` at steady speed (``F_t* = F_load``):
+
+    d(S - S*)/dt = a(v) (S - S*) + b(v) (tau - tau*)                             (22)
+
+    driving:  b = (1-S*)^2 r / (J v),   a = -(1/v) ((1-S*)^2 r^2/J + (1-S*)/m) F_z mu'(S*)
+    braking:  b = r / (J v),            a = -(1/v) (r^2/J + (1+S*)/m) F_z mu'(S*)
+
+(checked against a finite difference of the full equations in the tests).
+
+Which friction law the linearisation assumes. ``mu'(S*)`` is the slope of the friction curve at
+the set-point: the parameter ``friction_slope``. The paper's smooth curve (rising to a peak, then
+falling) has ``mu' > 0`` below the peak (``a < 0``: slip settles by itself) and ``mu' < 0`` past
+it (``a > 0``: the unstable spin-up the controller must prevent). The default is
+``friction_slope = 0``: Coulomb friction while sliding, which is what pybullet's contact is
+(traction ``mu N`` whatever the slip, any traction up to ``mu N`` while sticking). Then ``a = 0``:
+a sliding wheel's slip is a pure integrator of the torque excess ``tau - tau*`` with
+``tau* = r mu N``, the slowest open loop of the family, so gains designed for it keep their
+margin on any rising curve (a more negative ``a`` only adds damping).
+
+How it behaves on pybullet's Coulomb contact. Below the friction limit the wheel sticks: ``S``
+stays at 0 whatever the torque (``b`` is effectively 0), the slip limiters are idle and the speed
+PI drives the wheel. When the torque exceeds ``r mu N`` the wheel breaks away, ``S`` rises at
+``b (tau - tau*)``, the limiter engages at ``S*`` and holds the wheel just above its ground speed,
+``r omega = v / (1 - S*)``, instead of letting it spin up to the speed set-point. What this buys
+on a Coulomb contact: the same traction (``mu N`` for any slip > 0) at a fraction of the wheel
+speed: less slip, less energy, no wound-up speed loop when grip returns. What it cannot buy: a
+lower friction at which a quasi-static rover holds a grade. On a uniform 30 deg slope no torque
+distribution gets past ``mu = tan 30 deg = 0.577``; on a rising-then-falling ``mu(S)`` curve (seed
+002's Visual Nastran simulation) holding the peak slip gives more traction than spinning at
+``S = 1``; on pybullet's flat-topped law it does not.
+
+LQ design with integral action (seed 002 eq. (24)-(27))
+-------------------------------------------------------
+State ``x = (e, z)`` with ``e = S - S*`` and ``z = integral of e dt`` (the integrator removes the
+steady error due to the unknown ``mu``, ``F_z`` and ``F_load``); input ``u = tau - tau*``::
+
+    dx/dt = A x + B u,   A = [[a, 0], [1, 0]],   B = [[b], [0]]
+    J = int (x' Q x + R u^2) dt,   Q = diag(q_slip, q_integral)
+    A'P + PA - P B R^-1 B' P + Q = 0,   K = R^-1 B' P,   u = -K x
+
+Closed form of this 2x2 Riccati equation (``beta = b^2 / R``; ``P = [[p1, p2], [p2, p3]]``)::
+
+    (2,2)  q2 - beta p2^2 = 0                  ->  p2 = sqrt(q2 R) / |b|
+    (1,1)  2 (a p1 + p2) - beta p1^2 + q1 = 0   ->  p1 = (a + sqrt(a^2 + beta (q1 + 2 p2))) / beta
+    (1,2)  a p2 + p3 - beta p1 p2 = 0           ->  p3 = p2 (beta p1 - a)
+    K1 = b p1 / R = (a + sqrt(a^2 + beta q1 + 2 |b| sqrt(q2 / R))) / b
+    K2 = b p2 / R = sign(b) sqrt(q2 / R)
+
+(the paper's ``K_2 = (Q_22 / R)^(1/2)``). The closed loop is
+``s^2 + (b K1 - a) s + b K2 = 0``: stable for ``q2 > 0``.
+
+Gain scheduling on speed. ``b`` grows as ``1/v``, so fixed weights would make the slip loop
+faster the slower the rover (its natural frequency goes as ``1/sqrt(v)``) until the 100 Hz
+sampling breaks it. The paper's weights are speed dependent (``Q(v)``); here
+``Q(v) = Q (v / v_ref)^2`` with ``v_ref = reference_speed``, which for ``a = 0`` keeps the closed
+loop's poles where they are at ``v_ref`` (the gains then scale with ``v``). The defaults put
+them at about 15 rad/s, damping 0.8, for this rover's J (the tests check the sampled loop at
+100 Hz over the whole schedule). The CARE is solved on a grid of speeds from ``speed_floor`` to
+``max_schedule_speed`` and interpolated; the wheel's estimated ground speed (at least
+``speed_floor``) selects the gains.
+
+The wheel loop, and anti-windup that is right when the motor saturates
+-----------------------------------------------------------------------
+In the direction of travel (``d = +1`` forward, ``-1`` reverse; ``'`` marks quantities multiplied
+by ``d``)::
+
+    tau_spd   = tau_ff + kp (omega_sp - omega) + I                 speed PI (both modes)
+    tau_hi'   = tau_obs' - K1 (S - S*)   - K2 z_hi                 driving-slip limiter (lq)
+    tau_lo'   = tau_obs' - K1b (S + S_b*) - K2b z_lo                braking-slip limiter (lq)
+    tau'      = max(tau_lo', min(tau_hi', tau_spd'))               selector
+    tau_a     = clip(tau, -limit, +limit)                          what the motor gets
+
+``tau*``, the operating point of the linearisation, is the traction torque the wheel transmits
+now, from a disturbance observer on the wheel's own dynamics (as in Hori's maximum transmissible
+torque estimation): ``tau_obs = r F_t = tau_a - J domega/dt`` over the last period, low-passed
+(``observer_time``). On a sliding Coulomb wheel that is ``r mu N``, exactly the equilibrium torque
+the paper's integral would otherwise have to find from zero; the integral ``z`` only removes what
+the observer misses (``J`` error, the wheel's share of the rover's acceleration).
+
+Engaging and releasing. A limiter engages when its slip passes the set-point (``S >= S*``
+driving, ``S <= -S_b*`` braking), with ``z = 0``: the torque drops to the observed traction
+torque at once, because the excess above it is exactly what is spinning the wheel up. It releases
+when the speed PI asks for less than the limit (the limit no longer binds) or when the wheel grips
+again (``|S|`` below ``RELEASE_FRACTION`` of its set-point): a sticking wheel's slip carries no
+information about its torque (``b = 0``), so only the speed loop can drive it, which is why the
+structure is a selector and not the LQ law alone.
+
+Anti-windup by back-calculation against the applied torque ``tau_a``, so it is right both when
+the selector hands control to the other loop and when the motor saturates: each acting loop's
+integrator is driven by ``(tau_a - tau_loop) / T_t`` besides its error::
+
+    dI/dt  = ki (omega_sp - omega) + (tau_a - tau_spd) / T_t
+    dz/dt  = e - (tau_a' - tau_lim') / (K2 T_t)
+
+so no integrator runs away while its loop is not the one acting (its output stays within ``T_t``
+of the applied torque), and torque returns at once when the demand falls back inside the limit.
+``T_t = tracking_time``, never below the control period.
+
+Feedforward (the torque optimiser's ``wheel_torque_feedforward``, with ``use_feedforward``) is
+added to the speed PI: it is the optimiser's prediction of the torque each wheel needs, so the
+speed PI's integrator only supplies its error. The slip limiters' operating point stays the
+observed traction torque (measured, so better than any prediction of the friction).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Mapping, Optional
+
+import numpy as np
+from scipy.linalg import solve_continuous_are
+
+from rover_control.geometry import RoverModel
+
+GRAVITY = 9.81                   # m/s^2
+MODES = ('speed_pi', 'lq')
+KNOWN_ANGLE_SIGMA = 0.05     # rad, assumed error of a given contact angle
+UNKNOWN_ANGLE_SIGMA = 0.5    # rad, of the ground-parallel-to-the-body fallback
+RELEASE_FRACTION = 0.5   # a slip limiter lets go when |S| falls below this share of its set-point
+OBSERVER_WARMUP = 3      # ticks before the traction-torque observer is used
+_EPS = 1e-12
+
+
+class TractionError(ValueError):
+    """A traction setting or input is invalid; the message says which and why."""
+
+
+# --------------------------------------------------------------------------------------------
+# Parameters
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TractionParams:
+    """Every tunable number of the traction controller (units in the comments).
+
+    ``validated()`` returns self or raises TractionError naming the first bad field; the
+    ranges are the ones the node declares (``PARAM_RANGES``).
+    """
+
+    mode: str = 'lq'                  # 'speed_pi' (baseline) or 'lq' (slip limiters)
+    use_feedforward: bool = False     # add wheel_torque_feedforward when available
+    slip_setpoint: float = 0.2        # S*, driving slip the limiter holds (-)
+    brake_slip_setpoint: float = 0.2  # S_b*, braking slip magnitude the limiter allows (-)
+    q_slip: float = 0.008             # Q11 at reference_speed, weight on (S - S*)^2 (-)
+    q_integral: float = 3.3           # Q22 at reference_speed, weight on z^2 (1/s^2)
+    r_torque: float = 1.0             # R, weight on (tau - tau*)^2 (1/(N m)^2)
+    friction_slope: float = 0.0       # mu'(S*) assumed by the linearisation; 0 = Coulomb
+    reference_speed: float = 0.055    # m/s, speed at which Q is given (Q(v) = Q (v/v_ref)^2)
+    speed_kp: float = 0.2             # N m s/rad, speed PI proportional gain
+    speed_ki: float = 1.0             # N m/rad, speed PI integral gain
+    torque_limit: float = 3.0         # N m, motor torque limit (clamp)
+    tracking_time: float = 0.05       # s, anti-windup back-calculation time constant
+    observer_time: float = 0.02       # s, low-pass of the traction-torque observer
+    speed_floor: float = 0.02         # m/s, slip-ratio denominator floor, lowest schedule speed
+    max_schedule_speed: float = 1.0   # m/s, highest speed of the gain schedule
+    accel_noise: float = 0.03         # m/s^2, IMU specific-force noise per sample (1 sigma)
+    accel_bias_walk: float = 2e-4     # m/s^2/sqrt(s), accelerometer bias random walk
+    wheel_speed_noise: float = 0.002  # m/s, rolling-constraint measurement noise (1 sigma)
+    slip_gate: float = 9.0            # chi-square gate (1 dof) for a wheel's rolling row
+    input_timeout: float = 0.2        # s, older set-points / IMU / joint states are stale
+
+    def validated(self) -> 'TractionParams':
+        if self.mode not in MODES:
+            raise TractionError(f'mode {self.mode!r} not one of {list(MODES)}')
+        for name, (lo, hi) in PARAM_RANGES.items():
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value)
+                    and lo <= value <= hi):
+                raise TractionError(f'{name} = {value!r} outside [{lo:g}, {hi:g}]')
+        if self.speed_floor >= self.max_schedule_speed:
+            raise TractionError('speed_floor must be below max_schedule_speed')
+        return self
+
+
+# name -> (lo, hi): the node declares exactly these ranges.
+PARAM_RANGES = {
+    'slip_setpoint': (0.02, 0.8),
+    'brake_slip_setpoint': (0.02, 0.8),
+    'q_slip': (0.0, 1e6),
+    'q_integral': (1e-9, 1e6),
+    'r_torque': (1e-6, 1e6),
+    'friction_slope': (0.0, 100.0),
+    'reference_speed': (0.005, 2.0),
+    'speed_kp': (0.0, 1.0),
+    'speed_ki': (0.0, 20.0),
+    'torque_limit': (0.0, 100.0),
+    'tracking_time': (1e-3, 10.0),
+    'observer_time': (0.0, 1.0),
+    'speed_floor': (1e-3, 0.5),
+    'max_schedule_speed': (0.01, 10.0),
+    'accel_noise': (1e-4, 10.0),
+    'accel_bias_walk': (0.0, 1.0),
+    'wheel_speed_noise': (1e-5, 1.0),
+    'slip_gate': (1.0, 1e4),
+    'input_timeout': (0.01, 10.0),
+}
+
+
+@dataclass(frozen=True)
+class WheelSlipModel:
+    """The single-wheel model of the slip dynamics: radius (m), spin inertia J (kg m^2), the
+    mass the wheel carries (kg), its nominal normal force (N)."""
+
+    radius: float
+    inertia: float
+    mass: float
+    normal_force: float
+
+    @classmethod
+    def from_rover(cls, model: RoverModel) -> 'WheelSlipModel':
+        """Wheel radius and spin inertia (about its axle) from the description; each wheel
+        carries an equal share of the rover's weight."""
+        wheel = model.wheels[0]
+        link = model.links[wheel.link]
+        axis = np.asarray(model.joints[wheel.joint].axis, dtype=float)
+        inertia = float(axis @ link.inertial.inertia @ axis)
+        n = len(model.wheels)
+        mass = model.total_mass / n
+        return cls(radius=float(model.wheel_radius), inertia=inertia, mass=mass,
+                   normal_force=mass * GRAVITY)
+
+
+# --------------------------------------------------------------------------------------------
+# Slip ratio
+# --------------------------------------------------------------------------------------------
+
+def slip_ratio(rim_speed, ground_speed, speed_floor: float = 0.01) -> np.ndarray:
+    """Yoshida & Hamano slip ratio (seed 002 eq. (20)), in the direction of travel.
+
+    Args:
+        rim_speed: r * omega, m/s (array or scalar), + forward.
+        ground_speed: the wheel's travelling speed along the ground, m/s, + forward.
+        speed_floor: m/s > 0, the smallest denominator (guard near zero speed).
+    Returns:
+        S in [-1, 1]: (x - v) / x when driving (|x| > |v|), (x - v) / v when braking, both
+        taken in the direction of the larger of the two speeds, so reverse driving gives the
+        same signs; never NaN for finite inputs.
+
+    Example::
+
+        >>> slip_ratio([0.1, 0.05, 0.0], [0.05, 0.1, 0.0])
+        array([ 0.5, -0.5,  0. ])
+    """
+    if not speed_floor > 0:
+        raise TractionError(f'speed_floor must be > 0, got {speed_floor}')
+    x = np.asarray(rim_speed, dtype=float)
+    v = np.asarray(ground_speed, dtype=float)
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+        raise TractionError('slip_ratio needs finite speeds')
+    lead = np.where(np.abs(x) >= np.abs(v), x, v)
+    direction = np.where(lead < 0.0, -1.0, 1.0)
+    denom = np.maximum(np.maximum(np.abs(x), np.abs(v)), speed_floor)
+    return np.clip(direction * (x - v) / denom, -1.0, 1.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Slip dynamics and LQ design
+# --------------------------------------------------------------------------------------------
+
+def slip_linearisation(speed: float, slip: float, wheel: WheelSlipModel,
+                       friction_slope: float = 0.0,
+                       normal_force: Optional[float] = None) -> tuple:
+    """(a, b) of the linearised slip dynamics dS/dt = a (S - S*) + b (tau - tau*), eq. (22).
+
+    Args:
+        speed: ground speed magnitude, m/s > 0 (the schedule variable).
+        slip: the equilibrium slip S* (> 0 driving, < 0 braking).
+        wheel: WheelSlipModel.
+        friction_slope: mu'(S*) of the assumed friction law (0: Coulomb while sliding).
+        normal_force: N; default the wheel model's nominal share.
+    Returns:
+        a (1/s), b (1/(N m s)).
+    """
+    if not speed > 0:
+        raise TractionError(f'speed must be > 0 for the slip linearisation, got {speed}')
+    if not -1.0 < slip < 1.0:
+        raise TractionError(f'equilibrium slip must lie in (-1, 1), got {slip}')
+    r, j, m = wheel.radius, wheel.inertia, wheel.mass
+    fz = wheel.normal_force if normal_force is None else float(normal_force)
+    if slip >= 0.0:
+        kappa = (1.0 - slip) ** 2 * r * r / j + (1.0 - slip) / m
+        b = (1.0 - slip) ** 2 * r / (j * speed)
+    else:
+        kappa = r * r / j + (1.0 + slip) / m
+        b = r / (j * speed)
+    a = -kappa * fz * friction_slope / speed
+    return a, b
+
+
+def augmented_system(a: float, b: float) -> tuple:
+    """(A, B) of the slip error augmented with its integral: x = (S - S*, int (S - S*) dt)."""
+    return np.array([[a, 0.0], [1.0, 0.0]]), np.array([[b], [0.0]])
+
+
+def _weights(q_slip, q_integral, r_torque):
+    if not (q_slip >= 0.0 and q_integral > 0.0 and r_torque > 0.0):
+        raise TractionError('LQ weights need q_slip >= 0, q_integral > 0, r_torque > 0; got '
+                            f'{q_slip}, {q_integral}, {r_torque}')
+    return np.diag([float(q_slip), float(q_integral)]), np.array([[float(r_torque)]])
+
+
+def lq_gains(a: float, b: float, q_slip: float, q_integral: float, r_torque: float) -> tuple:
+    """LQ gains of the augmented slip dynamics from scipy's continuous ARE.
+
+    Returns:
+        (K (2,), P (2, 2)): tau - tau* = -K @ (S - S*, z), P the Riccati solution.
+    """
+    if not (math.isfinite(a) and math.isfinite(b) and b != 0.0):
+        raise TractionError(f'need finite a and nonzero finite b, got a={a}, b={b}')
+    A, B = augmented_system(a, b)
+    Q, R = _weights(q_slip, q_integral, r_torque)
+    P = solve_continuous_are(A, B, Q, R)
+    K = np.linalg.solve(R, B.T @ P).reshape(-1)
+    return K, P
+
+
+def lq_gains_closed_form(a: float, b: float, q_slip: float, q_integral: float,
+                         r_torque: float) -> tuple:
+    """The same (K, P) from the 2x2 closed form in the module docstring (no solver)."""
+    _weights(q_slip, q_integral, r_torque)
+    if not (math.isfinite(a) and math.isfinite(b) and b != 0.0):
+        raise TractionError(f'need finite a and nonzero finite b, got a={a}, b={b}')
+    beta = b * b / r_torque
+    p2 = math.sqrt(q_integral * r_torque) / abs(b)
+    root = math.sqrt(a * a + beta * (q_slip + 2.0 * p2))
+    p1 = (a + root) / beta
+    p3 = p2 * (beta * p1 - a)
+    P = np.array([[p1, p2], [p2, p3]])
+    K = np.array([b * p1, b * p2]) / r_torque
+    return K, P
+
+
+@dataclass(frozen=True)
+class Gains:
+    """LQ gains at one speed: driving (k1, k2) and braking (k1b, k2b) limiters."""
+
+    k1: float
+    k2: float
+    k1b: float
+    k2b: float
+
+
+class GainSchedule:
+    """K(v) for the driving and braking slip limiters on a log-spaced grid of ground speeds.
+
+    The weights follow Q(v) = Q (v / reference_speed)^2 (see the module docstring); the CARE is
+    solved at every grid speed; ``gains(v)`` interpolates linearly in v, clamping v to the grid.
+    """
+
+    def __init__(self, params: TractionParams, wheel: WheelSlipModel,
+                 normal_force: Optional[float] = None, points: int = 25):
+        p = params.validated()
+        self.params = p
+        self.wheel = wheel
+        self.normal_force = normal_force
+        self.speeds = np.geomspace(p.speed_floor, p.max_schedule_speed, points)
+        rows = []
+        for v in self.speeds:
+            scale = (v / p.reference_speed) ** 2
+            row = []
+            for slip in (p.slip_setpoint, -p.brake_slip_setpoint):
+                a, b = slip_linearisation(v, slip, wheel, p.friction_slope, normal_force)
+                k, _ = lq_gains(a, b, p.q_slip * scale, p.q_integral * scale, p.r_torque)
+                row.extend(k)
+            rows.append(row)
+        self.table = np.array(rows)   # (points, 4): k1, k2, k1b, k2b
+
+    def gains(self, speed) -> np.ndarray:
+        """(n, 4) gains (k1, k2, k1b, k2b) at ground speeds ``speed`` (m/s, any sign)."""
+        v = np.clip(np.abs(np.atleast_1d(np.asarray(speed, dtype=float))), self.speeds[0],
+                    self.speeds[-1])
+        return np.stack([np.interp(v, self.speeds, self.table[:, c]) for c in range(4)],
+                        axis=-1)
+
+    def closed_loop_matrix(self, speed: float, braking: bool = False) -> np.ndarray:
+        """A - B K (2x2) of the linearised slip loop at ``speed`` for the assumed law."""
+        p = self.params
+        g = self.gains(speed)[0]
+        k = g[2:] if braking else g[:2]
+        slip = -p.brake_slip_setpoint if braking else p.slip_setpoint
+        v = float(np.clip(abs(speed), self.speeds[0], self.speeds[-1]))
+        a, b = slip_linearisation(v, slip, self.wheel, p.friction_slope, self.normal_force)
+        A, B = augmented_system(a, b)
+        return A - B @ k.reshape(1, 2)
+
+
+# --------------------------------------------------------------------------------------------
+# The wheel loop: speed PI + slip limiters, anti-windup, motor clamp
+# --------------------------------------------------------------------------------------------
+
+def _slip_and_direction(rim_speed: np.ndarray, ground_speed: np.ndarray, floor: float):
+    """(S, d): slip_ratio and the direction of travel it is taken in (+1 / -1)."""
+    lead = np.where(np.abs(rim_speed) >= np.abs(ground_speed), rim_speed, ground_speed)
+    direction = np.where(lead < 0.0, -1.0, 1.0)
+    return slip_ratio(rim_speed, ground_speed, floor), direction
+
+
+@dataclass
+class WheelLoopOutput:
+    """One tick of the wheel loop, per wheel.
+
+    torque: applied (clamped) torque, N m. request: before the clamp, N m. slip: S (-).
+    limited: +1 where the driving-slip limiter sets the torque, -1 the braking one, 0 the
+    speed PI. saturated: the request exceeded the torque limit.
+    """
+
+    torque: np.ndarray
+    request: np.ndarray
+    slip: np.ndarray
+    limited: np.ndarray
+    saturated: np.ndarray
+
+
+class WheelLoop:
+    """Per-wheel torque from wheel-speed set-points, slip, optional feedforward (see the module
+    docstring: speed PI, traction-torque observer, driving and braking slip limiters,
+    selector, back-calculation anti-windup).
+
+    Args:
+        n: number of wheels.
+        params: TractionParams (mode, gains, set-points, limits).
+        wheel: WheelSlipModel (radius, inertia, mass share, normal force) for the LQ design.
+    """
+
+    def __init__(self, n: int, params: TractionParams, wheel: WheelSlipModel):
+        if n < 1:
+            raise TractionError(f'need at least one wheel, got {n}')
+        self.n = n
+        self.wheel = wheel
+        self.params = params.validated()
+        self.schedule = GainSchedule(self.params, wheel)
+        self.reset()
+
+    def configure(self, params: TractionParams):
+        """New parameters; re-designs the gain schedule (integrator states are kept)."""
+        self.params = params.validated()
+        self.schedule = GainSchedule(self.params, self.wheel)
+        if self.params.mode != 'lq':
+            self._active_hi[:] = False
+            self._active_lo[:] = False
+
+    def reset(self):
+        """Zero every integrator and release the limiters."""
+        n = self.n
+        self.integral = np.zeros(n)       # speed PI integrator, N m
+        self._z_hi = np.zeros(n)          # driving limiter slip-error integral, s
+        self._z_lo = np.zeros(n)          # braking limiter slip-error integral, s
+        self._active_hi = np.zeros(n, dtype=bool)
+        self._active_lo = np.zeros(n, dtype=bool)
+        self._direction = np.ones(n)
+        self._applied = np.zeros(n)       # torque applied the tick before, N m
+        self._omega = None                # wheel rates of the tick before, rad/s
+        self.traction_torque = np.zeros(n)   # observed r F_t, N m
+        self._observed = 0                # observer updates since the reset
+
+    @property
+    def applied(self) -> np.ndarray:
+        """The torque applied on the last tick, N m."""
+        return self._applied.copy()
+
+    def _observe(self, dt: float, omega: np.ndarray):
+        """Traction-torque observer: over the last period the applied torque tau minus the
+        torque that changed the wheel's spin, r F_t = tau - J domega/dt, low-passed."""
+        if dt > 0.0 and self._omega is not None:
+            raw = self._applied - self.wheel.inertia * (omega - self._omega) / dt
+            alpha = dt / (self.params.observer_time + dt)
+            self.traction_torque += alpha * (raw - self.traction_torque)
+            self._observed += 1
+        self._omega = omega.copy()
+
+    def step(self, dt: float, omega_sp, omega, ground_speed,
+             feedforward=None) -> WheelLoopOutput:
+        """One control tick.
+
+        Args:
+            dt: s since the last tick (0: outputs only, no integration).
+            omega_sp: (n,) wheel rolling-rate set-points, rad/s.
+            omega: (n,) measured wheel rates, rad/s.
+            ground_speed: (n,) each wheel's estimated travelling speed, m/s.
+            feedforward: (n,) N m or None (no feedforward).
+        Returns:
+            WheelLoopOutput.
+        """
+        p = self.params
+        n = self.n
+        w_sp = _vector('omega_sp', omega_sp, n)
+        w = _vector('omega', omega, n)
+        v = _vector('ground_speed', ground_speed, n)
+        ff = np.zeros(n) if feedforward is None else _vector('feedforward', feedforward, n)
+        if not (math.isfinite(dt) and dt >= 0.0):
+            raise TractionError(f'dt must be finite and >= 0, got {dt}')
+        self._observe(dt, w)
+        r = self.wheel.radius
+        slip, d = _slip_and_direction(r * w, v, p.speed_floor)
+        flipped = d != self._direction
+        self._active_hi &= ~flipped
+        self._active_lo &= ~flipped
+        self._direction = d
+
+        e_w = w_sp - w
+        tau_spd = ff + p.speed_kp * e_w + self.integral
+        tau_d = d * tau_spd
+        limited = np.zeros(n, dtype=int)
+        lq = p.mode == 'lq'
+        if lq:
+            g = self.schedule.gains(np.maximum(np.abs(v), p.speed_floor))
+            k1, k2, k1b, k2b = g[:, 0], g[:, 1], g[:, 2], g[:, 3]
+            # tau*: the observed traction torque, once the observer has settled (until then
+            # the torque applied the tick before, which makes engaging bumpless)
+            ready = self._observed >= OBSERVER_WARMUP
+            star_d = d * (self.traction_torque if ready else self._applied)
+            e_hi = slip - p.slip_setpoint
+            e_lo = slip + p.brake_slip_setpoint
+            on = ~self._active_hi & (e_hi >= 0.0)
+            self._z_hi[on] = 0.0
+            self._active_hi |= on
+            on = ~self._active_lo & (e_lo <= 0.0)
+            self._z_lo[on] = 0.0
+            self._active_lo |= on
+            # A wheel that grips again (slip back below half its set-point) is the speed PI's
+            # once more: a sticking wheel's slip says nothing about its torque.
+            self._active_hi &= slip > RELEASE_FRACTION * p.slip_setpoint
+            self._active_lo &= slip < -RELEASE_FRACTION * p.brake_slip_setpoint
+            tau_hi = star_d - k1 * e_hi - k2 * self._z_hi
+            tau_lo = star_d - k1b * e_lo - k2b * self._z_lo
+            # Release a limiter once the speed PI asks for less than it allows.
+            self._active_hi &= tau_d > tau_hi
+            self._active_lo &= tau_d < tau_lo
+            tau_d = np.where(self._active_hi, np.minimum(tau_d, tau_hi), tau_d)
+            tau_d = np.where(self._active_lo, np.maximum(tau_d, tau_lo), tau_d)
+            limited[self._active_hi] = 1
+            limited[self._active_lo] = -1
+        request = d * tau_d
+        limit = p.torque_limit
+        applied = np.clip(request, -limit, limit)
+        saturated = np.abs(request) > limit
+
+        if dt > 0.0:
+            tt = max(p.tracking_time, dt)
+            self.integral += dt * (p.speed_ki * e_w + (applied - tau_spd) / tt)
+            if lq:
+                a_d = d * applied
+                hi, lo = self._active_hi, self._active_lo
+                self._z_hi[hi] += dt * (e_hi[hi] - (a_d[hi] - tau_hi[hi]) / (k2[hi] * tt))
+                self._z_lo[lo] += dt * (e_lo[lo] - (a_d[lo] - tau_lo[lo]) / (k2b[lo] * tt))
+        self._applied = applied
+        return WheelLoopOutput(torque=applied.copy(), request=request, slip=slip,
+                               limited=limited, saturated=saturated)
+
+
+def _vector(name: str, values, n: int) -> np.ndarray:
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    if arr.shape != (n,):
+        raise TractionError(f'{name}: need {n} values, got {arr.size}')
+    if not np.all(np.isfinite(arr)):
+        raise TractionError(f'{name}: values must be finite, got {arr}')
+    return arr
+
+
+# --------------------------------------------------------------------------------------------
+# Wheel contact geometry and ground speeds (rigid-body transfer along each wheel's chain)
+# --------------------------------------------------------------------------------------------
+
+def quaternion_matrix(q) -> np.ndarray:
+    """3x3 rotation (body -> world) of a quaternion (x, y, z, w); normalised here."""
+    x, y, z, w = _vector('orientation', q, 4)
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if norm < 1e-9:
+        raise TractionError('orientation quaternion has zero length')
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+@dataclass
+class ContactRows:
+    """Per-wheel contact geometry at one instant, base_link frame, wheel order.
+
+    tangent: (n, 3) rolling direction along the ground (+ forward); normal: (n, 3) contact
+    normals (ground to wheel); axle: (n, 3); point: (n, 3) contact points, m; carried: (n, 3)
+    velocity of each contact point due to the suspension and steering joint rates (everything
+    on the wheel's chain but its own axle), m/s; known: (n,) the contact angle was given.
+    """
+
+    tangent: np.ndarray
+    normal: np.ndarray
+    axle: np.ndarray
+    point: np.ndarray
+    carried: np.ndarray
+    known: np.ndarray
+
+    def carried_velocity(self, w_body) -> np.ndarray:
+        """(n, 3) m/s: each contact point's velocity from w_b and the joint rates (no v_b)."""
+        return _cross_rows(np.asarray(w_body, dtype=float), self.point) + self.carried
+
+    def ground_speeds(self, v_body, w_body) -> np.ndarray:
+        """(n,) m/s: t_i . (v_b + w_b x c_i + carried_i), each wheel's travelling speed."""
+        vel = (np.asarray(v_body, dtype=float)[None, :]
+               + _cross_rows(np.asarray(w_body, dtype=float), self.point) + self.carried)
+        return np.einsum('ij,ij->i', vel, self.tangent)
+
+    def offsets(self, w_body) -> np.ndarray:
+        """(n,) m/s: the part of ground_speeds that does not depend on v_b."""
+        return self.ground_speeds(np.zeros(3), w_body)
+
+
+class WheelGeometry:
+    """Contact frames and ground speeds of a RoverModel's wheels.
+
+    The same definitions as ``rover_control.kinematics`` (seed 002 contact frame C_i): axle
+    ``a_i``, world up ``z_w``, heading ``f_i = a_i x z_w / |.|``, wheel-plane up
+    ``u_i = f_i x a_i``;
+    the contact normal ``n_i = -sin(rho_i) f_i + cos(rho_i) u_i`` for a known contact angle
+    ``rho_i``, else base_link's z projected into the wheel plane (ground parallel to the body);
+    contact point ``c_i = o_i - r n_i``, tangent ``t_i = a_i x n_i``. A wheel's travelling speed is
+    that of its contact point carried by the body and by every joint on its chain except the
+    axle: ``t_i . (v_b + w_b x c_i + sum_j qdot_j k_j x (c_i - p_j))``; rolling without slip makes
+    it ``r omega_i``, which is the ``v`` of seed 002's slip ratio.
+    """
+
+    def __init__(self, model: RoverModel):
+        self.model = model
+        self.radius = float(model.wheel_radius)
+        self._origins = {name: j.origin() for name, j in model.joints.items()}
+        self._chains = [tuple(j.name for j in model.chain(w.link)
+                              if j.kind != 'fixed' and j.name != w.joint)
+                        for w in model.wheels]
+
+    def rows(self, q: Mapping[str, float], qdot: Mapping[str, float], rotation: np.ndarray,
+             contact_angles=None) -> ContactRows:
+        """ContactRows at joint angles q (rad), joint rates qdot (rad/s), attitude ``rotation``
+        (base_link -> world), contact angles (n,) rad with NaN for unknown (or None)."""
+        model = self.model
+        n = len(model.wheels)
+        rho = None
+        if contact_angles is not None:
+            rho = np.asarray(contact_angles, dtype=float).reshape(-1)
+            if rho.shape != (n,):
+                raise TractionError(f'contact_angles: need {n} values, got {rho.size}')
+        poses = {model.root: np.eye(4)}
+        frames = {}
+        for name, joint in model.joints.items():
+            frame = poses[joint.parent] @ self._origins[name]
+            frames[name] = (frame[:3, 3], frame[:3, :3] @ joint.axis)
+            angle = float(q.get(name, 0.0)) if joint.kind != 'fixed' else 0.0
+            if angle != 0.0:
+                child = frame.copy()
+                child[:3, :3] = frame[:3, :3] @ _axis_angle(joint.axis, angle)
+                poses[joint.child] = child
+            else:
+                poses[joint.child] = frame
+        z_world = rotation.T @ np.array([0.0, 0.0, 1.0])
+        z_body = np.array([0.0, 0.0, 1.0])
+        tangent = np.empty((n, 3))
+        normals = np.empty((n, 3))
+        axles = np.empty((n, 3))
+        point = np.empty((n, 3))
+        carried = np.zeros((n, 3))
+        known = np.zeros(n, dtype=bool)
+        for k, wheel in enumerate(model.wheels):
+            pose = poses[wheel.link]
+            axle = pose[:3, :3] @ model.joints[wheel.joint].axis
+            if rho is not None and math.isfinite(rho[k]):
+                f = _cross(axle, z_world)
+                f /= max(np.linalg.norm(f), _EPS)
+                u = _cross(f, axle)
+                normal = -math.sin(rho[k]) * f + math.cos(rho[k]) * u
+                known[k] = True
+            else:
+                normal = z_body - (z_body @ axle) * axle
+                normal /= max(np.linalg.norm(normal), _EPS)
+            c = pose[:3, 3] - self.radius * normal
+            t = _cross(axle, normal)
+            tangent[k] = t / max(np.linalg.norm(t), _EPS)
+            normals[k] = normal
+            axles[k] = axle
+            point[k] = c
+            for name in self._chains[k]:
+                rate = float(qdot.get(name, 0.0))
+                if rate:
+                    origin, axis = frames[name]
+                    carried[k] += rate * _cross(axis, c - origin)
+        return ContactRows(tangent=tangent, normal=normals, axle=axles, point=point,
+                           carried=carried, known=known)
+
+
+def _cross(a, b) -> np.ndarray:
+    """a x b of two 3-vectors (np.cross is ~10x slower on single vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+def _cross_rows(w, p: np.ndarray) -> np.ndarray:
+    """w x p_k for every row p_k of an (n, 3) array."""
+    return np.stack([w[1] * p[:, 2] - w[2] * p[:, 1], w[2] * p[:, 0] - w[0] * p[:, 2],
+                     w[0] * p[:, 1] - w[1] * p[:, 0]], axis=1)
+
+
+def _axis_angle(axis, angle: float) -> np.ndarray:
+    k = np.asarray(axis, dtype=float)
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
+
+
+# --------------------------------------------------------------------------------------------
+# Body velocity estimate: IMU integration corrected by the wheels that do not slip
+# --------------------------------------------------------------------------------------------
+
+class BodyVelocityEstimator:
+    """Kalman filter for the base_link origin's velocity (world frame) and the accelerometer
+    bias (body frame). See the module docstring, item 1.
+
+    Process: ``dv/dt = R (f - b) + g`` with ``f`` the IMU specific force (body), ``R`` the
+    attitude (body -> world), ``g = (0, 0, -9.81)``; ``db/dt`` a random walk. Measurements: scalar
+    rows ``h . v = y`` with variance ``var``, each gated (chi-square, 1 dof) against the prediction
+    before it is used; rows are taken most-consistent first.
+
+    Args:
+        accel_noise: m/s^2 per sample, 1 sigma (white noise of f, attitude error times g).
+        bias_walk: m/s^2/sqrt(s). initial_speed_sigma: m/s. initial_bias_sigma: m/s^2.
+    """
+
+    def __init__(self, accel_noise: float = 0.05, bias_walk: float = 2e-4,
+                 initial_speed_sigma: float = 0.01, initial_bias_sigma: float = 0.03):
+        self.accel_noise = float(accel_noise)
+        self.bias_walk = float(bias_walk)
+        self.initial_speed_sigma = float(initial_speed_sigma)
+        self.initial_bias_sigma = float(initial_bias_sigma)
+        self.reset()
+
+    def reset(self, velocity=None):
+        """Start again at ``velocity`` (world, m/s; default at rest) with the initial
+        uncertainties."""
+        self.x = np.zeros(6)
+        if velocity is not None:
+            self.x[:3] = _vector('velocity', velocity, 3)
+        self.P = np.diag([self.initial_speed_sigma ** 2] * 3 + [self.initial_bias_sigma ** 2] * 3)
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """World-frame velocity of the base_link origin, m/s."""
+        return self.x[:3].copy()
+
+    @property
+    def bias(self) -> np.ndarray:
+        """Accelerometer bias estimate, body frame, m/s^2."""
+        return self.x[3:].copy()
+
+    @property
+    def speed_sigma(self) -> float:
+        """1-sigma of the velocity estimate (largest axis), m/s."""
+        return float(math.sqrt(max(np.max(np.diag(self.P)[:3]), 0.0)))
+
+    def predict(self, dt: float, rotation: np.ndarray, specific_force):
+        """Propagate by ``dt`` s with the IMU's specific force (body, m/s^2)."""
+        if dt <= 0.0:
+            return
+        f = _vector('specific_force', specific_force, 3)
+        R = np.asarray(rotation, dtype=float)
+        acc = R @ (f - self.x[3:]) + np.array([0.0, 0.0, -GRAVITY])
+        self.x[:3] += acc * dt
+        F = np.eye(6)
+        F[:3, 3:] = -R * dt
+        Qd = np.zeros((6, 6))
+        Qd[:3, :3] = np.eye(3) * (self.accel_noise * dt) ** 2
+        Qd[3:, 3:] = np.eye(3) * self.bias_walk ** 2 * dt
+        self.P = F @ self.P @ F.T + Qd
+
+    def update(self, H, y, var, gate: float = 9.0) -> np.ndarray:
+        """Sequential gated scalar updates ``H[k] . v = y[k]`` (variance var[k], m^2/s^2).
+
+        Returns the (m,) mask of rows accepted.
+        """
+        H = np.atleast_2d(np.asarray(H, dtype=float))
+        y = np.asarray(y, dtype=float).reshape(-1)
+        var = np.asarray(var, dtype=float).reshape(-1)
+        m = len(y)
+        accepted = np.zeros(m, dtype=bool)
+        if m == 0:
+            return accepted
+        order = np.argsort(np.abs(y - H @ self.x[:3]))
+        for k in order:
+            h = np.zeros(6)
+            h[:3] = H[k]
+            s = float(h @ self.P @ h) + var[k]
+            nu = float(y[k] - h @ self.x)
+            if not (s > 0 and math.isfinite(nu)) or nu * nu > gate * s:
+                continue
+            gain = self.P @ h / s
+            self.x += gain * nu
+            ikh = np.eye(6) - np.outer(gain, h)
+            self.P = ikh @ self.P @ ikh.T + var[k] * np.outer(gain, gain)   # Joseph form
+            accepted[k] = True
+        self.P = 0.5 * (self.P + self.P.T)
+        return accepted
+
+
+# --------------------------------------------------------------------------------------------
+# The whole controller
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class ImuReading:
+    """orientation (x, y, z, w: base_link -> world), angular_velocity (rad/s, body),
+    linear_acceleration (specific force, m/s^2, body; +9.81 up at rest)."""
+
+    orientation: np.ndarray
+    angular_velocity: np.ndarray
+    linear_acceleration: np.ndarray
+
+
+@dataclass
+class TractionOutput:
+    """One tick of the traction controller, per wheel unless said otherwise.
+
+    torque: N m to command (finite, within the limit). slip: S (-). ground_speed: estimated
+    travelling speed, m/s. rim_speed: r omega, m/s. limited: +1 / -1 / 0 (driving limiter,
+    braking limiter, speed PI in charge). saturated: the request exceeded the limit.
+    trusted: the wheel's rolling constraint corrected the velocity estimate this tick.
+    body_velocity: (3,) base_link origin velocity in base_link, m/s; velocity_sigma: m/s.
+    dt: s since the previous tick.
+    """
+
+    torque: np.ndarray
+    slip: np.ndarray
+    ground_speed: np.ndarray
+    rim_speed: np.ndarray
+    limited: np.ndarray
+    saturated: np.ndarray
+    trusted: np.ndarray
+    body_velocity: np.ndarray
+    velocity_sigma: float
+    dt: float
+
+
+class TractionController:
+    """Body-velocity estimate, slip ratios and the wheel loop for a whole rover.
+
+    Call ``step`` once per joint_states sample. Args: model (RoverModel), params
+    (TractionParams). ``configure`` swaps parameters (gains re-designed at once).
+
+    Example::
+
+        >>> ctl = TractionController(load_rover('rover_6w.yaml'))
+        >>> out = ctl.step(0.0, q, qdot, imu, setpoints=[0.9] * 6)
+        >>> out.torque          # N m, wheel order
+    """
+
+    MAX_GAP = 0.5   # s: a longer pause between ticks restarts the loop and the estimator
+
+    def __init__(self, model: RoverModel, params: TractionParams = TractionParams()):
+        self.model = model
+        self.wheel_names = model.wheel_names
+        self.wheel_joints = tuple(w.joint for w in model.wheels)
+        self.n = len(model.wheels)
+        self.params = params.validated()
+        self.wheel_model = WheelSlipModel.from_rover(model)
+        self.geometry = WheelGeometry(model)
+        self.loop = WheelLoop(self.n, self.params, self.wheel_model)
+        self.estimator = self._make_estimator()
+        self._t = None
+        self._limited = np.zeros(self.n, dtype=int)
+
+    def _make_estimator(self) -> BodyVelocityEstimator:
+        p = self.params
+        return BodyVelocityEstimator(accel_noise=p.accel_noise, bias_walk=p.accel_bias_walk)
+
+    def configure(self, params: TractionParams):
+        """New parameters, effective from the next step; re-designs the LQ gains."""
+        params = params.validated()
+        old = self.params
+        self.params = params
+        self.loop.configure(params)
+        self.estimator.accel_noise = params.accel_noise
+        self.estimator.bias_walk = params.accel_bias_walk
+        if params.mode != old.mode:
+            self._limited[:] = 0
+
+    def reset(self):
+        """Forget all state (integrators, limiters, velocity estimate)."""
+        self.loop.reset()
+        self.estimator.reset()
+        self._t = None
+        self._limited[:] = 0
+
+    def step(self, t: float, position: Mapping[str, float], velocity: Mapping[str, float],
+             imu: ImuReading, setpoints, feedforward=None, contact_angles=None
+             ) -> TractionOutput:
+        """One control tick at time ``t`` (s).
+
+        Args:
+            position, velocity: joint angles (rad) and rates (rad/s) by joint name; must hold
+                every wheel joint (other joints missing count as 0).
+            imu: ImuReading.
+            setpoints: (n,) wheel rolling-rate set-points, rad/s.
+            feedforward: (n,) N m or None; used only when params.use_feedforward.
+            contact_angles: (n,) rad, NaN = unknown, or None (ground parallel to the body).
+        Raises:
+            TractionError for missing or non-finite inputs (nothing is changed then).
+        """
+        n = self.n
+        if not math.isfinite(t):
+            raise TractionError(f't must be finite, got {t}')
+        missing = [j for j in self.wheel_joints if j not in velocity]
+        if missing:
+            raise TractionError(f'joint velocities lack wheel joints {missing}')
+        for name, values in (('joint position', position), ('joint velocity', velocity)):
+            bad = [k for k, v in values.items() if not math.isfinite(v)]
+            if bad:
+                raise TractionError(f'{name} not finite for {bad}')
+        w_sp = _vector('setpoints', setpoints, n)
+        ff = None
+        if feedforward is not None and self.params.use_feedforward:
+            ff = _vector('feedforward', feedforward, n)
+        rot = quaternion_matrix(imu.orientation)
+        gyro = _vector('angular_velocity', imu.angular_velocity, 3)
+        accel = _vector('linear_acceleration', imu.linear_acceleration, 3)
+        omega = np.array([float(velocity[j]) for j in self.wheel_joints])
+
+        dt = 0.0 if self._t is None else t - self._t
+        if dt < 0.0 or dt > self.MAX_GAP:
+            self.reset()
+            dt = 0.0
+        self._t = t
+        rows = self.geometry.rows(position, velocity, rot, contact_angles)
+        est = self.estimator
+        est.predict(dt, rot, accel)
+        r = self.wheel_model.radius
+        if dt > 0.0:
+            trusted = self._correct(rows, rot, gyro, r * omega)
+        else:
+            trusted = np.zeros(n, dtype=bool)
+        v_body = rot.T @ est.velocity
+        ground = rows.ground_speeds(v_body, gyro)
+        rim = r * omega
+        out = self.loop.step(dt, w_sp, omega, ground, ff)
+        self._limited = out.limited
+        torque = out.torque
+        if not np.all(np.isfinite(torque)):   # cannot happen with finite inputs; never send NaN
+            torque = np.zeros(n)
+            self.loop.reset()
+        return TractionOutput(torque=torque, slip=out.slip, ground_speed=ground, rim_speed=rim,
+                              limited=out.limited, saturated=out.saturated, trusted=trusted,
+                              body_velocity=v_body, velocity_sigma=est.speed_sigma, dt=dt)
+
+    def _correct(self, rows: ContactRows, rot: np.ndarray, gyro: np.ndarray,
+                 rim: np.ndarray) -> np.ndarray:
+        """Kalman corrections from the wheels; returns which wheels' rolling rows were used.
+
+        Per wheel, with c_dot_i = v_b + carried_i (base_link) the contact point's velocity:
+        rolling ``t_i . c_dot_i = r omega_i`` (only for wheels whose slip limiter is idle: a
+        limited wheel slips on purpose), no side slip ``a_i . c_dot_i = 0`` and no penetration
+        ``n_i . c_dot_i = 0``. The last two hold however much a wheel slips along its track;
+        the normal row's variance grows with the contact-angle uncertainty times the speed
+        (a wrong normal mixes in part of the rolling speed). Every row is gated.
+        """
+        p = self.params
+        est = self.estimator
+        n = self.n
+        carried = rows.carried_velocity(gyro)
+        speed = float(np.linalg.norm(est.velocity))
+        angle_sigma = np.where(rows.known, KNOWN_ANGLE_SIGMA, UNKNOWN_ANGLE_SIGMA)
+        noise2 = p.wheel_speed_noise ** 2
+        use = self._limited == 0
+        h, y, var, wheel = [], [], [], []
+        for k in range(n):
+            if use[k]:
+                h.append(rows.tangent[k])
+                y.append(rim[k] - rows.tangent[k] @ carried[k])
+                var.append(noise2)
+                wheel.append(k)
+            h.append(rows.axle[k])
+            y.append(-rows.axle[k] @ carried[k])
+            var.append(noise2)
+            wheel.append(-1)
+            h.append(rows.normal[k])
+            y.append(-rows.normal[k] @ carried[k])
+            var.append(noise2 + (speed * angle_sigma[k]) ** 2)
+            wheel.append(-1)
+        accepted = est.update(np.array(h) @ rot.T, y, var, p.slip_gate)
+        trusted = np.zeros(n, dtype=bool)
+        for ok, k in zip(accepted, wheel):
+            if k >= 0:
+                trusted[k] = ok
+        return trusted
+
+
+def straight_setpoints(model: RoverModel, speed: float) -> np.ndarray:
+    """Wheel rolling-rate set-points (rad/s) for straight driving at ``speed`` m/s with the
+    steering at zero: v / r on every wheel (what the kinematics node sends on level ground)."""
+    return np.full(len(model.wheels), float(speed) / float(model.wheel_radius))

@@ -1,0 +1,398 @@
+"""Traction control, pure parts: slip ratio, LQ design, wheel loop, velocity estimate."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rover_control.geometry import load_rover
+from rover_control.traction import (augmented_system, BodyVelocityEstimator, GainSchedule,
+                                    ImuReading, lq_gains, lq_gains_closed_form,
+                                    slip_linearisation, slip_ratio, TractionController,
+                                    TractionError, TractionParams, WheelGeometry, WheelLoop,
+                                    WheelSlipModel)
+
+DT = 0.01   # s, the plant's control period
+
+
+@pytest.fixture(scope='module')
+def model():
+    return load_rover('rover_6w.yaml')
+
+
+@pytest.fixture(scope='module')
+def wheel(model):
+    return WheelSlipModel.from_rover(model)
+
+
+# -- slip ratio ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('rim, ground, expected', [
+    (0.10, 0.05, 0.5),        # driving: (r w - v) / (r w)
+    (0.05, 0.10, -0.5),       # braking: (r w - v) / v
+    (0.08, 0.08, 0.0),        # rolling
+    (0.10, 0.0, 1.0),         # spinning in place
+    (0.0, 0.10, -1.0),        # locked wheel, sliding
+    (-0.10, -0.05, 0.5),      # reverse, driving: same sign as forward
+    (-0.05, -0.10, -0.5),     # reverse, braking
+    (0.10, -0.05, 1.0),       # spinning forward while sliding back: clipped at 1
+])
+def test_slip_ratio_driving_and_braking_definitions(rim, ground, expected):
+    assert slip_ratio(rim, ground, 0.01) == pytest.approx(expected, abs=1e-12)
+
+
+def test_slip_ratio_guard_near_zero_speed():
+    # both speeds below the floor: the floor is the denominator, so noise stays small
+    assert slip_ratio(0.001, -0.001, 0.02) == pytest.approx(0.1)
+    assert slip_ratio(0.0, 0.0, 0.02) == 0.0
+    s = slip_ratio(np.linspace(-1e-3, 1e-3, 101), np.zeros(101), 0.02)
+    assert np.all(np.isfinite(s)) and np.max(np.abs(s)) <= 0.05 + 1e-12
+    with pytest.raises(TractionError):
+        slip_ratio(0.1, float('nan'))
+    with pytest.raises(TractionError):
+        slip_ratio(0.1, 0.1, speed_floor=0.0)
+
+
+# -- slip dynamics and LQ design ---------------------------------------------------------------
+
+def test_linearisation_matches_a_finite_difference_of_the_slip_dynamics(wheel):
+    """eq. (22) against dS/dt of the single-wheel model with a smooth friction law, at an
+    equilibrium at steady speed (F_load = F_t)."""
+    r, j, m, fz = wheel.radius, wheel.inertia, wheel.mass, wheel.normal_force
+    mu_max, s0 = 0.8, 0.15
+
+    def mu(s):
+        return mu_max * (1.0 - math.exp(-abs(s) / s0)) * math.copysign(1.0, s)
+
+    def mu_slope(s):
+        return mu_max / s0 * math.exp(-abs(s) / s0)
+
+    v = 0.05
+    for s_eq in (0.2, -0.2):
+        f_eq = fz * mu(s_eq)
+        tau_eq = r * f_eq     # steady speed: the wheel's traction balances the load
+
+        def sdot(s, tau):
+            f = fz * mu(s)
+            if s >= 0:   # driving
+                return ((1 - s) ** 2 * r * tau / j - (1 - s) * ((1 - s) * r * r / j + 1 / m) * f
+                        + (1 - s) * f_eq / m) / v
+            return (r * tau / j - (r * r / j + (1 + s) / m) * f + (1 + s) * f_eq / m) / v
+
+        assert sdot(s_eq, tau_eq) == pytest.approx(0.0, abs=1e-9)
+        a, b = slip_linearisation(v, s_eq, wheel, mu_slope(s_eq))
+        h = 1e-6
+        assert a == pytest.approx((sdot(s_eq + h, tau_eq) - sdot(s_eq - h, tau_eq)) / (2 * h),
+                                  rel=1e-5)
+        assert b == pytest.approx((sdot(s_eq, tau_eq + h) - sdot(s_eq, tau_eq - h)) / (2 * h),
+                                  rel=1e-5)
+    # Coulomb sliding: no slope, a pure integrator of the torque excess
+    a, b = slip_linearisation(v, 0.2, wheel, 0.0)
+    assert a == 0.0 and b == pytest.approx(0.64 * r / (j * v))
+
+
+@pytest.mark.parametrize('a, b, q1, q2, r', [
+    (0.0, 1100.0, 1e-5, 0.04, 1.0),
+    (-50.0, 300.0, 1.0, 10.0, 0.1),
+    (20.0, 5.0, 0.0, 1.0, 2.0),        # unstable open loop (past the friction peak)
+    (0.0, -40.0, 3.0, 0.5, 0.01),      # negative input gain
+    (-4000.0, 2.0e4, 1e-3, 1e-2, 10.0),
+])
+def test_riccati_gains_equal_the_2x2_closed_form(a, b, q1, q2, r):
+    k, p = lq_gains(a, b, q1, q2, r)
+    k_cf, p_cf = lq_gains_closed_form(a, b, q1, q2, r)
+    assert np.allclose(p, p_cf, rtol=1e-8, atol=1e-14)
+    assert np.allclose(k, k_cf, rtol=1e-8, atol=1e-14)
+    # the paper's integral gain, K2 = sqrt(Q22 / R) (times sign(b))
+    assert k[1] == pytest.approx(math.copysign(math.sqrt(q2 / r), b), rel=1e-9)
+    A, B = augmented_system(a, b)
+    residual = A.T @ p + p @ A - p @ B @ B.T @ p / r + np.diag([q1, q2])
+    assert np.max(np.abs(residual)) < 1e-8 * max(1.0, np.max(np.abs(p)))
+    assert np.all(np.linalg.eigvalsh(p) > 0)
+    assert np.all(np.linalg.eigvals(A - B @ k.reshape(1, 2)).real < 0)
+
+
+def test_bad_weights_are_refused():
+    with pytest.raises(TractionError):
+        lq_gains(0.0, 100.0, 1.0, 0.0, 1.0)
+    with pytest.raises(TractionError):
+        lq_gains(0.0, 0.0, 1.0, 1.0, 1.0)
+    with pytest.raises(TractionError):
+        TractionParams(slip_setpoint=1.5).validated()
+    with pytest.raises(TractionError):
+        TractionParams(mode='fuzzy').validated()
+
+
+def _sampled_loop(schedule, v, braking=False, dt=DT):
+    """Spectral radius of the slip loop as the controller runs it: the linearised plant held
+    over each period (zero-order hold), the integrator stepped by Euler, u = -K x."""
+    p = schedule.params
+    slip = -p.brake_slip_setpoint if braking else p.slip_setpoint
+    a, b = slip_linearisation(max(v, p.speed_floor), slip, schedule.wheel, p.friction_slope)
+    k = schedule.gains(v)[0, 2:] if braking else schedule.gains(v)[0, :2]
+    ad = math.exp(a * dt)
+    bd = b * dt if a == 0.0 else b * (ad - 1.0) / a
+    m = np.array([[ad - bd * k[0], -bd * k[1]], [dt, 1.0]])
+    return np.max(np.abs(np.linalg.eigvals(m)))
+
+
+def test_speed_schedule_keeps_the_coulomb_slip_loop_poles_and_is_stable_at_100_hz(wheel):
+    schedule = GainSchedule(TractionParams(), wheel)
+    ref = np.sort_complex(np.linalg.eigvals(schedule.closed_loop_matrix(0.055)))
+    for v in (0.02, 0.1, 0.5, 1.0):
+        poles = np.sort_complex(np.linalg.eigvals(schedule.closed_loop_matrix(v)))
+        assert np.allclose(poles, ref, rtol=1e-6)   # Q(v) = Q (v/v_ref)^2 with a = 0
+    for v in np.geomspace(0.005, 2.0, 30):          # beyond the grid too (clamped)
+        for braking in (False, True):
+            assert np.all(np.linalg.eigvals(schedule.closed_loop_matrix(v, braking)).real < 0)
+            assert _sampled_loop(schedule, v, braking) < 0.99
+    # gains grow with speed (b ~ 1/v): K1 and K2 proportional to v on a Coulomb contact
+    g = schedule.gains([0.05, 0.1])
+    assert g[1, 1] / g[0, 1] == pytest.approx(2.0, rel=0.05)
+    assert g[1, 0] / g[0, 0] == pytest.approx(2.0, rel=0.05)
+
+
+# -- the wheel loop ------------------------------------------------------------------------------
+
+def _linearised_run(wheel, params, mu, a_true=0.0, v=0.05, seconds=4.0):
+    """The linearised slip model (22) about (S*, tau*) with tau* = r mu N, which the controller
+    does not know, and a friction-slope term a_true it does not assume either, closed by the
+    wheel loop in lq mode. The wheel starts gripping (S = 0 is a floor: below tau* it sticks);
+    the speed set-point (rim speed 2 v) asks for more than the grip allows, so once the wheel
+    breaks away the driving-slip limiter is the loop in charge."""
+    loop = WheelLoop(1, params, wheel)
+    _, b = slip_linearisation(v, params.slip_setpoint, wheel, 0.0)
+    tau_star = wheel.radius * mu * wheel.normal_force
+    s = 0.0
+    history = []
+    for _ in range(int(seconds / DT)):
+        omega = v / (wheel.radius * (1.0 - s))
+        out = loop.step(DT, [2.0 * v / wheel.radius], [omega], [v])
+        tau = out.torque[0]
+        s += DT * (a_true * (s - params.slip_setpoint) + b * (tau - tau_star))
+        s = min(max(s, 0.0), 0.95)
+        history.append((s, tau, out.limited[0]))
+    return np.array(history), tau_star
+
+
+class CoulombWheel:
+    """One wheel on a Coulomb contact (pybullet's law) at a steady ground speed v: it sticks
+    (r omega = v) while |tau| <= r mu N and otherwise slides with J domega/dt = tau - r mu N."""
+
+    def __init__(self, wheel, mu, v):
+        self.w, self.mu, self.v = wheel, mu, v
+        self.omega = v / wheel.radius
+
+    def advance(self, tau, dt, substeps=20):
+        r, j = self.w.radius, self.w.inertia
+        limit = r * self.mu * self.w.normal_force
+        for _ in range(substeps):
+            rel = r * self.omega - self.v
+            if abs(rel) < 1e-9 and abs(tau) <= limit:
+                self.omega = self.v / r
+                continue
+            direction = math.copysign(1.0, rel if abs(rel) >= 1e-9 else tau)
+            new = self.omega + dt / substeps * (tau - direction * limit) / j
+            if (r * new - self.v) * rel < 0.0:   # crossed the ground speed: it grips again
+                new = self.v / r
+            self.omega = new
+        return float(slip_ratio(r * self.omega, self.v, 0.02))
+
+
+@pytest.mark.parametrize('mu', [0.3, 0.6, 1.0])
+@pytest.mark.parametrize('a_true', [0.0, -50.0])
+def test_linearised_slip_converges_to_the_setpoint_with_zero_steady_error(wheel, mu, a_true):
+    params = TractionParams(mode='lq')
+    hist, tau_star = _linearised_run(wheel, params, mu, a_true=a_true)
+    s, tau, limited = hist[:, 0], hist[:, 1], hist[:, 2]
+    assert np.all(limited[-200:] == 1)                   # the slip limiter holds the wheel
+    assert s[-1] == pytest.approx(params.slip_setpoint, abs=1e-5)
+    assert np.max(np.abs(s[-50:] - params.slip_setpoint)) < 1e-4
+    assert tau[-1] == pytest.approx(tau_star, rel=1e-4)  # r mu N found without knowing mu
+    assert np.all(s < 0.6)
+
+
+@pytest.mark.parametrize('mu', [0.3, 0.8])
+def test_coulomb_wheel_is_held_at_the_slip_setpoint_while_speed_pi_spins_it(wheel, mu):
+    """The same loop on the contact law it will meet in pybullet: the wheel grips, the speed
+    PI raises the torque until it breaks away, then the limiter holds S at S* by keeping the
+    torque at r mu N; the baseline lets the wheel spin up toward its set-point."""
+    v = 0.05
+    results = {}
+    for mode in ('lq', 'speed_pi'):
+        loop = WheelLoop(1, TractionParams(mode=mode), wheel)
+        contact = CoulombWheel(wheel, mu, v)
+        slips, taus = [], []
+        for _ in range(500):
+            out = loop.step(DT, [0.3 / wheel.radius], [contact.omega], [v])
+            slips.append(contact.advance(out.torque[0], DT))
+            taus.append(out.torque[0])
+        results[mode] = (np.array(slips), np.array(taus))
+    s_lq, tau_lq = results['lq']
+    s_pi, _ = results['speed_pi']
+    tau_star = wheel.radius * mu * wheel.normal_force
+    assert np.mean(s_lq[-200:]) == pytest.approx(0.2, abs=0.01)
+    assert np.max(np.abs(s_lq[-200:] - 0.2)) < 0.03
+    assert np.mean(tau_lq[-200:]) == pytest.approx(tau_star, rel=0.01)
+    assert s_pi[-1] > 0.8          # 0.3 m/s rim speed at 0.05 m/s ground speed
+
+
+def test_speed_pi_tracks_the_setpoint_and_feedforward_adds_torque(wheel):
+    params = TractionParams(mode='speed_pi')
+    loop = WheelLoop(2, params, wheel)
+    out = loop.step(DT, [1.0, 1.0], [1.0, 1.0], [0.06, 0.06], feedforward=[0.0, 0.5])
+    assert out.torque == pytest.approx([0.0, 0.5])
+    out = loop.step(DT, [1.0, 1.0], [0.5, 0.5], [0.03, 0.03])
+    assert out.torque[0] == pytest.approx(params.speed_kp * 0.5 + loop.integral[0] -
+                                          DT * params.speed_ki * 0.5, rel=1e-9)
+
+
+def test_anti_windup_when_the_motor_saturates(wheel):
+    """A stalled wheel saturates the motor for 5 s; the moment its error reverses, the torque
+    leaves the limit (no wound-up integrator to unwind)."""
+    params = TractionParams(mode='speed_pi', torque_limit=0.5)
+    loop = WheelLoop(1, params, wheel)
+    for _ in range(500):
+        out = loop.step(DT, [2.0], [0.0], [0.0])
+    assert out.torque[0] == 0.5 and out.saturated[0]
+    tt = params.tracking_time
+    # integrator held within the tracking band above the limit
+    assert loop.integral[0] <= 0.5 + params.speed_ki * 2.0 * tt + 1e-9
+    # now the wheel overspeeds: torque must come off the limit within two ticks
+    out1 = loop.step(DT, [2.0], [2.5], [0.15])
+    out2 = loop.step(DT, [2.0], [2.5], [0.15])
+    assert out2.torque[0] < 0.5 - 0.01 and out1.torque[0] <= 0.5
+
+
+def _spin_down(wheel, tracking_time):
+    """A wheel in the air (no friction) spinning at 5x its ground-speed estimate, with a motor
+    limit of 0.05 N m: the driving-slip limiter wants a large braking torque, the motor
+    saturates for ~0.3 s, then the slip reaches its set-point."""
+    v = 0.05
+    params = TractionParams(mode='lq', torque_limit=0.05, tracking_time=tracking_time)
+    loop = WheelLoop(1, params, wheel)
+    contact = CoulombWheel(wheel, 0.0, v)
+    contact.omega = 5.0 * v / wheel.radius
+    slips, saturated = [], []
+    for _ in range(300):
+        out = loop.step(DT, [2.0 * v / wheel.radius], [contact.omega], [v])
+        slips.append(contact.advance(out.torque[0], DT))
+        saturated.append(out.saturated[0] and out.limited[0] == 1)
+    slips = np.array(slips)
+    first = int(np.argmax(slips <= params.slip_setpoint))
+    return slips, first, np.array(saturated)
+
+
+def test_slip_limiter_anti_windup_when_the_motor_saturates(wheel):
+    """Back-calculation keeps the limiter's integral at what the motor can do, so when the
+    saturated wheel reaches S* the torque returns at once: a small dip, never braking slip.
+    Without it (tracking time 10 s) the wound-up integral drives the wheel into braking."""
+    slips, first, saturated = _spin_down(wheel, TractionParams().tracking_time)
+    assert saturated[:first].sum() >= 10          # it really was limited and saturated
+    assert np.min(slips[first:]) > 0.05
+    assert slips[-1] == pytest.approx(0.2, abs=1e-3)
+    slips_nt, first_nt, _ = _spin_down(wheel, 10.0)
+    assert np.min(slips_nt[first_nt:]) < 0.0     # braking slip from the wound-up integral
+
+
+# -- contact geometry and velocity estimate ------------------------------------------------------
+
+def test_ground_speeds_on_flat_ground_and_a_pitching_bogie(model):
+    geo = WheelGeometry(model)
+    rows = geo.rows({}, {}, np.eye(3))
+    assert np.allclose(rows.tangent, [1.0, 0.0, 0.0])
+    assert np.allclose(rows.ground_speeds([0.05, 0.0, 0.0], [0, 0, 0]), 0.05)
+    # yaw rate: left wheels (y > 0) slower, right faster by w * y
+    g = rows.ground_speeds([0.0, 0.0, 0.0], [0.0, 0.0, 0.1])
+    y = model.wheel_centres()[:, 1]
+    assert np.allclose(g, -0.1 * y)
+    # the left bogie turning nose up about its pivot lifts the front wheel, sinks the middle
+    rate = {'left_bogie_joint': -0.2}
+    rows = geo.rows({}, rate, np.eye(3), contact_angles=[math.pi / 2] + [0.0] * 5)
+    frames = model.joint_frames()
+    pivot = frames['left_bogie_joint'][0]
+    lever = rows.point[0] - pivot
+    expected = (-0.2 * np.cross([0.0, 1.0, 0.0], lever)) @ rows.tangent[0]
+    assert rows.tangent[0] == pytest.approx([0.0, 0.0, 1.0], abs=1e-12)  # a wall: tangent up
+    assert rows.ground_speeds(np.zeros(3), np.zeros(3))[0] == pytest.approx(expected)
+    assert expected > 0
+
+
+def _imu_still(v_dot=(0.0, 0.0, 0.0)):
+    return ImuReading(orientation=np.array([0.0, 0.0, 0.0, 1.0]), angular_velocity=np.zeros(3),
+                      linear_acceleration=np.array(v_dot) + np.array([0.0, 0.0, 9.81]))
+
+
+def test_estimate_ignores_a_spinning_wheel(model):
+    """Rover at 0.05 m/s on flat ground; the front-left wheel spins at twice its rim speed.
+    The estimate stays at 0.05 (IMU + five good wheels), the spinning wheel is not trusted and
+    reads slip 0.5."""
+    ctl = TractionController(model, TractionParams(mode='speed_pi'))
+    ctl.estimator.reset(velocity=[0.05, 0.0, 0.0])
+    r = model.wheel_radius
+    joints = [w.joint for w in model.wheels]
+    for k in range(300):
+        omega = np.full(6, 0.05 / r)
+        if k >= 50:
+            omega[0] = 0.10 / r
+        vel = dict(zip(joints, omega))
+        out = ctl.step(k * DT, {}, vel, _imu_still(), np.full(6, 0.05 / r))
+    assert out.body_velocity[0] == pytest.approx(0.05, abs=5e-4)
+    assert not out.trusted[0] and out.trusted[1:].all()
+    assert out.slip[0] == pytest.approx(0.5, abs=0.01)
+    assert np.allclose(out.slip[1:], 0.0, atol=0.01)
+
+
+def test_estimate_rides_the_imu_when_every_wheel_spins(model):
+    """Rover at rest for 5 s (the filter learns the bias), then stuck (true speed 0) with all
+    six wheels suddenly at 0.05 m/s rim speed: the filter keeps the IMU's zero, so the slip
+    reads ~1, not 0. The IMU carries it until its own uncertainty covers the wheels' story
+    (several seconds at this noise level)."""
+    ctl = TractionController(model, TractionParams(mode='speed_pi'))
+    r = model.wheel_radius
+    joints = [w.joint for w in model.wheels]
+    for k in range(500):
+        ctl.step(k * DT, {}, dict(zip(joints, np.zeros(6))), _imu_still(), np.zeros(6))
+    for k in range(500, 800):
+        out = ctl.step(k * DT, {}, dict(zip(joints, np.full(6, 0.05 / r))), _imu_still(),
+                       np.full(6, 0.05 / r))
+        assert not out.trusted.any()
+    assert abs(out.body_velocity[0]) < 1e-3
+    assert np.all(out.slip > 0.95)
+    assert out.velocity_sigma < 0.01
+
+
+def test_estimator_learns_the_accelerometer_bias_while_the_wheels_agree():
+    est = BodyVelocityEstimator(accel_noise=0.01, bias_walk=1e-5)
+    bias = np.array([0.02, 0.0, -0.01])
+    rot = np.eye(3)
+    for _ in range(2000):
+        est.predict(DT, rot, bias + [0.0, 0.0, 9.81])
+        est.update(np.eye(3)[[0, 2]], [0.0, 0.0], [1e-6, 1e-6])
+    assert est.bias[0] == pytest.approx(0.02, abs=2e-3)
+    assert est.bias[2] == pytest.approx(-0.01, abs=2e-3)
+
+
+def test_controller_refuses_non_finite_input_and_never_outputs_nan(model):
+    ctl = TractionController(model)
+    joints = [w.joint for w in model.wheels]
+    vel = dict(zip(joints, np.zeros(6)))
+    with pytest.raises(TractionError):
+        ctl.step(0.0, {}, vel, _imu_still(), [float('nan')] * 6)
+    with pytest.raises(TractionError):
+        ctl.step(0.0, {}, {**vel, joints[2]: float('inf')}, _imu_still(), np.zeros(6))
+    with pytest.raises(TractionError):
+        ctl.step(0.0, {}, {}, _imu_still(), np.zeros(6))
+    bad_imu = _imu_still()
+    bad_imu.orientation = np.zeros(4)
+    with pytest.raises(TractionError):
+        ctl.step(0.0, {}, vel, bad_imu, np.zeros(6))
+    out = ctl.step(0.0, {}, vel, _imu_still(), np.full(6, 1.0))
+    assert np.all(np.isfinite(out.torque)) and np.all(np.abs(out.torque) <= 3.0)
+
+
+def test_configure_redesigns_the_gains_at_once(model):
+    ctl = TractionController(model)
+    before = ctl.loop.schedule.gains(0.05)[0, 1]
+    ctl.configure(TractionParams(q_integral=4 * TractionParams().q_integral))
+    assert ctl.loop.schedule.gains(0.05)[0, 1] == pytest.approx(2.0 * before)
