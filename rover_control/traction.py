@@ -178,6 +178,7 @@ import numpy as np
 from scipy.linalg import solve_continuous_are
 
 from rover_control.geometry import RoverModel
+from rover_control.kinematics import RoverKinematics
 
 GRAVITY = 9.81                   # m/s^2
 MODES = ('speed_pi', 'lq')
@@ -674,22 +675,22 @@ class ContactRows:
 
 
 class WheelGeometry:
-    """Contact frames and ground speeds of a RoverModel's wheels.
+    """Contact frames, contact-point velocities and ground speeds of a RoverModel's wheels.
 
-    The same definitions as ``rover_control.kinematics`` (seed 002 contact frame C_i): axle
-    ``a_i``, world up ``z_w``, heading ``f_i = a_i x z_w / |.|``, wheel-plane up
-    ``u_i = f_i x a_i``;
-    the contact normal ``n_i = -sin(rho_i) f_i + cos(rho_i) u_i`` for a known contact angle
-    ``rho_i``, else base_link's z projected into the wheel plane (ground parallel to the body);
-    contact point ``c_i = o_i - r n_i``, tangent ``t_i = a_i x n_i``. A wheel's travelling speed is
-    that of its contact point carried by the body and by every joint on its chain except the
-    axle: ``t_i . (v_b + w_b x c_i + sum_j qdot_j k_j x (c_i - p_j))``; rolling without slip makes
-    it ``r omega_i``, which is the ``v`` of seed 002's slip ratio.
+    The contact frames (seed 002 contact frame C_i: tangent, normal, axle, contact point, with
+    the ground taken parallel to the body where a contact angle is unknown) are
+    ``rover_control.kinematics.RoverKinematics.contact_geometry``'s, so there is one definition.
+    What this adds is each contact point's velocity carried by the suspension and steering
+    joints (every joint on the wheel's chain but its own axle), ``sum_j qdot_j k_j x (c_i - p_j)``,
+    as a 3-vector, which the velocity filter needs for its side-slip and normal rows. A wheel's
+    travelling speed is then ``t_i . (v_b + w_b x c_i + carried_i)``, the same number as
+    ``kinematics.wheel_ground_speeds`` (asserted in the tests): rolling without slip makes it
+    ``r omega_i``, the ``v`` of seed 002's slip ratio.
     """
 
     def __init__(self, model: RoverModel):
         self.model = model
-        self.radius = float(model.wheel_radius)
+        self.kinematics = RoverKinematics(model)
         self._origins = {name: j.origin() for name, j in model.joints.items()}
         self._chains = [tuple(j.name for j in model.chain(w.link)
                               if j.kind != 'fixed' and j.name != w.joint)
@@ -718,39 +719,19 @@ class WheelGeometry:
                 poses[joint.child] = child
             else:
                 poses[joint.child] = frame
-        z_world = rotation.T @ np.array([0.0, 0.0, 1.0])
-        z_body = np.array([0.0, 0.0, 1.0])
-        tangent = np.empty((n, 3))
-        normals = np.empty((n, 3))
-        axles = np.empty((n, 3))
-        point = np.empty((n, 3))
+        geo = self.kinematics.contact_geometry(attitude=rotation, contact_angles=rho,
+                                               poses=poses)
         carried = np.zeros((n, 3))
-        known = np.zeros(n, dtype=bool)
-        for k, wheel in enumerate(model.wheels):
-            pose = poses[wheel.link]
-            axle = pose[:3, :3] @ model.joints[wheel.joint].axis
-            if rho is not None and math.isfinite(rho[k]):
-                f = _cross(axle, z_world)
-                f /= max(np.linalg.norm(f), _EPS)
-                u = _cross(f, axle)
-                normal = -math.sin(rho[k]) * f + math.cos(rho[k]) * u
-                known[k] = True
-            else:
-                normal = z_body - (z_body @ axle) * axle
-                normal /= max(np.linalg.norm(normal), _EPS)
-            c = pose[:3, 3] - self.radius * normal
-            t = _cross(axle, normal)
-            tangent[k] = t / max(np.linalg.norm(t), _EPS)
-            normals[k] = normal
-            axles[k] = axle
-            point[k] = c
+        for k in range(n):
+            c = geo.point[k]
             for name in self._chains[k]:
                 rate = float(qdot.get(name, 0.0))
                 if rate:
                     origin, axis = frames[name]
                     carried[k] += rate * _cross(axis, c - origin)
-        return ContactRows(tangent=tangent, normal=normals, axle=axles, point=point,
-                           carried=carried, known=known)
+        known = np.zeros(n, dtype=bool) if rho is None else np.isfinite(rho)
+        return ContactRows(tangent=geo.tangent, normal=geo.normal, axle=geo.axle,
+                           point=geo.point, carried=carried, known=known)
 
 
 def _cross(a, b) -> np.ndarray:

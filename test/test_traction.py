@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from rover_control.geometry import load_rover
+from rover_control.kinematics import RoverKinematics
 from rover_control.traction import (augmented_system, BodyVelocityEstimator, GainSchedule,
                                     ImuReading, lq_gains, lq_gains_closed_form,
-                                    slip_linearisation, slip_ratio, TractionController,
-                                    TractionError, TractionParams, WheelGeometry, WheelLoop,
-                                    WheelSlipModel)
+                                    quaternion_matrix, slip_linearisation, slip_ratio,
+                                    TractionController, TractionError, TractionParams,
+                                    WheelGeometry, WheelLoop, WheelSlipModel)
 
 DT = 0.01   # s, the plant's control period
 
@@ -316,6 +317,26 @@ def test_ground_speeds_on_flat_ground_and_a_pitching_bogie(model):
     assert rows.tangent[0] == pytest.approx([0.0, 0.0, 1.0], abs=1e-12)  # a wall: tangent up
     assert rows.ground_speeds(np.zeros(3), np.zeros(3))[0] == pytest.approx(expected)
     assert expected > 0
+
+
+def test_ground_speeds_are_the_kinematics_modules(model):
+    """One definition: the slip's ground speed equals kinematics.wheel_ground_speeds for a
+    tilted, articulated, moving rover with some contact angles unknown."""
+    rng = np.random.default_rng(3)
+    kin = RoverKinematics(model)
+    geo = WheelGeometry(model)
+    for _ in range(5):
+        q = {j: rng.uniform(-0.3, 0.3) for j in model.movable_joints}
+        qdot = {j: rng.uniform(-0.5, 0.5) for j in model.movable_joints}
+        twist = rng.uniform(-0.2, 0.2, 6)
+        rho = rng.uniform(-0.6, 0.6, 6)
+        rho[[1, 4]] = np.nan
+        rot = quaternion_matrix(rng.normal(size=4))
+        expected = kin.wheel_ground_speeds(q, twist, contact_angles=rho, attitude=rot,
+                                           qdot=qdot)
+        rows = geo.rows(q, qdot, rot, rho)
+        assert rows.ground_speeds(twist[:3], twist[3:]) == pytest.approx(expected, abs=1e-12)
+        assert rows.known.tolist() == [True, False, True, True, False, True]
 
 
 def _imu_still(v_dot=(0.0, 0.0, 0.0)):
