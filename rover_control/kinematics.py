@@ -36,16 +36,25 @@ forward speed ``v`` and yaw rate ``w`` puts the centre at ``C = (x_c, R)`` with 
     v(p) = w z x (p - C) = (v - w p_y,  w (p_x - x_c))                             (IK-1)
 
 which never divides by ``w``: straight driving (``w = 0``) and the in-place turn (``v = 0``) are
-the same formula's limits. A wheel rolls without side slip when its heading is parallel to the
-velocity of its steering axis point ``s_i``, so the steering angle is
+the same formula's limits; the base_link origin itself moves at ``(v, -w x_c)``. A wheel rolls
+without side slip when its heading is parallel to the velocity of its contact point ``p_i``. For
+a vertical steering axis through the wheel centre (this rover, suspension level) that is
 
     psi_i = atan2(w (x_i - x_c), v - w y_i)                                        (IK-2)
 
 which for ``w != 0`` is seed 002's ``psi_i = atan((x_i - x_c) / (R - l_i))`` for the left wheels
 (``y_i = +l_i``) and ``atan((x_i - x_c) / (R + l_i))`` for the right (``y_i = -l_i``), with the
-branch chosen by atan2 instead of by the sign of ``R``. Each wheel is then commanded the speed of
-its point along its heading ``h_i``: ``u_i = v(s_i) . h_i`` (m/s), negative when it rolls
-backward (reverse; flipped wheels; the rear of an in-place turn).
+branch chosen by atan2 instead of by the sign of ``R``. In general (a bogie pitched on rough
+ground tilts the steering axes it carries; a wheel may sit off its steering axis) the condition
+is that the steered axle ``a(psi) = Rot(k, psi) a_0`` be perpendicular to the contact velocity:
+``A cos psi + B sin psi + C = 0`` (``_roots``), re-solved a few times as the contact point moves
+with ``psi`` (``_branch``); for the level rover it is IK-2 exactly. Each wheel is then commanded
+the speed of its contact point along its heading, ``u_i`` (m/s), negative when it rolls backward
+(reverse; flipped wheels; the rear of an in-place turn).
+
+Misaligned middle wheels. When the differential tilts the rockers oppositely, the two middle
+wheels no longer share an axle line and no turning centre suits both: seed 002's mean x is used
+and they scrub sideways a little; the forward kinematics' residual shows it.
 
 Steering limits. ``psi_i`` and ``psi_i -/+ pi`` with the speed reversed give the same wheel
 motion; the angle inside the joint limits is used (the one nearer the current steering angle
@@ -60,10 +69,10 @@ Contact angles (seed 002 eq. (15)-(17): "wheel speeds follow from each wheel's d
 turning centre and its contact angle"). IK-1 is the motion in the base_link x-y plane, which is
 what ``cmd_vel`` means (REP 103, base frame). A wheel on a bump moves along its ground tangent
 ``t_i`` (contact angle ``rho_i`` from the world horizontal in the wheel plane, positive when the
-ground rises ahead), so it must roll at ``|u_i| / |P t_i|`` along the ground for the projection
-``P`` onto the base x-y plane to match: rolling rate ``omega_i = u_i / (r |P t_i|)``. Without
-contact angles the ground is taken parallel to the base x-y plane (``|P t_i| = 1``), which is
-exact on flat ground and on any uniform slope.
+ground rises ahead), so its speed along the ground must be ``u_i = v(p_i) . P t_i / |P t_i|^2``
+for the projection ``P`` onto the base x-y plane to match IK-1 (``|P t_i|`` floored at
+cos 75 degrees): rolling rate ``omega_i = u_i / r``. Without contact angles the ground is taken
+parallel to the base x-y plane (``|P t_i| = 1``), exact on flat ground and on any uniform slope.
 
 Forward kinematics: derivation (seed 002 section 4, eq. (10)-(13))
 -----------------------------------------------------------------
@@ -223,8 +232,8 @@ class IKResult:
 
     steering: (n_steered,) joint angle targets, rad, in ``steered_names`` order.
     rolling_rate: (n_wheels,) axle rates, rad/s, + rolls forward (wheel order).
-    ground_speed: (n_wheels,) m/s, each wheel's signed speed along its heading in the base x-y
-        plane (``u_i`` of IK-1), before the contact-angle correction.
+    ground_speed: (n_wheels,) m/s, each wheel's signed speed along its ground tangent (``u_i``,
+        contact angles included); rolling_rate = ground_speed / r.
     v, w: the forward speed (m/s) and yaw rate (rad/s) these outputs achieve after limits.
     x_c: turning-centre line, m (base x).  turning_radius: m (+ left, inf straight, 0 in place).
     flipped: (n_steered,) bool, wheel turned 180 degrees with its speed reversed.
@@ -464,9 +473,14 @@ class RoverKinematics:
             current = np.asarray(current_steering, dtype=float).reshape(-1)
             if current.shape != (m,) or not np.all(np.isfinite(current)):
                 raise KinematicsError(f'current_steering needs {m} finite angles')
+        rho = _per_wheel('contact_angles', contact_angles, n, allow_nan=True)
+        if rho is None:
+            rho = np.full(n, np.nan)
+        z_world = rotation_from_attitude(attitude).T @ np.array([0.0, 0.0, 1.0])
         poses, frames = self._poses(q)
         x_c = self.turning_centre_x(poses=poses)
         geo = self._steering_geometry(poses, frames, q)
+        ctx = (x_c, geo, current, lower, upper, rho, z_world)
 
         if abs(v) < EPS_SPEED and abs(w) < EPS_RATE:
             return IKResult(steering=np.clip(current, lower, upper), rolling_rate=np.zeros(n),
@@ -476,13 +490,13 @@ class RoverKinematics:
                             wheel_names=self.wheel_names)
 
         yaw_scale = 1.0
-        sol = self._solve(v, w, x_c, geo, current, lower, upper)
+        sol = self._solve(v, w, *ctx)
         if sol is None:
             # Widen the turn: largest fraction of w for which every steered wheel fits.
             lo_k, hi_k = 0.0, 1.0
             for _ in range(50):
                 mid = 0.5 * (lo_k + hi_k)
-                if self._solve(v, mid * w, x_c, geo, current, lower, upper) is None:
+                if self._solve(v, mid * w, *ctx) is None:
                     hi_k = mid
                 else:
                     lo_k = mid
@@ -495,29 +509,12 @@ class RoverKinematics:
                                 flipped=np.zeros(m, dtype=bool), yaw_scale=0.0, hold=True,
                                 steered_names=self.steered_names,
                                 wheel_names=self.wheel_names)
-            sol = self._solve(v, w, x_c, geo, current, lower, upper)
+            sol = self._solve(v, w, *ctx)
             if sol is None:  # 0 is always reachable when it is inside the limits
                 raise KinematicsError('no steering solution inside the steering limits '
                                       f'[{lower.tolist()}, {upper.tolist()}]')
-        steering, flipped, speed, axles = sol
-
-        # Contact-angle correction: roll at |u_i| / |P t_i| along the ground (module docstring).
-        factor = np.ones(n)
-        if contact_angles is not None:
-            rho = _per_wheel('contact_angles', contact_angles, n, allow_nan=True)
-            rot = rotation_from_attitude(attitude)
-            z_world = rot.T @ np.array([0.0, 0.0, 1.0])
-            for k in range(n):
-                if not math.isfinite(rho[k]):
-                    continue
-                a = axles[k]
-                f = cross3(a, z_world)
-                f /= max(np.linalg.norm(f), 1e-12)
-                u = cross3(f, a)
-                nrm = -math.sin(rho[k]) * f + math.cos(rho[k]) * u
-                t = cross3(a, nrm)
-                factor[k] = max(math.hypot(t[0], t[1]), math.cos(MAX_TILT))
-        rate = speed / (self.radius * factor)
+        steering, flipped, speed = sol
+        rate = speed / self.radius
 
         speed_scale = 1.0
         peak = float(np.max(np.abs(rate))) if n else 0.0
@@ -550,59 +547,112 @@ class RoverKinematics:
                         undo @ axle))
         return out
 
-    def _solve(self, v, w, x_c, geo, current, lower, upper):
-        """IK-1/IK-2 for every wheel, or None when a steered wheel cannot fit its limits.
+    def _contact(self, centre, axle, rho, z_world) -> tuple:
+        """(contact point, unit rolling tangent) of one wheel, base_link (see contact_geometry)."""
+        if math.isfinite(rho):
+            f = cross3(axle, z_world)
+            f /= max(math.sqrt(f @ f), 1e-12)
+            u = cross3(f, axle)
+            nrm = -math.sin(rho) * f + math.cos(rho) * u
+        else:
+            nrm = np.array([0.0, 0.0, 1.0]) - axle[2] * axle
+            nrm /= max(math.sqrt(nrm @ nrm), 1e-12)
+        t = cross3(axle, nrm)
+        return centre - self.radius * nrm, t / max(math.sqrt(t @ t), 1e-12)
 
-        Returns (steering (m,), flipped (m,), ground speed (n,), axles (n, 3)).
+    @staticmethod
+    def _planar(v, w, x_c, p) -> np.ndarray:
+        """IK-1: velocity of body point p in the base x-y plane, m/s."""
+        return np.array([v - w * p[1], w * (p[0] - x_c), 0.0])
+
+    @staticmethod
+    def _roots(axis, axle0, vel) -> Optional[tuple]:
+        """The two steering angles psi (rad, about ``axis``) at which the steered axle
+        a(psi) = Rot(axis, psi) axle0 is perpendicular to the contact velocity (no side slip).
+
+        a(psi) . vel = A cos psi + B sin psi + C with A = (a0 - k (k.a0)) . vel,
+        B = (k x a0) . vel, C = (k . a0)(k . vel) (Rodrigues); for a steering axis square to the
+        axle (C = 0) the roots are phi +- pi/2, phi = atan2(B, A): IK-2 and its flip. None when
+        the velocity vanishes (any angle will do).
+        """
+        ka = axis @ axle0
+        big_a = (axle0 - ka * axis) @ vel
+        big_b = cross3(axis, axle0) @ vel
+        big_c = ka * (axis @ vel)
+        amp = math.hypot(big_a, big_b)
+        if amp < 1e-12:
+            return None
+        phi = math.atan2(big_b, big_a)
+        d = math.acos(max(-1.0, min(1.0, -big_c / amp)))
+        return phi + d, phi - d
+
+    def _wheel_at(self, g, psi, v, w, x_c, rho, z_world) -> tuple:
+        """(contact velocity, axle, tangent) of steered wheel geometry g at angle psi."""
+        _, origin, axis, offset, axle0 = g
+        rot = axis_angle_matrix(axis, psi)
+        a = rot @ axle0
+        p, t = self._contact(origin + rot @ offset, a, rho, z_world)
+        return self._planar(v, w, x_c, p), a, t
+
+    def _branch(self, g, psi, v, w, x_c, rho, z_world) -> float:
+        """Refine one steering root by fixed-point iteration: the contact point moves with the
+        angle when the wheel is offset from, or tilted against, its steering axis."""
+        for _ in range(12):
+            vel, _, _ = self._wheel_at(g, psi, v, w, x_c, rho, z_world)
+            roots = self._roots(g[2], g[4], vel)
+            if roots is None:
+                return psi
+            new = min((psi + wrap_angle(r - psi) for r in roots), key=lambda r: abs(r - psi))
+            if abs(new - psi) < 1e-13:
+                return new
+            psi = new
+        return psi
+
+    @staticmethod
+    def _along(vel, t) -> float:
+        """Signed ground speed along tangent t whose base x-y projection matches vel:
+        vel . t_h / |t_h|^2 (t_h the projection, |t_h| floored at cos(MAX_TILT))."""
+        th2 = max(t[0] * t[0] + t[1] * t[1], math.cos(MAX_TILT) ** 2)
+        return float((vel[0] * t[0] + vel[1] * t[1]) / th2)
+
+    def _solve(self, v, w, x_c, geo, current, lower, upper, rho, z_world):
+        """IK for every wheel at (v, w), or None when a steered wheel cannot fit its limits.
+
+        Returns (steering (m,), flipped (m,), ground speed along each tangent (n,), m/s).
         """
         m = len(self.steered)
         steering = np.zeros(m)
         flipped = np.zeros(m, dtype=bool)
         speed = np.zeros(len(geo))
-        axles = np.zeros((len(geo), 3))
-        z = np.array([0.0, 0.0, 1.0])
-        for k, (s, origin, axis, offset, axle0) in enumerate(geo):
-            if s is None:
-                p = origin  # the wheel centre of an unsteered wheel
-                vel = np.array([v - w * p[1], w * (p[0] - x_c), 0.0])
-                h = cross3(axle0, z)
-                h /= max(np.linalg.norm(h), 1e-12)
-                speed[k] = vel @ h
-                axles[k] = axle0
+        for k, g in enumerate(geo):
+            s = g[0]
+            if s is None:   # unsteered: (None, centre, None, None, axle)
+                p, t = self._contact(g[1], g[4], rho[k], z_world)
+                speed[k] = self._along(self._planar(v, w, x_c, p), t)
                 continue
-            h0 = cross3(axle0, z)
-            angle = 0.0
-            for _ in range(8):  # fixed point: the centre moves with the angle if offset
-                rot = axis_angle_matrix(axis, angle)
-                p = origin + rot @ offset
-                vel = np.array([v - w * p[1], w * (p[0] - x_c), 0.0])
-                vp = vel - (vel @ axis) * axis
-                hp = h0 - (h0 @ axis) * axis
-                new = math.atan2(axis @ cross3(hp, vp), hp @ vp)            # IK-2
-                done = abs(wrap_angle(new - angle)) < 1e-13
-                angle = new
-                if done or np.linalg.norm(offset - (offset @ axis) * axis) < 1e-12:
-                    break
-            choice = self._pick(angle, current[s], lower[s], upper[s])
+            vel, _, _ = self._wheel_at(g, 0.0, v, w, x_c, rho[k], z_world)
+            roots = self._roots(g[2], g[4], vel)
+            if roots is None:       # the wheel's contact does not move: keep its angle
+                cands = [(float(np.clip(current[s], lower[s], upper[s])), False, 0.0)]
+            else:
+                cands = []
+                for r in roots:
+                    psi = self._branch(g, r, v, w, x_c, rho[k], z_world)
+                    vel, _, t = self._wheel_at(g, psi, v, w, x_c, rho[k], z_world)
+                    u = self._along(vel, t)
+                    cands.append((wrap_angle(psi), u < 0.0, u))
+                cands.sort(key=lambda c: c[1])     # the forward-rolling one first
+            choice = self._pick(cands, current[s], lower[s], upper[s])
             if choice is None:
                 return None
-            steering[s], flipped[s] = choice
-            rot = axis_angle_matrix(axis, steering[s])
-            a = rot @ axle0
-            p = origin + rot @ offset
-            vel = np.array([v - w * p[1], w * (p[0] - x_c), 0.0])
-            h = cross3(a, z)
-            h /= max(np.linalg.norm(h), 1e-12)
-            speed[k] = vel @ h
-            axles[k] = a
-        return steering, flipped, speed, axles
+            steering[s], flipped[s], speed[k] = choice
+        return steering, flipped, speed
 
     @staticmethod
-    def _pick(angle: float, current: float, lower: float, upper: float):
-        """(angle, flipped) inside [lower, upper]: ``angle`` or ``angle -/+ pi``, or None."""
-        primary = wrap_angle(angle)
-        other = primary - math.pi if primary > 0.0 else primary + math.pi
-        fits = [(a, f) for a, f in ((primary, False), (other, True)) if lower <= a <= upper]
+    def _pick(cands: list, current: float, lower: float, upper: float):
+        """The (angle, flipped, speed) candidate inside [lower, upper]: the one nearer the
+        current angle when both fit, else the only one; None when none does."""
+        fits = [c for c in cands if lower <= c[0] <= upper]
         if not fits:
             return None
         if len(fits) == 1:
