@@ -1,0 +1,546 @@
+"""Quasi-static contact-force model of a passive-suspension rover (seeds 000 and 001), in 3D.
+
+No rclpy here: ``rover_control.torque_optimizer`` builds its programmes on this, and
+``rover_control.torque_optimizer_node`` wraps both.
+
+Frames and units: every vector is in ``base_link`` (REP 103: x forward, y left, z up), SI units
+(m, N, N m, rad). The rover description (``rover_control.geometry.RoverModel``) supplies every
+length, mass and joint axis: nothing about the rover is hard-coded here.
+
+Contact model (seed 000 section 5, seed 001 section 5)
+------------------------------------------------------
+Each wheel ``i`` touches the ground at one point. Its contact frame is built from the wheel's
+axle ``a_i`` and the "up" direction (the opposite of gravity, body frame, from the attitude):
+
+    f_i = (a_i x up) / |a_i x up|      the wheel's horizontal heading (forward)
+    u_i = f_i x a_i                    "up" within the wheel plane
+    n_i = cos(rho_i) u_i - sin(rho_i) f_i     ground normal (ground -> wheel)
+    t_i = a_i x n_i                    contact tangent in the wheel plane (+ forward)
+    c_i = centre_i - r n_i             contact point
+
+``rho_i`` is the contact angle: the angle of the ground tangent from the horizontal in the
+wheel plane, positive when the ground rises ahead (the plant's convention). The contact force
+is ``F_i = N_i n_i + T_i t_i + L_i a_i``: normal force N_i, traction T_i along the tangent in
+the wheel plane (+ driving forward) and lateral force L_i along the axle. The motor torque that
+holds the wheel in equilibrium is ``Gamma_i = r T_i`` (moment of F_i about the axle: the contact
+lies r below the centre along -n_i and (-r n_i) x (T_i t_i) . a_i = -r T_i; the wheel's own
+weight acts at its centre). This is seed 000 eq. (36)'s ``r |T_i|`` with a sign.
+
+Equilibrium by virtual work
+---------------------------
+Generalised coordinates: the base pose (virtual translation dp and rotation dtheta, base frame)
+and the movable joints q. With w the load per unit mass (gravity minus the measured
+acceleration, ``w = g - a``, body frame; ``w = -specific force`` when the acceleration is used in
+full) every link k carries m_k w at its centre of mass p_k. A virtual displacement moves a
+point by ``dp + dtheta x p + J_p dq`` (``J_p`` from ``RoverModel.point_jacobian``) and the
+virtual work of contact forces, loads and joint torques must vanish:
+
+    sum_i F_i . dc_i + sum_k m_k w . dp_k + sum_j Gamma_j dq_j = 0.
+
+* dp, dtheta arbitrary: the whole-rover wrench balance (seed 000 eq. (32), A C = D):
+  ``sum_i F_i = -M w`` and ``sum_i c_i x F_i = -sum_k m_k p_k x w`` (moments about the
+  base_link origin).
+* dq over the passive joints, restricted to motions the loop constraints allow: the gear of the
+  differential ``q_left_rocker = -q_right_rocker`` allows only ``dq_left = -dq_right``, so the
+  two rockers give ONE equation, ``Q_left - Q_right = 0`` (the gear's reaction does no work on
+  an allowed motion and drops out), and each bogie gives ``Q_bogie = 0``. In general the
+  admissible passive motions are the null space of the constraint Jacobian ``C dq = 0``
+  (gear rows ``dq_a - ratio dq_b``; point rows ``(J_a - J_b) dq``), spanned by one basis vector
+  per independent passive joint (seed 001 eq. (10) ``J^T X_f = Gamma`` with Gamma = 0 at the
+  passive joints). ``Q_j`` is the generalised force on joint j,
+  ``Q_j = sum_i J_ci[:, j] . F_i + sum_k m_k J_pk[:, j] . w``.
+* Steering joints are held by position servos (any torque) and wheel joints give
+  ``Gamma_i = r T_i`` above: neither adds an equation.
+
+For the six-wheel rocker-bogie this is 6 + 3 = 9 equations in 18 unknowns. Given the tractions
+and lateral forces the normal forces follow (the suspension is statically determinate in N), so
+the optimiser chooses T and L (seed 000 eq. (33)-(36)).
+
+``equilibrium`` computes all this from one forward-kinematics pass (Jacobian columns
+``axis_j x (p - o_j)``, generalised forces as moments about the joint axes);
+``equilibrium_by_point_jacobian`` is the same derivation written literally with
+``RoverModel.point_jacobian`` and is the reference the tests compare it with.
+
+Not modelled: rotational inertia (angular acceleration of the body), rolling resistance,
+steering-joint compliance, wheel angles (a wheel's rotation about its axle changes nothing
+here). Wheel angles in ``q`` are ignored.
+
+Example::
+
+    >>> qs = QuasiStaticModel(load_rover('rover_6w.yaml'))
+    >>> eq = qs.equilibrium({}, np.zeros(6))          # level, flat ground, gravity only
+    >>> eq.matrix.shape, eq.rows[-1]
+    ((9, 18), 'right_bogie_joint')
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Mapping, Optional, Sequence
+
+import numpy as np
+from scipy.linalg import qr
+
+from rover_control.geometry import RoverModel
+
+GRAVITY = 9.81  # m/s^2
+WRENCH_ROWS = ('force_x', 'force_y', 'force_z', 'moment_x', 'moment_y', 'moment_z')
+
+
+class QuasiStaticError(ValueError):
+    """Input to the quasi-static model is malformed; the message says which and why."""
+
+
+# --------------------------------------------------------------------------------------------
+# Attitude helpers
+# --------------------------------------------------------------------------------------------
+
+def up_from_quaternion(quaternion: Sequence[float]) -> np.ndarray:
+    """World "up" (+z) expressed in the body frame, from a body -> world quaternion (x, y, z, w).
+
+    Raises QuasiStaticError for a non-finite or zero quaternion.
+    """
+    x, y, z, w = (float(v) for v in quaternion)
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if not math.isfinite(norm) or norm < 1e-9:
+        raise QuasiStaticError(f'quaternion {quaternion!r} is not a finite non-zero rotation')
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    # Third row of R(body -> world) = R^T e_z, the world z axis in body coordinates.
+    return np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x),
+                     1.0 - 2.0 * (x * x + y * y)])
+
+
+def load_per_unit_mass(up: Sequence[float], specific_force: Optional[Sequence[float]] = None,
+                       acceleration_weight: float = 1.0, gravity: float = GRAVITY) -> np.ndarray:
+    """Load on every link per unit mass, body frame (m/s^2): ``w = g - k a``.
+
+    ``g = -gravity * up``. The IMU's specific force is ``s = a - g``, so the body's acceleration is
+    ``a = s + g``; ``acceleration_weight`` k in [0, 1] says how much of it the quasi-static model
+    takes (k = 1 gives ``w = -s``, k = 0 pure gravity). Without ``specific_force``, pure gravity.
+    """
+    up = _unit(up, 'up')
+    g = -float(gravity) * up
+    if specific_force is None or acceleration_weight == 0.0:
+        return g
+    s = np.asarray(specific_force, dtype=float).reshape(3)
+    if not np.all(np.isfinite(s)):
+        raise QuasiStaticError(f'specific force {specific_force!r} is not finite')
+    if not 0.0 <= acceleration_weight <= 1.0:
+        raise QuasiStaticError(f'acceleration_weight {acceleration_weight} outside [0, 1]')
+    return g - acceleration_weight * (s + g)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis (broadcasting); np.cross is slow on small arrays."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def _unit(v, name: str) -> np.ndarray:
+    arr = np.asarray(v, dtype=float).reshape(-1)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise QuasiStaticError(f'{name} must be 3 finite numbers, got {v!r}')
+    n = float(np.linalg.norm(arr))
+    if n < 1e-9:
+        raise QuasiStaticError(f'{name} must be non-zero')
+    return arr / n
+
+
+# --------------------------------------------------------------------------------------------
+# Results
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ContactFrames:
+    """Per-wheel contact geometry, body frame, wheel order; (n, 3) arrays.
+
+    axle a, heading f (horizontal, forward), normal n (ground -> wheel), tangent t = a x n,
+    centre (wheel centre, m), point (contact point = centre - r n, m); angle (n,) rad.
+    """
+
+    axle: np.ndarray
+    heading: np.ndarray
+    normal: np.ndarray
+    tangent: np.ndarray
+    centre: np.ndarray
+    point: np.ndarray
+    angle: np.ndarray
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    """Linear equilibrium ``matrix @ x = rhs`` of the rover's contact forces.
+
+    x = [N_1..N_n, T_1..T_n, L_1..L_n] (N). Rows: the six wrench rows (force in N, moment
+    about the base_link origin in N m, body axes) then one row per independent passive degree
+    of freedom (N m, generalised force; named after the independent joint). ``pattern`` is
+    the structural non-zero mask (which wheel can load which row), fixed for a rover.
+    """
+
+    matrix: np.ndarray
+    rhs: np.ndarray
+    rows: tuple
+    pattern: np.ndarray
+    frames: ContactFrames
+    load: np.ndarray
+    up: np.ndarray
+    total_mass: float
+    wheel_radius: float
+
+    @property
+    def n_wheels(self) -> int:
+        return self.frames.axle.shape[0]
+
+    @property
+    def weight(self) -> float:
+        """Magnitude of the total load M |w|, N (the scale of every force)."""
+        return self.total_mass * float(np.linalg.norm(self.load))
+
+    def residual(self, normal, traction, lateral) -> np.ndarray:
+        """``matrix @ x - rhs`` for given per-wheel forces (N), in the rows' units."""
+        x = np.concatenate([np.ravel(normal), np.ravel(traction), np.ravel(lateral)])
+        return self.matrix @ x - self.rhs
+
+    def wrench(self, normal, traction, lateral) -> np.ndarray:
+        """Total contact wrench (force N, moment N m about base_link), body frame."""
+        f = self.frames
+        forces = (np.asarray(normal)[:, None] * f.normal + np.asarray(traction)[:, None]
+                  * f.tangent + np.asarray(lateral)[:, None] * f.axle)
+        return np.concatenate([forces.sum(axis=0), np.cross(f.point, forces).sum(axis=0)])
+
+
+# --------------------------------------------------------------------------------------------
+# Model
+# --------------------------------------------------------------------------------------------
+
+class QuasiStaticModel:
+    """Builds the equilibrium of a rover description for joint angles, contact angles, attitude.
+
+    Args:
+        model: the rover description.
+    Raises:
+        QuasiStaticError if a loop constraint involves a joint that is not passive (its
+        reaction would not drop out of the passive equations) or leaves no passive freedom.
+    """
+
+    def __init__(self, model: RoverModel):
+        self.model = model
+        self.wheel_names = model.wheel_names
+        self.n_wheels = len(model.wheels)
+        self.radius = float(model.wheel_radius)
+        self.total_mass = float(model.total_mass)
+        self._build_tree()
+        self._build_passive_basis()
+        self._pattern = self._structural_pattern()
+
+    # -- set-up -------------------------------------------------------------------------------
+    def _build_tree(self):
+        m = self.model
+        self._links = [m.root] + [j.child for j in m.joints.values()]
+        index = {name: k for k, name in enumerate(self._links)}
+        self._link_index = index
+        self._joint_names = list(m.joints)
+        self._joint_parent = np.array([index[j.parent] for j in m.joints.values()])
+        self._joint_child = np.array([index[j.child] for j in m.joints.values()])
+        self._joint_r0 = [j.origin()[:3, :3] for j in m.joints.values()]
+        self._joint_p0 = [np.asarray(j.xyz, dtype=float) for j in m.joints.values()]
+        self._joint_axis = [np.asarray(j.axis, dtype=float) for j in m.joints.values()]
+        # Joints whose angle changes geometry here (a wheel's spin does not).
+        self._turning = [j.kind in ('passive', 'steering') for j in m.joints.values()]
+        self._r0 = np.array(self._joint_r0)
+        self._p0 = np.array(self._joint_p0)
+        self._axis = np.array(self._joint_axis)
+        self._skew = np.array([[[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]]
+                               for k in self._joint_axis])
+        self._skew2 = self._skew @ self._skew
+        self._eye = np.eye(3)[None, :, :]
+        depth = {m.root: 0}
+        joint_depth = []
+        for j in m.joints.values():  # tree order: parents first
+            depth[j.child] = depth[j.parent] + 1
+            joint_depth.append(depth[j.child])
+        self._levels = []
+        for d in sorted(set(joint_depth)):
+            js = np.array([k for k, jd in enumerate(joint_depth) if jd == d])
+            turning = np.flatnonzero([self._turning[k] for k in js])
+            self._levels.append((js, self._joint_parent[js], self._joint_child[js],
+                                 self._r0[js], self._p0[js][:, :, None], turning))
+        n_links, n_joints = len(self._links), len(self._joint_names)
+        # below[j, l]: link l lies in the subtree moved by joint j.
+        below = np.zeros((n_joints, n_links), dtype=bool)
+        for link in self._links[1:]:
+            for joint in m.chain(link):
+                below[self._joint_names.index(joint.name), index[link]] = True
+        self._below = below
+        self._mass = np.array([m.links[name].inertial.mass for name in self._links])
+        self._com_local = np.array([m.links[name].inertial.com for name in self._links])
+        self._wheel_link = np.array([index[w.link] for w in m.wheels])
+        self._wheel_axis = np.array([m.joints[w.joint].axis for w in m.wheels], dtype=float)
+
+    def _build_passive_basis(self):
+        """Choose independent passive coordinates once (pivoted QR of the constraint Jacobian
+        at q = 0); ``_passive_basis(frames)`` then gives the admissible-motion basis V."""
+        m = self.model
+        self._passive = [n for n in self._joint_names if m.joints[n].kind == 'passive']
+        col = {name: k for k, name in enumerate(self._passive)}
+        self._gear_rows = []
+        self._point_constraints = []
+        for con in m.constraints:
+            if con.kind == 'gear':
+                a, b = con.joints
+                if a not in col or b not in col:
+                    raise QuasiStaticError(f'constraint {con.name!r}: gear joints {con.joints} '
+                                           'must both be passive')
+                row = np.zeros(len(self._passive))
+                row[col[a]] += 1.0
+                row[col[b]] -= con.ratio
+                self._gear_rows.append(row)
+            else:
+                self._point_constraints.append(con)
+        c0 = self._constraint_jacobian(self._poses({}))
+        n_p = len(self._passive)
+        if c0.shape[0]:
+            _, r_fac, perm = qr(c0, pivoting=True, mode='economic')
+            diag = np.abs(np.diag(r_fac)) if r_fac.size else np.zeros(0)
+            rank = int(np.sum(diag > 1e-9 * max(diag.max(initial=0.0), 1.0)))
+        else:
+            perm, rank = np.arange(n_p), 0
+        self._dependent = np.sort(perm[:rank])
+        self._independent = np.array([k for k in range(n_p) if k not in set(self._dependent)],
+                                     dtype=int)
+        if self._independent.size == 0 and n_p:
+            raise QuasiStaticError('loop constraints leave the passive joints no freedom')
+        rows = []
+        gear_joints = {j for con in m.constraints if con.kind == 'gear' for j in con.joints}
+        for k in self._independent:
+            name = self._passive[k]
+            rows.append(f'{name} (gear)' if name in gear_joints else name)
+        self._passive_rows = tuple(rows)
+        self._passive_idx = [self._joint_names.index(p) for p in self._passive]
+        below = self._below[self._passive_idx]
+        self._passive_moves = below[:, np.tile(self._wheel_link, 3)].astype(float)
+        self._passive_mass = below.astype(float) @ self._mass
+        # Gear constraints are linear in q: their basis never changes. Point constraints
+        # (closed four-bar loops) depend on the configuration: recomputed per call.
+        self._basis = None if self._point_constraints else self._passive_basis(None)
+
+    def _constraint_jacobian(self, poses) -> np.ndarray:
+        """Rows C with C dq_passive = 0 for every motion the loop constraints allow."""
+        rows = list(self._gear_rows)
+        for con in self._point_constraints:
+            pa = self._world_point(poses, con.links[0], con.point_a)
+            pb = self._world_point(poses, con.links[1], con.point_b)
+            ja = self._jacobian(poses, con.links[0], pa)
+            jb = self._jacobian(poses, con.links[1], pb)
+            rows.extend(list(ja - jb))
+        if not rows:
+            return np.zeros((0, len(self._passive)))
+        return np.array(rows)
+
+    def _passive_basis(self, poses) -> np.ndarray:
+        """(n_passive, n_free) basis of admissible passive motions: one column per independent
+        joint k with dq_k = 1, dependent joints following from C dq = 0."""
+        n_p = len(self._passive)
+        basis = np.zeros((n_p, self._independent.size))
+        basis[self._independent, np.arange(self._independent.size)] = 1.0
+        if self._dependent.size:
+            c = self._constraint_jacobian(poses) if poses is not None else np.array(
+                self._gear_rows)
+            sol, *_ = np.linalg.lstsq(c[:, self._dependent], -c[:, self._independent],
+                                      rcond=None)
+            basis[self._dependent, :] = sol
+        return basis
+
+    def _structural_pattern(self) -> np.ndarray:
+        """(rows, 3n) mask: which wheel's forces can appear in which equilibrium row."""
+        n = self.n_wheels
+        poses = self._poses({})
+        basis = self._passive_basis(poses)
+        passive_idx = [self._joint_names.index(p) for p in self._passive]
+        moves = self._below[passive_idx][:, self._wheel_link]           # (n_passive, n)
+        wheel_rows = (np.abs(basis.T) > 0) @ moves.astype(int) > 0       # (n_free, n)
+        pattern = np.vstack([np.ones((6, n), dtype=bool), wheel_rows])
+        return np.tile(pattern, (1, 3))
+
+    # -- kinematics ---------------------------------------------------------------------------
+    def _poses(self, q: Mapping[str, float]):
+        """Link rotations R (n_links, 3, 3), positions p (n_links, 3), joint origins and axes
+        (n_joints, 3), all in base_link. Joints of one tree depth are done together."""
+        rot = np.empty((len(self._links), 3, 3))
+        pos = np.empty((len(self._links), 3))
+        rot[0] = np.eye(3)
+        pos[0] = 0.0
+        origins = np.empty((len(self._joint_names), 3))
+        axes = np.empty((len(self._joint_names), 3))
+        angles = np.array([float(q.get(name, 0.0)) if turning else 0.0
+                           for name, turning in zip(self._joint_names, self._turning)])
+        sin, one_minus_cos = np.sin(angles), 1.0 - np.cos(angles)  # (n_joints,)
+        for joints, parents, children, r0, p0, turning in self._levels:
+            r_parent = rot[parents]
+            r_frame = r_parent @ r0
+            origins[joints] = pos[parents] + (r_parent @ p0)[:, :, 0]
+            pos[children] = origins[joints]
+            if turning.size:
+                # Rodrigues: Rot(k, q) = I + sin q K + (1 - cos q) K^2.
+                t = joints[turning]
+                rq = (self._eye + sin[t, None, None] * self._skew[t]
+                      + one_minus_cos[t, None, None] * self._skew2[t])
+                r_frame[turning] = r_frame[turning] @ rq
+            rot[children] = r_frame
+        # A joint's axis is fixed in its child frame (Rot(k, q) k = k).
+        axes[:] = (rot[self._joint_child] @ self._axis[:, :, None])[:, :, 0]
+        return rot, pos, origins, axes
+
+    def _world_point(self, poses, link: str, point) -> np.ndarray:
+        rot, pos, _, _ = poses
+        k = self._link_index[link]
+        return pos[k] + rot[k] @ np.asarray(point, dtype=float)
+
+    def _jacobian(self, poses, link: str, point_base) -> np.ndarray:
+        """(3, n_passive) d(point)/d(q_passive) for a point fixed in ``link`` (base coords)."""
+        _, _, origins, axes = poses
+        k = self._link_index[link]
+        cols = []
+        for name in self._passive:
+            j = self._joint_names.index(name)
+            if self._below[j, k]:
+                cols.append(np.cross(axes[j], point_base - origins[j]))
+            else:
+                cols.append(np.zeros(3))
+        return np.array(cols).T
+
+    def contact_frames(self, q: Mapping[str, float], contact_angles: Sequence[float],
+                       up: Sequence[float] = (0.0, 0.0, 1.0), poses=None) -> ContactFrames:
+        """Contact frames of every wheel (see the module docstring), body frame.
+
+        Args:
+            q: joint angles by name, rad (missing = 0).
+            contact_angles: (n,) rad, wheel order.
+            up: world up in the body frame (``up_from_quaternion``).
+        """
+        rho = np.asarray(contact_angles, dtype=float).reshape(-1)
+        if rho.shape != (self.n_wheels,) or not np.all(np.isfinite(rho)):
+            raise QuasiStaticError(f'need {self.n_wheels} finite contact angles, got '
+                                   f'{contact_angles!r}')
+        if np.any(np.abs(rho) > 0.5 * math.pi):
+            raise QuasiStaticError(f'contact angles {rho} outside [-pi/2, pi/2]')
+        up = _unit(up, 'up')
+        rot, pos, _, _ = poses if poses is not None else self._poses(q)
+        axle = np.einsum('kij,kj->ki', rot[self._wheel_link], self._wheel_axis)
+        return self._frames(axle, pos[self._wheel_link], rho, up)
+
+    def _frames(self, axle, centre, rho, up) -> ContactFrames:
+        heading = _cross(axle, up[None, :])
+        norm = np.linalg.norm(heading, axis=1)
+        if np.any(norm < 1e-6):
+            bad = [self.wheel_names[k] for k in np.flatnonzero(norm < 1e-6)]
+            raise QuasiStaticError(f'axle of {bad} is vertical: no wheel plane heading')
+        heading = heading / norm[:, None]
+        inplane_up = _cross(heading, axle)
+        normal = np.cos(rho)[:, None] * inplane_up - np.sin(rho)[:, None] * heading
+        tangent = _cross(axle, normal)
+        point = centre - self.radius * normal
+        return ContactFrames(axle=axle, heading=heading, normal=normal, tangent=tangent,
+                             centre=centre, point=point, angle=rho)
+
+    def body_plane_contact_angles(self, q: Mapping[str, float],
+                                  up: Sequence[float]) -> np.ndarray:
+        """Contact angles (rad) if the ground were the body's own x-y plane (normal = body z):
+        the fallback when no contact-angle estimate is available. A wheel's angle is the
+        incline of the body plane in that wheel's plane, rho = atan2(-z.f, z.u)."""
+        up = _unit(up, 'up')
+        rot, _, _, _ = self._poses(q)
+        axle = np.einsum('kij,kj->ki', rot[self._wheel_link], self._wheel_axis)
+        heading = np.cross(axle, up)
+        heading /= np.maximum(np.linalg.norm(heading, axis=1), 1e-12)[:, None]
+        inplane_up = np.cross(heading, axle)
+        z = np.array([0.0, 0.0, 1.0])
+        return np.arctan2(-heading @ z, inplane_up @ z)
+
+    # -- equilibrium --------------------------------------------------------------------------
+    @property
+    def rows(self) -> tuple:
+        """Names of the equilibrium rows: the six wrench rows, then the passive freedoms."""
+        return WRENCH_ROWS + self._passive_rows
+
+    def equilibrium(self, q: Mapping[str, float], contact_angles: Sequence[float],
+                    up: Sequence[float] = (0.0, 0.0, 1.0),
+                    load: Optional[Sequence[float]] = None) -> Equilibrium:
+        """The equilibrium rows for joint angles ``q`` (rad), contact angles (rad), world up in
+        the body frame and the load per unit mass (m/s^2, body; default gravity along -up).
+        """
+        up = _unit(up, 'up')
+        load = -GRAVITY * up if load is None else np.asarray(load, dtype=float).reshape(3)
+        if not np.all(np.isfinite(load)):
+            raise QuasiStaticError(f'load {load!r} is not finite')
+        poses = self._poses(q)
+        frames = self.contact_frames(q, contact_angles, up, poses=poses)
+        rot, pos, origins, axes = poses
+        dirs = np.vstack([frames.normal, frames.tangent, frames.axle])        # (3n, 3)
+        points = np.tile(frames.point, (3, 1))                                 # (3n, 3)
+        com = pos + np.einsum('kij,kj->ki', rot, self._com_local)              # (links, 3)
+        m_com = self._mass[:, None] * com
+
+        pj = self._passive_idx
+        basis = self._basis if self._basis is not None else self._passive_basis(poses)
+        # Generalised force of unit contact-force columns on each passive joint j:
+        # Q_j = axis_j . ((c - o_j) x d) for contacts below joint j, 0 otherwise.
+        lever = _cross(points[None, :, :] - origins[pj][:, None, :], dirs[None, :, :])
+        g_cols = np.einsum('pkc,pc->pk', lever, axes[pj]) * self._passive_moves
+        below = self._below[pj]                                                # (n_p, links)
+        arm = below.astype(float) @ m_com - self._passive_mass[:, None] * origins[pj]
+        g_load = np.einsum('pc,pc->p', axes[pj], _cross(arm, load[None, :]))
+
+        matrix = np.vstack([dirs.T, _cross(points, dirs).T, basis.T @ g_cols])
+        rhs = np.concatenate([-self.total_mass * load,
+                              -_cross(m_com.sum(axis=0), load),
+                              -basis.T @ g_load])
+        return Equilibrium(matrix=matrix, rhs=rhs, rows=self.rows, pattern=self._pattern,
+                           frames=frames, load=load, up=up, total_mass=self.total_mass,
+                           wheel_radius=self.radius)
+
+    def equilibrium_by_point_jacobian(self, q: Mapping[str, float],
+                                      contact_angles: Sequence[float],
+                                      up: Sequence[float] = (0.0, 0.0, 1.0),
+                                      load: Optional[Sequence[float]] = None) -> Equilibrium:
+        """The same equilibrium written literally from virtual work with
+        ``RoverModel.point_jacobian`` (slow; the reference for ``equilibrium``).
+
+        Contact points and link centres of mass become points fixed in their links; the
+        generalised forces on all movable joints are ``J^T F`` summed; the passive rows are
+        their projection on the admissible passive motions.
+        """
+        m = self.model
+        up = _unit(up, 'up')
+        load = -GRAVITY * up if load is None else np.asarray(load, dtype=float).reshape(3)
+        qq = {n: v for n, v in q.items() if m.joints[n].kind != 'wheel'}
+        rho = np.asarray(contact_angles, dtype=float).reshape(-1)
+        frames = self._frames(m.wheel_axles(qq), m.wheel_centres(qq), rho, up)
+        poses = m.link_poses(qq)
+        movable = list(m.movable_joints)
+        passive_cols = [movable.index(p) for p in self._passive]
+        cols = []
+        for kind in ('normal', 'tangent', 'axle'):
+            dirs = getattr(frames, kind)
+            for i, wheel in enumerate(m.wheels):
+                inv = np.linalg.inv(poses[wheel.link])
+                local = (inv @ np.append(frames.point[i], 1.0))[:3]
+                jac = m.point_jacobian(wheel.link, local, qq)                  # (3, n_movable)
+                force_col = dirs[i]
+                cols.append(np.concatenate([force_col, np.cross(frames.point[i], force_col),
+                                            jac.T @ force_col]))
+        cols = np.array(cols).T                                               # (6 + n_mov, 3n)
+        gen_load = np.zeros(6 + len(movable))
+        for name, link in m.links.items():
+            mass = link.inertial.mass
+            p = (poses[name] @ np.append(link.inertial.com, 1.0))[:3]
+            jac = m.point_jacobian(name, link.inertial.com, qq)
+            gen_load += mass * np.concatenate([load, np.cross(p, load), jac.T @ load])
+        basis = self._passive_basis(self._poses(qq))
+        matrix = np.vstack([cols[:6], basis.T @ cols[6:][passive_cols]])
+        rhs = -np.concatenate([gen_load[:6], basis.T @ gen_load[6:][passive_cols]])
+        return Equilibrium(matrix=matrix, rhs=rhs, rows=self.rows,
+                           pattern=self._pattern, frames=frames, load=load, up=up,
+                           total_mass=self.total_mass, wheel_radius=self.radius)
