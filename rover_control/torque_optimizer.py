@@ -108,7 +108,7 @@ _OK = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 _INFEASIBLE = (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
                osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
 _INF = 1e30            # OSQP's infinity is 1e30
-_N_FLOOR = 1e-4        # smallest normal force (fraction of W) a ratio is taken over
+_N_FLOOR = 1e-3        # forces below 0.1% of W are noise at the solver's tolerance
 _MARGIN = 1e-4         # relative friction margin above s* for the follow-up programme
 _W_RESIDUAL = 20.0     # relaxed LP: cost of an equilibrium residual (per unit of W)
 _W_TORQUE = 5.0        # relaxed LP: cost of exceeding a motor limit (per unit of W)
@@ -233,14 +233,15 @@ def friction_polygon(facets: int, lateral_ratio: float = 1.0) -> np.ndarray:
 
 def friction_gauge(polygon: np.ndarray, normal, traction, lateral,
                    floor: float = 1e-9) -> np.ndarray:
-    """Friction used per wheel: ``max_k e_k . (T, L) / N`` (0 where no force at all, and a
-    large finite 1e6 where a tangential force meets no normal force)."""
+    """Friction used per wheel: ``max_k e_k . (T, L) / max(N, floor)`` (0 without tangential
+    force). ``floor`` (N) keeps wheels that carry almost nothing from turning force noise at the
+    solver's tolerance into huge ratios; a real tangential force on an unloaded wheel still
+    shows as a large (finite, at most 1e6) ratio."""
     n = np.asarray(normal, dtype=float)
     tl = polygon @ np.vstack([np.asarray(traction, dtype=float),
                               np.asarray(lateral, dtype=float)])  # (K, n)
     need = np.maximum(tl.max(axis=0), 0.0)
-    out = np.where(n > floor, need / np.maximum(n, floor), np.where(need > floor, 1e6, 0.0))
-    return np.minimum(out, 1e6)
+    return np.minimum(need / np.maximum(n, floor), 1e6)
 
 
 # --------------------------------------------------------------------------------------------
@@ -467,8 +468,13 @@ class TorqueOptimizer:
         q[z] = 1.0
         p_diag = np.zeros(3 * n + extra_vars)
         p_diag[n:3 * n] = self.settings.regularisation
+        if pattern:                        # alpha, the pattern's scale, is a traction too
+            p_diag[3 * n + 1] = self.settings.regularisation
+        opts = self._osqp_settings()
+        if pattern:                        # an analysis tool: robustness before speed
+            opts['max_iter'] = 10 * opts['max_iter']
         prog = _Program('min_friction_ratio' + ('_pattern' if pattern else ''), mask, vals,
-                        p_diag, q, lo, hi, self._osqp_settings())
+                        p_diag, q, lo, hi, opts)
         lay['z'] = z
         return prog, lay
 
@@ -609,7 +615,8 @@ class TorqueOptimizer:
         Either ``torques`` (N m, fixed) or ``pattern`` (torques proportional to it, the scale
         free: ``pattern=np.ones(n)`` is "equal torques"). N and L are chosen to need the least
         friction (same Dinkelbach iteration). If no equilibrium exists with these torques the
-        result has status 'relaxed', required_friction inf and the forces of the relaxed LP.
+        result has status 'infeasible', required_friction inf and the forces of the relaxed LP
+        (which does not keep the given torques).
         """
         t0 = time.perf_counter()
         if (torques is None) == (pattern is None):
@@ -637,7 +644,7 @@ class TorqueOptimizer:
         if ratio is None:
             x, broken = self._solve_relaxed(a, b, weight, contact, self.settings.friction, log,
                                             torques=tau if torques is not None else None)
-            return self._result(eq, x, weight, log, t0, status='relaxed', broken=broken,
+            return self._result(eq, x, weight, log, t0, status='infeasible', broken=broken,
                                 required=math.inf, objective='evaluate')
         s_star, x = ratio
         return self._result(eq, x[:3 * self.n], weight, log, t0, status='optimal', broken='',
