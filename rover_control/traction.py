@@ -225,6 +225,8 @@ class TractionParams:
     accel_bias_walk: float = 2e-4     # m/s^2/sqrt(s), accelerometer bias random walk
     wheel_speed_noise: float = 0.002  # m/s, rolling-constraint measurement noise (1 sigma)
     slip_gate: float = 9.0            # chi-square gate (1 dof) for a wheel's rolling row
+    trust_slip: float = 0.1           # |S| above which a wheel is not trusted by the filter
+    trust_holdoff: float = 0.5        # s a wheel stays untrusted after it slipped
     input_timeout: float = 0.2        # s, older set-points / IMU / joint states are stale
 
     def validated(self) -> 'TractionParams':
@@ -260,6 +262,8 @@ PARAM_RANGES = {
     'accel_bias_walk': (0.0, 1.0),
     'wheel_speed_noise': (1e-5, 1.0),
     'slip_gate': (1.0, 1e4),
+    'trust_slip': (0.01, 1.0),
+    'trust_holdoff': (0.0, 10.0),
     'input_timeout': (0.01, 10.0),
 }
 
@@ -909,7 +913,7 @@ class TractionController:
         self.loop = WheelLoop(self.n, self.params, self.wheel_model)
         self.estimator = self._make_estimator()
         self._t = None
-        self._limited = np.zeros(self.n, dtype=int)
+        self._last_slip_time = np.full(self.n, -math.inf)   # s, last tick a wheel slipped
 
     def _make_estimator(self) -> BodyVelocityEstimator:
         p = self.params
@@ -924,14 +928,14 @@ class TractionController:
         self.estimator.accel_noise = params.accel_noise
         self.estimator.bias_walk = params.accel_bias_walk
         if params.mode != old.mode:
-            self._limited[:] = 0
+            self._last_slip_time[:] = -math.inf
 
     def reset(self):
         """Forget all state (integrators, limiters, velocity estimate)."""
         self.loop.reset()
         self.estimator.reset()
         self._t = None
-        self._limited[:] = 0
+        self._last_slip_time[:] = -math.inf
 
     def step(self, t: float, position: Mapping[str, float], velocity: Mapping[str, float],
              imu: ImuReading, setpoints, feedforward=None, contact_angles=None
@@ -984,7 +988,8 @@ class TractionController:
         ground = rows.ground_speeds(v_body, gyro)
         rim = r * omega
         out = self.loop.step(dt, w_sp, omega, ground, ff)
-        self._limited = out.limited
+        slipping = (out.limited != 0) | (np.abs(out.slip) > self.params.trust_slip)
+        self._last_slip_time[slipping] = t
         torque = out.torque
         if not np.all(np.isfinite(torque)):   # cannot happen with finite inputs; never send NaN
             torque = np.zeros(n)
@@ -998,8 +1003,9 @@ class TractionController:
         """Kalman corrections from the wheels; returns which wheels' rolling rows were used.
 
         Per wheel, with c_dot_i = v_b + carried_i (base_link) the contact point's velocity:
-        rolling ``t_i . c_dot_i = r omega_i`` (only for wheels whose slip limiter is idle: a
-        limited wheel slips on purpose), no side slip ``a_i . c_dot_i = 0`` and no penetration
+        rolling ``t_i . c_dot_i = r omega_i`` (only for wheels that have neither been held by a
+        slip limiter nor read |S| > trust_slip for trust_holdoff s: such a wheel slips, and at
+        low speed its slip velocity can be smaller than the gate), no side slip ``a_i . c_dot_i = 0`` and no penetration
         ``n_i . c_dot_i = 0``. The last two hold however much a wheel slips along its track;
         the normal row's variance grows with the contact-angle uncertainty times the speed
         (a wrong normal mixes in part of the rolling speed). Every row is gated.
@@ -1011,7 +1017,7 @@ class TractionController:
         speed = float(np.linalg.norm(est.velocity))
         angle_sigma = np.where(rows.known, KNOWN_ANGLE_SIGMA, UNKNOWN_ANGLE_SIGMA)
         noise2 = p.wheel_speed_noise ** 2
-        use = self._limited == 0
+        use = self._t - self._last_slip_time > p.trust_holdoff
         h, y, var, wheel = [], [], [], []
         for k in range(n):
             if use[k]:
