@@ -541,7 +541,7 @@ class WheelLoop:
         self._omega = omega.copy()
 
     def step(self, dt: float, omega_sp, omega, ground_speed,
-             feedforward=None) -> WheelLoopOutput:
+             feedforward=None, speed_uncertainty: float = 0.0) -> WheelLoopOutput:
         """One control tick.
 
         Args:
@@ -550,6 +550,9 @@ class WheelLoop:
             omega: (n,) measured wheel rates, rad/s.
             ground_speed: (n,) each wheel's estimated travelling speed, m/s.
             feedforward: (n,) N m or None (no feedforward).
+            speed_uncertainty: 1-sigma of the ground speeds, m/s: the slip ratio's floor is
+                ``speed_floor + 2 sigma``, so an uncertain standstill reads as small slip
+                rather than as braking or spinning.
         Returns:
             WheelLoopOutput.
         """
@@ -563,7 +566,8 @@ class WheelLoop:
             raise TractionError(f'dt must be finite and >= 0, got {dt}')
         self._observe(dt, w)
         r = self.wheel.radius
-        slip, d = _slip_and_direction(r * w, v, p.speed_floor)
+        floor = p.speed_floor + 2.0 * max(float(speed_uncertainty), 0.0)
+        slip, d = _slip_and_direction(r * w, v, floor)
         flipped = d != self._direction
         self._active_hi &= ~flipped
         self._active_lo &= ~flipped
@@ -653,7 +657,9 @@ class ContactRows:
     tangent: (n, 3) rolling direction along the ground (+ forward); normal: (n, 3) contact
     normals (ground to wheel); axle: (n, 3); point: (n, 3) contact points, m; carried: (n, 3)
     velocity of each contact point due to the suspension and steering joint rates (everything
-    on the wheel's chain but its own axle), m/s; known: (n,) the contact angle was given.
+    on the wheel's chain but its own axle), m/s; centre, centre_carried: the same for the wheel
+    centres; carrier_rate: (n,) rad/s, the joint rates' share of the carrier's angular velocity
+    about the axle; known: (n,) the contact angle was given.
     """
 
     tangent: np.ndarray
@@ -661,7 +667,11 @@ class ContactRows:
     axle: np.ndarray
     point: np.ndarray
     carried: np.ndarray
+    centre: np.ndarray
+    centre_carried: np.ndarray
+    carrier_rate: np.ndarray
     known: np.ndarray
+    radius: float
 
     def carried_velocity(self, w_body) -> np.ndarray:
         """(n, 3) m/s: each contact point's velocity from w_b and the joint rates (no v_b)."""
@@ -676,6 +686,49 @@ class ContactRows:
     def offsets(self, w_body) -> np.ndarray:
         """(n,) m/s: the part of ground_speeds that does not depend on v_b."""
         return self.ground_speeds(np.zeros(3), w_body)
+
+    def rolling_model(self, v_ref, w_body, rim_speed, min_speed: float) -> tuple:
+        """Each wheel's travelling speed as an affine function of v_b, ``h_i . v_b + g_i``.
+
+        Known contact angle, or a wheel moving slower than ``min_speed``: the contact frame's
+        tangent, ``h_i = t_i``, ``g_i = t_i . (w_b x c_i + carried_i)`` (as ground_speeds).
+        Unknown angle: a wheel centre in contact moves parallel to the ground (seed 002's own
+        premise for contact angles), so the tangent is the direction of the centre's motion in
+        the wheel plane at the reference body velocity ``v_ref``,
+        ``t_i = s_i P o_dot_i / |P o_dot_i|``, and the speed the encoder compares with is
+
+            v_i = t_i . o_dot_i - r (w_b + joint rates) . a_i     (= t_i . c_dot_i, carried)
+
+        with ``s_i`` the sign of the body-parallel tangent's component, or of the rim speed when
+        the motion is nearly perpendicular to it (a wheel going up or down a wall).
+
+        Returns (h (n, 3), g (n,), inferred (n,) bool).
+        """
+        v_ref = np.asarray(v_ref, dtype=float)
+        w_b = np.asarray(w_body, dtype=float)
+        h = self.tangent.copy()
+        g = np.einsum('ij,ij->i', self.carried_velocity(w_b), self.tangent)
+        carried_o = _cross_rows(w_b, self.centre) + self.centre_carried
+        o_dot = v_ref[None, :] + carried_o
+        in_plane = o_dot - np.einsum('ij,ij->i', o_dot, self.axle)[:, None] * self.axle
+        speed = np.linalg.norm(in_plane, axis=1)
+        inferred = ~self.known & (speed > min_speed)
+        if np.any(inferred):
+            along = np.einsum('ij,ij->i', in_plane, self.tangent)
+            sign = np.where(np.abs(along) > 0.3 * speed, np.sign(along),
+                            np.where(np.asarray(rim_speed) < 0.0, -1.0, 1.0))
+            t_inf = sign[:, None] * in_plane / np.maximum(speed, _EPS)[:, None]
+            spin = self.axle @ w_b + self.carrier_rate
+            g_inf = np.einsum('ij,ij->i', t_inf, carried_o) - self.radius * spin
+            h = np.where(inferred[:, None], t_inf, h)
+            g = np.where(inferred, g_inf, g)
+        return h, g, inferred
+
+    def travel_speeds(self, v_body, w_body, rim_speed, min_speed: float) -> tuple:
+        """Ground speeds, with each unknown-angle wheel's tangent taken from its own motion
+        (``rolling_model`` at v_ref = v_body). Returns (speeds (n,) m/s, inferred (n,))."""
+        h, g, inferred = self.rolling_model(v_body, w_body, rim_speed, min_speed)
+        return h @ np.asarray(v_body, dtype=float) + g, inferred
 
 
 class WheelGeometry:
@@ -726,16 +779,22 @@ class WheelGeometry:
         geo = self.kinematics.contact_geometry(attitude=rotation, contact_angles=rho,
                                                poses=poses)
         carried = np.zeros((n, 3))
+        centre_carried = np.zeros((n, 3))
+        carrier_rate = np.zeros(n)
         for k in range(n):
-            c = geo.point[k]
+            c, o, a = geo.point[k], geo.centre[k], geo.axle[k]
             for name in self._chains[k]:
                 rate = float(qdot.get(name, 0.0))
                 if rate:
                     origin, axis = frames[name]
                     carried[k] += rate * _cross(axis, c - origin)
+                    centre_carried[k] += rate * _cross(axis, o - origin)
+                    carrier_rate[k] += rate * float(axis @ a)
         known = np.zeros(n, dtype=bool) if rho is None else np.isfinite(rho)
         return ContactRows(tangent=geo.tangent, normal=geo.normal, axle=geo.axle,
-                           point=geo.point, carried=carried, known=known)
+                           point=geo.point, carried=carried, centre=geo.centre,
+                           centre_carried=centre_carried, carrier_rate=carrier_rate,
+                           known=known, radius=float(model.wheel_radius))
 
 
 def _cross(a, b) -> np.ndarray:
@@ -985,9 +1044,10 @@ class TractionController:
         else:
             trusted = np.zeros(n, dtype=bool)
         v_body = rot.T @ est.velocity
-        ground = rows.ground_speeds(v_body, gyro)
         rim = r * omega
-        out = self.loop.step(dt, w_sp, omega, ground, ff)
+        sigma = est.speed_sigma
+        ground, _ = rows.travel_speeds(v_body, gyro, rim, self._motion_floor())
+        out = self.loop.step(dt, w_sp, omega, ground, ff, speed_uncertainty=sigma)
         slipping = (out.limited != 0) | (np.abs(out.slip) > self.params.trust_slip)
         self._last_slip_time[slipping] = t
         torque = out.torque
@@ -1003,42 +1063,52 @@ class TractionController:
         """Kalman corrections from the wheels; returns which wheels' rolling rows were used.
 
         Per wheel, with c_dot_i = v_b + carried_i (base_link) the contact point's velocity:
-        rolling ``t_i . c_dot_i = r omega_i`` (only for wheels that have neither been held by a
-        slip limiter nor read |S| > trust_slip for trust_holdoff s: such a wheel slips, and at
-        low speed its slip velocity can be smaller than the gate), no side slip ``a_i . c_dot_i = 0`` and no penetration
-        ``n_i . c_dot_i = 0``. The last two hold however much a wheel slips along its track;
-        the normal row's variance grows with the contact-angle uncertainty times the speed
-        (a wrong normal mixes in part of the rolling speed). Every row is gated.
+        rolling ``t_i . c_dot_i = r omega_i`` (``ContactRows.rolling_model``: where the contact
+        angle is unknown and the wheel moves, the tangent is the direction of its predicted
+        motion, an extended-Kalman linearisation of ``|P o_dot_i| = ...``), only for wheels that
+        have neither been held by a slip limiter nor read |S| > trust_slip for trust_holdoff s
+        (such a wheel slips, and at low speed its slip velocity can be smaller than the gate);
+        no side slip ``a_i . c_dot_i = 0``; and, where the normal is not inferred from the
+        motion itself, no penetration ``n_i . c_dot_i = 0``, with a variance that grows with the
+        contact-angle uncertainty times the speed. The last two hold however much a wheel
+        slips along its track. Every row is gated.
         """
         p = self.params
         est = self.estimator
         n = self.n
+        v_prior = rot.T @ est.velocity
+        speed = float(np.linalg.norm(v_prior))
+        h_roll, g_roll, inferred = rows.rolling_model(v_prior, gyro, rim, self._motion_floor())
         carried = rows.carried_velocity(gyro)
-        speed = float(np.linalg.norm(est.velocity))
         angle_sigma = np.where(rows.known, KNOWN_ANGLE_SIGMA, UNKNOWN_ANGLE_SIGMA)
         noise2 = p.wheel_speed_noise ** 2
         use = self._t - self._last_slip_time > p.trust_holdoff
         h, y, var, wheel = [], [], [], []
         for k in range(n):
             if use[k]:
-                h.append(rows.tangent[k])
-                y.append(rim[k] - rows.tangent[k] @ carried[k])
+                h.append(h_roll[k])
+                y.append(rim[k] - g_roll[k])
                 var.append(noise2)
                 wheel.append(k)
             h.append(rows.axle[k])
             y.append(-rows.axle[k] @ carried[k])
             var.append(noise2)
             wheel.append(-1)
-            h.append(rows.normal[k])
-            y.append(-rows.normal[k] @ carried[k])
-            var.append(noise2 + (speed * angle_sigma[k]) ** 2)
-            wheel.append(-1)
+            if not inferred[k]:
+                h.append(rows.normal[k])
+                y.append(-rows.normal[k] @ carried[k])
+                var.append(noise2 + (speed * angle_sigma[k]) ** 2)
+                wheel.append(-1)
         accepted = est.update(np.array(h) @ rot.T, y, var, p.slip_gate)
         trusted = np.zeros(n, dtype=bool)
         for ok, k in zip(accepted, wheel):
             if k >= 0:
                 trusted[k] = ok
         return trusted
+
+    def _motion_floor(self) -> float:
+        """m/s: slower than this a wheel's direction of motion is noise, not the ground."""
+        return max(0.5 * self.params.speed_floor, 3.0 * self.estimator.speed_sigma)
 
 
 def straight_setpoints(model: RoverModel, speed: float) -> np.ndarray:
