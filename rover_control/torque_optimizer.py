@@ -52,10 +52,11 @@ Objectives (``objective``):
 Degenerate optima, exact regularisation: both LPs have large optimal faces (any split of the
 traction between the wheels of one side costs the same sum |T|; only the worst wheel is pinned
 in min-max). The LPs carry ``regularisation / 2 * sum (T_i^2 + L_i^2)`` (forces in units of
-W): for a small enough weight the regularised LP's solution is an exact LP optimum, the one of
-least norm (Mangasarian & Meyer 1979, "Nonlinear perturbation of linear programs"), so the
-optimum value is unchanged while the published distribution is unique and smooth (no wheel is
-left idle for nothing) and ADMM converges far faster. The tests and ``rover_bench torque``
+W; ``lp_regularisation`` in min_traction_sum): for a small enough weight the regularised LP's
+solution is an exact LP optimum, the one of least norm (Mangasarian & Meyer 1979, "Nonlinear
+perturbation of linear programs"), so the optimum value is unchanged while the published
+distribution is unique and smooth (no wheel is left idle for nothing) and ADMM converges far
+faster. How small is small enough depends on the LP: the tests and ``rover_bench torque``
 check the optimum against scipy's HiGHS on the unregularised LP.
 
 Every cycle computes the required friction s* (the P(s) sequence) first, whatever the
@@ -101,7 +102,8 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from rover_control.quasi_static import Equilibrium, QuasiStaticModel
+from rover_control.quasi_static import (Equilibrium, load_per_unit_mass, QuasiStaticModel,
+                                        up_from_quaternion)
 
 OBJECTIVES = ('min_traction_sum', 'min_friction_ratio', 'min_power')
 _OK = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
@@ -134,7 +136,9 @@ class OptimizerSettings:
     the friction-ratio iteration when the LP value z > -this (friction units).
     max_ratio_iterations: LPs per friction-ratio solve.  lateral_weight: cost of a unit of
     lateral force relative to traction (1-norm in min_traction_sum, 2-norm in min_power).
-    regularisation: weight of the exact regulariser on T and L (forces in units of W).
+    regularisation: weight of the exact regulariser on T and L (forces in units of W) in the
+    friction-ratio LPs; lp_regularisation: the same in the min_traction_sum LP (smaller: that
+    LP's optimum is more sensitive to it).
     """
 
     objective: str = 'min_friction_ratio'
@@ -150,6 +154,7 @@ class OptimizerSettings:
     max_ratio_iterations: int = 20
     lateral_weight: float = 1.0
     regularisation: float = 0.3
+    lp_regularisation: float = 0.1
 
     def validated(self, torque_limit: float = math.inf) -> 'OptimizerSettings':
         """Return self or raise OptimizerError naming the first bad field."""
@@ -158,7 +163,7 @@ class OptimizerSettings:
         checks = (('friction', 1e-3, 5.0), ('lateral_friction_ratio', 1e-3, 10.0),
                   ('eps_abs', 1e-10, 1e-2), ('eps_rel', 1e-10, 1e-2),
                   ('ratio_tolerance', 1e-10, 1e-2), ('lateral_weight', 0.0, 10.0),
-                  ('regularisation', 0.0, 10.0))
+                  ('regularisation', 0.0, 10.0), ('lp_regularisation', 0.0, 10.0))
         for name, lo, hi in checks:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
@@ -283,13 +288,15 @@ class _Program:
             raise AssertionError(f'{self.name}: entry outside the sparsity pattern')
         return p
 
-    def push(self, matrix: bool = True, bounds: bool = True, cost: bool = False):
+    def push(self, matrix: bool = True, bounds: bool = True):
+        """Hand the changed data to OSQP in one update call (same sparsity: no new setup)."""
+        kw = {}
         if matrix:
-            self.solver.update(Ax=self.data)
+            kw['Ax'] = self.data
         if bounds:
-            self.solver.update(l=self.lower, u=self.upper)
-        if cost:
-            self.solver.update(q=self.q)
+            kw['l'], kw['u'] = self.lower, self.upper
+        if kw:
+            self.solver.update(**kw)
 
     def solve(self):
         """(status_val, status text, x or None, iterations, time s, polished)."""
@@ -351,9 +358,10 @@ class TorqueOptimizer:
         old = self.settings
         self.settings = settings
         if (settings.friction_facets, settings.lateral_friction_ratio,
-                settings.lateral_weight, settings.regularisation) != (
+                settings.lateral_weight, settings.regularisation,
+                settings.lp_regularisation) != (
                     old.friction_facets, old.lateral_friction_ratio, old.lateral_weight,
-                    old.regularisation):
+                    old.regularisation, old.lp_regularisation):
             self._build()
             return
         if (settings.eps_abs, settings.eps_rel, settings.max_iter) != (
@@ -367,7 +375,9 @@ class TorqueOptimizer:
         return dict(verbose=False, eps_abs=s.eps_abs, eps_rel=s.eps_rel, max_iter=s.max_iter,
                     polishing=True, polish_refine_iter=3, warm_starting=True,
                     adaptive_rho=True, adaptive_rho_interval=25, check_termination=5,
-                    scaling=10)
+                    # The programmes are scaled by construction (forces / W, moments / W L):
+                    # OSQP's Ruiz equilibration on top doubles the ADMM iterations here.
+                    scaling=0)
 
     def _programs(self):
         return [p for p in (self._lp, self._qp, self._ratio, self._relaxed, self._eval)
@@ -428,7 +438,7 @@ class TorqueOptimizer:
             extra[r, aux] = True
             ev[r, aux] = 1.0
         q = np.concatenate([np.zeros(3 * n), np.ones(n), lw * np.ones(n)])
-        reg = np.concatenate([np.zeros(n), s.regularisation * np.ones(2 * n)])
+        reg = np.concatenate([np.zeros(n), s.lp_regularisation * np.ones(2 * n)])
         self._lp = _Program('min_traction_sum', np.vstack([mask, extra]), np.vstack([vals, ev]),
                             np.concatenate([reg, np.zeros(2 * n)]), q,
                             np.concatenate([lo, np.zeros(4 * n)]),
@@ -588,7 +598,7 @@ class TorqueOptimizer:
         if ratio is None:
             x, broken = self._solve_relaxed(a, b, weight, contact, s.friction, log)
             return self._result(eq, x, weight, log, t0, status='relaxed', broken=broken,
-                                required=None)
+                                required=None, contact=contact)
         s_star, x_ratio = ratio
         limited = s_star > s.friction
         status = 'friction_limited' if limited else 'optimal'
@@ -596,7 +606,7 @@ class TorqueOptimizer:
         if s.objective == 'min_friction_ratio':
             # P(s*)'s regulariser already picked the least-norm distribution using s*.
             return self._result(eq, x_ratio[:3 * self.n], weight, log, t0, status=status,
-                                broken=broken, required=s_star)
+                                broken=broken, required=s_star, contact=contact)
         mu = s_star * (1.0 + _MARGIN) + 1e-6 if limited else s.friction
         x = self._solve_objective(s.objective, a, b, weight, contact, mu, log)
         if x is None and not limited:          # numerically on the edge: relax to s*
@@ -605,7 +615,7 @@ class TorqueOptimizer:
         if x is None:                          # the ratio iterate is a valid distribution
             x = x_ratio[:3 * self.n]
         return self._result(eq, x, weight, log, t0, status=status, broken=broken,
-                            required=s_star)
+                            required=s_star, contact=contact)
 
     def evaluate(self, eq: Equilibrium, torques: Optional[Sequence[float]] = None,
                  pattern: Optional[Sequence[float]] = None,
@@ -645,10 +655,10 @@ class TorqueOptimizer:
             x, broken = self._solve_relaxed(a, b, weight, contact, self.settings.friction, log,
                                             torques=tau if torques is not None else None)
             return self._result(eq, x, weight, log, t0, status='infeasible', broken=broken,
-                                required=math.inf, objective='evaluate')
+                                required=math.inf, objective='evaluate', contact=contact)
         s_star, x = ratio
         return self._result(eq, x[:3 * self.n], weight, log, t0, status='optimal', broken='',
-                            required=s_star, objective='evaluate')
+                            required=s_star, objective='evaluate', contact=contact)
 
     # -- stages -------------------------------------------------------------------------------
     def _contact(self, in_contact) -> np.ndarray:
@@ -679,10 +689,11 @@ class TorqueOptimizer:
             s_k, n_prev = 1.0, np.full(n, 1.0 / max(int(contact.sum()), 1))
         best = None
         for k in range(s.max_ratio_iterations):
-            w = np.maximum(n_prev, _N_FLOOR)[lay['wheel']]
+            # a wheel off the ground gets no slack: its tangential force must be zero
+            w = np.where(contact, np.maximum(n_prev, _N_FLOOR), 0.0)[lay['wheel']]
             prog.data[prog._fricpos] = -s_k
             prog.data[zpos] = -w
-            prog.push()
+            prog.push(bounds=k == 0)            # later iterations change only s and w
             status, text, x, it, spent, _ = prog.solve()
             log.add(text, it, spent)
             if status in _INFEASIBLE:
@@ -736,7 +747,8 @@ class TorqueOptimizer:
         return x[:3 * n], ','.join(broken) or 'none'
 
     # -- results ------------------------------------------------------------------------------
-    def _result(self, eq, x, weight, log, t0, status, broken, required, objective=None):
+    def _result(self, eq, x, weight, log, t0, status, broken, required, objective=None,
+                contact=None):
         n = self.n
         s = self.settings
         objective = objective or s.objective
@@ -745,9 +757,10 @@ class TorqueOptimizer:
             nn = np.linalg.lstsq(eq.matrix[:, :n], eq.rhs, rcond=None)[0] / weight
             x = np.concatenate([np.clip(np.nan_to_num(nn), 0.0, None), np.zeros(2 * n)])
         x = np.nan_to_num(np.asarray(x, dtype=float)[:3 * n], nan=0.0, posinf=0.0, neginf=0.0)
-        nn = np.maximum(x[:n], 0.0) * weight
-        tt = x[n:2 * n] * weight
-        ll = x[2 * n:3 * n] * weight
+        touching = np.ones(n) if contact is None else np.asarray(contact, dtype=float)
+        nn = np.maximum(x[:n], 0.0) * weight * touching      # off the ground: exactly nothing
+        tt = x[n:2 * n] * weight * touching
+        ll = x[2 * n:3 * n] * weight * touching
         torques = np.clip(self.radius * tt, s.torque_min, s.torque_max)
         if objective == 'evaluate':
             torques = self.radius * tt
@@ -804,3 +817,38 @@ class _Log:
         self.solves += 1
         self.time += spent
         self.times.append(spent)
+
+
+class TorqueFeedforward:
+    """The quasi-static model and the optimiser in one call, from sensor-level inputs.
+
+    For controllers and benchmarks that want feedforward torques without the node::
+
+        ff = TorqueFeedforward(model, OptimizerSettings(objective='min_friction_ratio'))
+        sol = ff(plant.joint_positions(), contact_angles, imu.orientation,
+                 imu.linear_acceleration)
+        sol.torques, sol.required_friction
+
+    Args:
+        model: the rover description (RoverModel).
+        settings: OptimizerSettings.
+        acceleration_weight: share of the measured acceleration in the load (0..1).
+    """
+
+    def __init__(self, model, settings: OptimizerSettings = OptimizerSettings(),
+                 acceleration_weight: float = 1.0):
+        self.quasi_static = QuasiStaticModel(model)
+        self.optimizer = TorqueOptimizer(self.quasi_static, settings)
+        self.acceleration_weight = float(acceleration_weight)
+
+    def __call__(self, q, contact_angles=None, orientation=(0.0, 0.0, 0.0, 1.0),
+                 specific_force=None, in_contact=None) -> TorqueSolution:
+        """q: joint angles by name (rad); contact_angles: (n,) rad, None for the ground
+        parallel to the body; orientation: body -> world quaternion (x, y, z, w);
+        specific_force: IMU linear acceleration (m/s^2, body) or None for gravity only."""
+        up = up_from_quaternion(orientation)
+        if contact_angles is None:
+            contact_angles = self.quasi_static.body_plane_contact_angles(q, up)
+        load = load_per_unit_mass(up, specific_force, self.acceleration_weight)
+        eq = self.quasi_static.equilibrium(q, contact_angles, up, load)
+        return self.optimizer.solve(eq, in_contact=in_contact)

@@ -86,7 +86,9 @@ PARAMS = [
     Param('lateral_weight', _D.lateral_weight, 'cost of lateral force relative to traction',
           '', 0.0, 10.0),
     Param('regularisation', _D.regularisation, 'exact-regulariser weight on the tangential '
-          'forces (forces / weight)', '', 0.0, 10.0),
+          'forces in the friction-ratio LPs (forces / weight)', '', 0.0, 10.0),
+    Param('lp_regularisation', _D.lp_regularisation, 'the same in the min_traction_sum LP', '',
+          0.0, 10.0),
     Param('rate', 50.0, 'highest optimisation rate (data time)', 'Hz', 0.1, 1000.0),
     Param('acceleration_weight', 1.0, 'share of the measured acceleration in the load '
           '(0: gravity only)', '', 0.0, 1.0),
@@ -100,7 +102,7 @@ PARAMS = [
 
 _SETTINGS = ('objective', 'friction', 'lateral_friction_ratio', 'friction_facets',
              'torque_min', 'torque_max', 'eps_abs', 'eps_rel', 'max_iter', 'ratio_tolerance',
-             'max_ratio_iterations', 'lateral_weight', 'regularisation')
+             'max_ratio_iterations', 'lateral_weight', 'regularisation', 'lp_regularisation')
 _LEVEL = {'optimal': OK, 'friction_limited': WARN, 'relaxed': WARN, 'failed': ERROR}
 
 

@@ -24,7 +24,8 @@ from rover_control.quasi_static import (load_per_unit_mass, QuasiStaticError, Qu
                                         up_from_quaternion)
 from rover_control.resources import config_path
 from rover_control.torque_optimizer import (friction_gauge, friction_polygon, OBJECTIVES,
-                                            OptimizerError, OptimizerSettings, TorqueOptimizer)
+                                            OptimizerError, OptimizerSettings,
+                                            TorqueFeedforward, TorqueOptimizer)
 from rover_sim.plant import GRAVITY, PlantConfig, RoverPlant
 from rover_sim.terrain import Terrain
 
@@ -393,6 +394,32 @@ def test_a_rover_past_tipping_is_reported_not_nan(qs):
     assert sol.broken
     for v in (sol.torques, sol.normal, sol.traction, sol.lateral, sol.friction_used):
         assert np.all(np.isfinite(v))
+
+
+def test_a_wheel_off_the_ground_carries_nothing(qs):
+    b = math.radians(10.0)
+    eq = qs.equilibrium({'left_bogie_joint': -0.2}, np.full(6, b), pitched_up(b))
+    contact = [False, True, True, True, True, True]
+    for objective in OBJECTIVES:
+        opt = TorqueOptimizer(qs, OptimizerSettings(objective=objective, friction=2.0))
+        sol = opt.solve(eq, in_contact=contact)
+        assert sol.normal[0] == 0.0
+        assert abs(sol.traction[0]) < 1e-9 and abs(sol.lateral[0]) < 1e-9
+        assert sol.torques[0] == pytest.approx(0.0, abs=1e-9)
+        if sol.status != 'relaxed':
+            assert sol.residual < 1e-3 * eq.weight
+            assert sol.normal[1:].sum() > 0.9 * eq.weight * math.cos(b)
+
+
+def test_feedforward_facade_from_sensor_inputs(model):
+    ff = TorqueFeedforward(model)
+    pitch = math.radians(12.0)
+    quat = [0.0, math.sin(-pitch / 2), 0.0, math.cos(pitch / 2)]
+    at_rest = [GRAVITY * math.sin(pitch), 0.0, GRAVITY * math.cos(pitch)]
+    sol = ff({}, None, quat, at_rest)
+    assert sol.required_friction == pytest.approx(math.tan(pitch), abs=1e-3)
+    assert sol.torques.sum() / model.wheel_radius == pytest.approx(
+        model.total_mass * GRAVITY * math.sin(pitch), rel=1e-3)
 
 
 def test_settings_are_validated(qs):
