@@ -688,36 +688,56 @@ class TorqueOptimizer:
         else:
             s_k, n_prev = 1.0, np.full(n, 1.0 / max(int(contact.sum()), 1))
         best = None
+        refined = False
         for k in range(s.max_ratio_iterations):
             # a wheel off the ground gets no slack: its tangential force must be zero
             w = np.where(contact, np.maximum(n_prev, _N_FLOOR), 0.0)[lay['wheel']]
             prog.data[prog._fricpos] = -s_k
             prog.data[zpos] = -w
             prog.push(bounds=k == 0)            # later iterations change only s and w
-            status, text, x, it, spent, _ = prog.solve()
+            status, text, x, it, spent, polished = prog.solve()
             log.add(text, it, spent)
             if status in _INFEASIBLE:
                 return None
             if status not in _OK or x is None:
                 break
-            nn, tt, ll = x[:n], x[n:2 * n], x[2 * n:3 * n]
-            used = friction_gauge(self._polygon, np.where(contact, nn, 0.0), tt, ll, _N_FLOOR)
-            s_new = float(used.max())
-            z = float(x[lay['z']])
+            s_new, z = self._ratio_of(x, contact, lay)
             if best is None or s_new < best[0]:
                 best = (s_new, x)
             log.ratio_iterations = k + 1
-            if z >= -s.ratio_tolerance and (k > 0 or z <= s.ratio_tolerance):
+            stop = ((z >= -s.ratio_tolerance and (k > 0 or z <= s.ratio_tolerance))
+                    or (k > 0 and s_k - s_new <= s.ratio_tolerance * max(1.0, s_new)))
+            if stop and not polished and not refined:
+                # About to stop on an eps-accurate iterate: s* and the stopping test are only
+                # as good as z. Continue this LP once with ten times tighter tolerances.
+                refined = True
+                prog.solver.update_settings(eps_abs=0.1 * s.eps_abs, eps_rel=0.1 * s.eps_rel)
+                status, text, x2, it, spent, _ = prog.solve()
+                prog.solver.update_settings(eps_abs=s.eps_abs, eps_rel=s.eps_rel)
+                log.add(text, it, spent)
+                if status in _OK and x2 is not None:
+                    x = x2
+                    s_new, z = self._ratio_of(x, contact, lay)
+                    if s_new < best[0]:
+                        best = (s_new, x)
+                    stop = z >= -s.ratio_tolerance or s_k - s_new <= (
+                        s.ratio_tolerance * max(1.0, s_new))
+            if stop:
                 break
-            if k > 0 and s_k - s_new <= s.ratio_tolerance * max(1.0, s_new):
-                break           # no real progress: s_k is optimal to the LP accuracy
-            s_k, n_prev = s_new, np.maximum(nn, 0.0)
+            s_k, n_prev = s_new, np.maximum(x[:n], 0.0)
         if best is None:
             return None
         if warm:
             self._s_prev = best[0]
             self._n_prev = np.maximum(best[1][:n], 0.0)
         return best
+
+    def _ratio_of(self, x, contact, lay):
+        """(largest friction used, z) of a P(s) solution."""
+        n = self.n
+        used = friction_gauge(self._polygon, np.where(contact, x[:n], 0.0), x[n:2 * n],
+                              x[2 * n:3 * n], _N_FLOOR)
+        return float(used.max()), float(x[lay['z']])
 
     def _solve_objective(self, objective, a, b, weight, contact, friction, log):
         prog, lay = ((self._lp, self._lp_layout) if objective == 'min_traction_sum'
