@@ -72,7 +72,7 @@ detection. Then:
   fails: the relaxed LP, always feasible, with penalised slacks on the equilibrium rows and on
   the motor limits, friction at mu kept; status ``relaxed``, broken = the slacks in use
   (``torque_limit:<wheel>`` or ``equilibrium``: the assumed contacts cannot hold the rover,
-  e.g. it tips or a bogie has a wheel in the air). The published torques are clipped to the
+  e.g. it tips over). The published torques are clipped to the
   limits; the forces are those of the relaxed solution.
 
 OSQP: one solver per programme, set up once with a fixed sparsity (structural zeros kept
