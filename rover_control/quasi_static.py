@@ -361,6 +361,8 @@ class QuasiStaticModel:
         passive_idx = [self._joint_names.index(p) for p in self._passive]
         moves = self._below[passive_idx][:, self._wheel_link]           # (n_passive, n)
         wheel_rows = (np.abs(basis.T) > 0) @ moves.astype(int) > 0       # (n_free, n)
+        if self._point_constraints:   # a closed loop's basis varies with q: keep rows dense
+            wheel_rows[:] = True
         pattern = np.vstack([np.ones((6, n), dtype=bool), wheel_rows])
         return np.tile(pattern, (1, 3))
 

@@ -545,6 +545,8 @@ class TorqueOptimizer:
                                  f'{(self.m, 3 * self.n)}')
         if not (np.all(np.isfinite(eq.matrix)) and np.all(np.isfinite(eq.rhs))):
             raise OptimizerError('equilibrium rows are not finite')
+        if np.any(eq.matrix[~self._eq_pattern] != 0.0):
+            raise OptimizerError('equilibrium has entries outside the fixed sparsity pattern')
         weight = eq.weight
         if not weight > 1e-9:
             raise OptimizerError('the load is zero: nothing to balance')
