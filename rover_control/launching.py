@@ -107,6 +107,16 @@ def node_command(exe: str, params_files: Iterable[str] = (), params: Optional[Ma
     return cmd
 
 
+def _die_with_parent():
+    """In the child, before exec: SIGTERM it if the parent dies (even by SIGKILL), so no
+    node outlives the script that started it (Linux prctl PR_SET_PDEATHSIG)."""
+    try:
+        import ctypes
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)
+    except OSError:
+        pass
+
+
 class NodeProcess:
     """One child process, its output in ``log_path``."""
 
@@ -117,7 +127,7 @@ class NodeProcess:
         self._log = open(self.log_path, 'wb')
         self.proc = subprocess.Popen(cmd, env=dict(env), stdout=self._log,
                                      stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     start_new_session=True)
+                                     start_new_session=True, preexec_fn=_die_with_parent)
         self.pid = self.proc.pid
 
     @property
