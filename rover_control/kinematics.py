@@ -111,7 +111,7 @@ from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
-from rover_control.geometry import axis_angle_matrix, RoverModel
+from rover_control.geometry import RoverModel
 
 EPS_SPEED = 1e-6      # m/s: |v| below this and |w| below EPS_RATE is a zero command
 EPS_RATE = 1e-6       # rad/s
@@ -130,6 +130,26 @@ def cross3(a, b) -> np.ndarray:
     """a x b for two 3-vectors (np.cross is slow on single small vectors)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
                      a[0] * b[1] - a[1] * b[0]])
+
+
+def rodrigues(k, angle: float) -> np.ndarray:
+    """Rotation by ``angle`` rad about the unit axis k (as geometry.axis_angle_matrix, in plain
+    floats: this is on the IK / FK hot path)."""
+    c, s = math.cos(angle), math.sin(angle)
+    v = 1.0 - c
+    x, y, z = float(k[0]), float(k[1]), float(k[2])
+    return np.array([[c + x * x * v, x * y * v - z * s, x * z * v + y * s],
+                     [y * x * v + z * s, c + y * y * v, y * z * v - x * s],
+                     [z * x * v - y * s, z * y * v + x * s, c + z * z * v]])
+
+
+def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (n, 3) arrays (either may be a single 3-vector)."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
 
 
 def skew(p: np.ndarray) -> np.ndarray:
@@ -370,6 +390,7 @@ class RoverKinematics:
         self.lower = np.array([model.joints[j].lower for j in self.steering_joints], dtype=float)
         self.upper = np.array([model.joints[j].upper for j in self.steering_joints], dtype=float)
         self._unsteered = [k for k, w in enumerate(model.wheels) if not w.steering]
+        self._pose_cache = None
 
     # -- geometry at q --------------------------------------------------------------------------
     def _poses(self, q: Optional[Mapping[str, float]]) -> tuple:
@@ -379,6 +400,9 @@ class RoverKinematics:
         origin @ Rot(axis, q)), with the constant joint origins cached.
         """
         q = q or {}
+        key = tuple(float(q.get(name, 0.0)) for name in self.movable)
+        if self._pose_cache is not None and self._pose_cache[0] == key:
+            return self._pose_cache[1]   # IK and FK of one cycle share the joint angles
         poses = {self.model.root: np.eye(4)}
         frames = {}
         for name, joint in self.model.joints.items():
@@ -390,10 +414,11 @@ class RoverKinematics:
             angle = float(q.get(name, 0.0))
             if angle != 0.0:
                 child = frame.copy()
-                child[:3, :3] = frame[:3, :3] @ axis_angle_matrix(joint.axis, angle)
+                child[:3, :3] = frame[:3, :3] @ rodrigues(joint.axis, angle)
                 poses[joint.child] = child
             else:
                 poses[joint.child] = frame
+        self._pose_cache = (key, (poses, frames))
         return poses, frames
 
     def turning_centre_x(self, q: Optional[Mapping[str, float]] = None, poses=None) -> float:
@@ -426,15 +451,15 @@ class RoverKinematics:
             axle[k] = a
             if rho is not None and math.isfinite(rho[k]):
                 f = cross3(a, z_world)
-                f /= max(np.linalg.norm(f), 1e-12)
+                f /= max(math.sqrt(f @ f), 1e-12)
                 u = cross3(f, a)
                 normal[k] = -math.sin(rho[k]) * f + math.cos(rho[k]) * u
             else:
                 nk = z_body - (z_body @ a) * a
-                normal[k] = nk / max(np.linalg.norm(nk), 1e-12)
+                normal[k] = nk / max(math.sqrt(nk @ nk), 1e-12)
         point = centre - self.radius * normal
-        tangent = np.cross(axle, normal)
-        tangent /= np.maximum(np.linalg.norm(tangent, axis=1), 1e-12)[:, None]
+        tangent = cross_rows(axle, normal)
+        tangent /= np.maximum(np.sqrt(np.einsum('ij,ij->i', tangent, tangent)), 1e-12)[:, None]
         return ContactGeometry(centre=centre, axle=axle, normal=normal, point=point,
                                tangent=tangent)
 
@@ -542,7 +567,7 @@ class RoverKinematics:
                 continue
             origin, axis = frames[w.steering]
             # The poses hold the current steering angle; undo it to get the zero-steer pose.
-            undo = axis_angle_matrix(axis, -float(q.get(w.steering, 0.0)))
+            undo = rodrigues(axis, -float(q.get(w.steering, 0.0)))
             out.append((self._wheel_steer_index[k], origin, axis, undo @ (centre - origin),
                         undo @ axle))
         return out
@@ -589,7 +614,7 @@ class RoverKinematics:
     def _wheel_at(self, g, psi, v, w, x_c, rho, z_world) -> tuple:
         """(contact velocity, axle, tangent) of steered wheel geometry g at angle psi."""
         _, origin, axis, offset, axle0 = g
-        rot = axis_angle_matrix(axis, psi)
+        rot = rodrigues(axis, psi)
         a = rot @ axle0
         p, t = self._contact(origin + rot @ offset, a, rho, z_world)
         return self._planar(v, w, x_c, p), a, t
@@ -637,6 +662,9 @@ class RoverKinematics:
             else:
                 cands = []
                 for r in roots:
+                    # a root well outside the limits is not refined (the usual flipped one)
+                    if not lower[s] - 0.1 <= wrap_angle(r) <= upper[s] + 0.1:
+                        continue
                     psi = self._branch(g, r, v, w, x_c, rho[k], z_world)
                     vel, _, t = self._wheel_at(g, psi, v, w, x_c, rho[k], z_world)
                     u = self._along(vel, t)
@@ -694,49 +722,56 @@ class RoverKinematics:
         poses, frames = self._poses(q)
         geo = self.contact_geometry(attitude=attitude, contact_angles=contact_angles,
                                     poses=poses)
-        rows = []
-        rhs = []
-        sigma = np.empty(n)
-        carrier = np.empty((n, 3))   # contact-point velocity from all joints but the axle
+        rows = 3 * n + (3 if gyro is not None else 0)
+        a = np.zeros((rows, 6))
+        b = np.zeros(rows)
+        weights = np.empty(rows)
+        carrier = np.zeros((n, 3))   # contact-point velocity from all joints but the axle
         rolling = np.empty(n)
+        wheel_var = noise.wheel_rate ** 2
+        joint_var = noise.joint_rate ** 2
         for k, wheel in enumerate(model.wheels):
             c = geo.point[k]
-            b = np.zeros(3)
+            rhs = np.zeros(3)
             var = 0.0
-            carrier[k] = 0.0
             for name, col in self._columns(frames, c, k):
                 rate = float(qdot.get(name, 0.0))
-                b -= rate * col
+                rhs -= rate * col
                 if name == wheel.joint:
-                    var += noise.wheel_rate ** 2 * float(col @ col)
+                    var += wheel_var * float(col @ col)
                 else:
-                    var += noise.joint_rate ** 2 * float(col @ col)
+                    var += joint_var * float(col @ col)
                     carrier[k] += rate * col
             rolling[k] = self.radius * float(qdot.get(wheel.joint, 0.0))
-            sigma[k] = math.sqrt(var)
-            rows.append(np.hstack([np.eye(3), -skew(c)]))
-            rhs.append(b)
-        a = np.vstack(rows)
-        b = np.concatenate(rhs)
-        weights = np.repeat(1.0 / sigma, 3)
+            i = 3 * k
+            a[i:i + 3, :3] = np.eye(3)
+            a[i:i + 3, 3:] = -skew(c)
+            b[i:i + 3] = rhs
+            weights[i:i + 3] = 1.0 / math.sqrt(var)
         if gyro is not None:
             g = np.asarray(gyro, dtype=float).reshape(-1)
             if g.shape != (3,) or not np.all(np.isfinite(g)):
                 raise KinematicsError(f'gyro needs 3 finite rates, got {gyro!r}')
-            a = np.vstack([a, np.hstack([np.zeros((3, 3)), np.eye(3)])])
-            b = np.concatenate([b, g])
-            weights = np.concatenate([weights, np.full(3, 1.0 / noise.gyro)])
+            a[3 * n:, 3:] = np.eye(3)
+            b[3 * n:] = g
+            weights[3 * n:] = 1.0 / noise.gyro
         aw = a * weights[:, None]
         bw = b * weights
-        twist, *_ = np.linalg.lstsq(aw, bw, rcond=None)
+        normal_matrix = aw.T @ aw
+        try:   # normal equations: 6x6, positive definite unless every contact is collinear
+            cov_unit = np.linalg.inv(normal_matrix)
+            twist = cov_unit @ (aw.T @ bw)
+        except np.linalg.LinAlgError:
+            twist, *_ = np.linalg.lstsq(aw, bw, rcond=None)
+            cov_unit = np.linalg.pinv(normal_matrix)
         res_all = a @ twist - b
         residual = res_all[:3 * n].reshape(n, 3)
         chi2 = float(np.sum((res_all * weights) ** 2))
         dof = max(a.shape[0] - 6, 1)
         scale2 = max(1.0, chi2 / dof)
-        cov = scale2 * np.linalg.pinv(aw.T @ aw)
+        cov = scale2 * cov_unit
         v_b, w_b = twist[:3], twist[3:]
-        moving = v_b + np.cross(w_b, geo.point) + carrier
+        moving = v_b + cross_rows(w_b, geo.point) + carrier
         ground = np.einsum('ij,ij->i', moving, geo.tangent)
         return FKResult(twist=twist, covariance=0.5 * (cov + cov.T), residual=residual,
                         residual_norm=np.linalg.norm(residual, axis=1),
