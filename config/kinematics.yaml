@@ -21,6 +21,7 @@ kinematics:
     joint_rate_noise: 0.005          # rad/s, 1 sigma (live)
     gyro_noise: 0.002                # rad/s, 1 sigma (live)
     orientation_noise: 0.002         # rad, 1 sigma (live)
+    residual_correlation_time: 1.0   # s a wheel disagreement persists: odometry covariance (live)
     input_timeout: 0.5               # s: older imu / contact_angles are not used (live)
     odom_frame_id: odom
     base_frame_id: base_link

@@ -302,7 +302,9 @@ class FKResult:
     """Forward kinematics output.
 
     twist: (6,) (v_x, v_y, v_z, w_x, w_y, w_z) of base_link in base_link, m/s and rad/s.
-    covariance: (6, 6) of the twist, same order.
+    covariance: (6, 6) of the twist, same order: ``noise_covariance`` inflated by chi2_dof when
+        the wheels disagree beyond their noise.
+    noise_covariance: (6, 6), the part the encoder / gyro noise alone explains (white).
     residual: (n, 3) FK-1 residual per wheel, m/s (velocity of the wheel's material point at the
         contact implied by the fitted twist: zero when every wheel rolls without slip).
     residual_norm: (n,) per-wheel norm, m/s.  residual_rms: m/s over all wheel rows.
@@ -316,6 +318,7 @@ class FKResult:
 
     twist: np.ndarray
     covariance: np.ndarray
+    noise_covariance: np.ndarray
     residual: np.ndarray
     residual_norm: np.ndarray
     residual_rms: float
@@ -773,7 +776,8 @@ class RoverKinematics:
         v_b, w_b = twist[:3], twist[3:]
         moving = v_b + cross_rows(w_b, geo.point) + carrier
         ground = np.einsum('ij,ij->i', moving, geo.tangent)
-        return FKResult(twist=twist, covariance=0.5 * (cov + cov.T), residual=residual,
+        return FKResult(twist=twist, covariance=0.5 * (cov + cov.T),
+                        noise_covariance=0.5 * (cov_unit + cov_unit.T), residual=residual,
                         residual_norm=np.linalg.norm(residual, axis=1),
                         residual_rms=float(math.sqrt(np.mean(residual ** 2))),
                         chi2_dof=chi2 / dof, ground_speed=ground, rolling_speed=rolling,
@@ -868,20 +872,27 @@ class Odometry:
           AHRS-style IMU whose yaw does not drift; roll and pitch are gravity-referenced).
       heading_source 'fk': roll and pitch from the IMU, yaw integrated from the fused FK yaw
           rate (world z component of the body angular velocity).
-    Covariance (first-order propagation): position grows by G Sigma_twist G^T dt^2 and by the
-    yaw uncertainty times the lever of each step (e_z x dp); yaw either accumulates the FK yaw
-    rate variance ('fk') or is the IMU's orientation variance ('imu'); roll and pitch carry the
-    IMU's. Never zero: the FK covariance is floored by the wheel noise.
+    Covariance (first-order propagation): position grows by G Q G^T (G = dt [R 0; 0 z^T R],
+    body twist to position and yaw steps) and by the yaw uncertainty times the lever of each
+    step (e_z x dp); yaw either accumulates the FK yaw-rate variance ('fk') or is the IMU's
+    orientation variance ('imu'); roll and pitch carry the IMU's. Q splits the FK covariance in
+    two: the encoder / gyro noise, white from sample to sample, and the excess the residual shows
+    (wheels disagreeing: slip, unknown contact angles over bumps), which persists while the rover
+    crosses a bump. The excess is modelled as a first-order Markov velocity error of correlation
+    time tau, whose integral grows like 2 sigma^2 tau T (not sigma^2 dt T), so it enters each
+    step with weight (1 + 2 tau / dt). Never zero: the FK covariance is floored by the noise.
 
     Args:
         heading_source: 'imu' or 'fk'.
         orientation_noise: IMU attitude noise, rad (1-sigma per axis).
         max_gap: s; a longer time step is not integrated (data gap), only the time advances.
+        correlation_time: tau, s (0: treat the excess as white noise too).
     """
 
     heading_source: str = 'imu'
     orientation_noise: float = 0.002
     max_gap: float = 0.5
+    correlation_time: float = 1.0
     _state: Optional[OdomState] = field(default=None, repr=False)
     _yaw0: float = 0.0
     _yaw: float = 0.0
@@ -895,6 +906,8 @@ class Odometry:
                                   f'{self.heading_source!r}')
         if not (math.isfinite(self.orientation_noise) and self.orientation_noise > 0):
             raise KinematicsError('orientation_noise must be finite and > 0')
+        if not (math.isfinite(self.correlation_time) and self.correlation_time >= 0):
+            raise KinematicsError('correlation_time must be finite and >= 0')
 
     @property
     def state(self) -> Optional[OdomState]:
@@ -955,7 +968,9 @@ class Odometry:
             g[3, 3:] = tilt[2, :] * dt
             f = np.eye(4)
             f[:3, 3] = (-dp[1], dp[0], 0.0)   # e_z x dp
-            cov = f @ cov @ f.T + g @ sig @ g.T
+            excess = sig - fk.noise_covariance
+            q = fk.noise_covariance + excess * (1.0 + 2.0 * self.correlation_time / dt)
+            cov = f @ cov @ f.T + g @ q @ g.T
         if self.heading_source == 'imu':
             cov[3, :3] = 0.0
             cov[:3, 3] = 0.0

@@ -82,6 +82,8 @@ PARAMS = [
           1e-6, 1.0),
     Param('orientation_noise', 0.002, 'IMU attitude noise (1 sigma): odometry orientation '
           'covariance', 'rad', 1e-6, 1.0),
+    Param('residual_correlation_time', 1.0, 'how long a wheel disagreement (slip, bumps) '
+          'persists: odometry covariance growth from the FK residual', 's', 0.0, 60.0),
     Param('input_timeout', 0.5, 'imu / contact_angles older than this are not used', 's',
           0.01, 10.0),
     Param('odom_frame_id', 'odom', 'frame of the odometry pose', read_only=True),
@@ -138,7 +140,8 @@ class KinematicsNode(Node):
         self.shaper = CommandShaper(limits_from(v))
         self._params_seen = self.params.version
         self.odom = Odometry(heading_source=v.heading_source,
-                             orientation_noise=v.orientation_noise)
+                             orientation_noise=v.orientation_noise,
+                             correlation_time=v.residual_correlation_time)
 
         self.pub_setpoints = self.create_publisher(JointState, 'wheel_setpoints', 10)
         self.pub_steering = self.create_publisher(JointState, 'steering_cmd', 10)
@@ -223,6 +226,7 @@ class KinematicsNode(Node):
             self._params_seen = self.params.version
             self.shaper.set_limits(limits_from(v))
             self.odom.orientation_noise = v.orientation_noise
+            self.odom.correlation_time = v.residual_correlation_time
         try:
             data = read_joint_state(msg, self.needed, ('position', 'velocity'))
         except WheelArrayError as exc:

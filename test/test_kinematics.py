@@ -450,6 +450,30 @@ def test_odometry_rejects_bad_settings():
         Odometry(heading_source='compass')
     with pytest.raises(KinematicsError):
         Odometry(orientation_noise=0.0)
+    with pytest.raises(KinematicsError):
+        Odometry(correlation_time=-1.0)
+
+
+def test_odometry_covariance_treats_wheel_disagreement_as_persistent(kin, model):
+    # the same disagreeing wheels: with a correlation time the position variance grows as
+    # (1 + 2 tau / dt) times the white-noise model's share from the excess
+    ik = kin.inverse(0.3, 0.0)
+    rates = rates_dict(model, ik)
+    rates['middle_right_wheel_joint'] += 1.0
+    fk = kin.forward({}, rates)
+    dt, steps = 0.01, 100
+    grown = {}
+    for tau in (0.0, 1.0):
+        odom = Odometry(heading_source='imu', correlation_time=tau)
+        for i in range(steps + 1):
+            state = odom.update(i * dt, fk)
+        grown[tau] = state.pose_covariance[0, 0]
+    excess = fk.covariance[0, 0] - fk.noise_covariance[0, 0]
+    assert excess > 0.0
+    white = steps * dt ** 2 * fk.noise_covariance[0, 0]
+    assert grown[0.0] == pytest.approx(white + steps * dt ** 2 * excess, rel=1e-3)
+    assert grown[1.0] == pytest.approx(white + steps * dt ** 2 * excess * (1 + 2 * 1.0 / dt),
+                                       rel=1e-3)
 
 
 # --------------------------------------------------------------------------------------------
@@ -518,6 +542,7 @@ def test_odometry_in_the_plant_flat_drive_and_turn(model, kin):
     assert result.error_pct < 2.0                           # the issue's goal on flat ground
     assert math.degrees(result.heading_error) < 1.0
     assert result.residual_rms < 0.005                      # wheels consistent: no slip
+    assert result.final_error < 3.0 * result.sigma_xy       # the covariance is honest
 
 
 def test_odometry_in_the_plant_rough(model, kin):
@@ -527,3 +552,5 @@ def test_odometry_in_the_plant_rough(model, kin):
     assert result.distance > 1.1
     assert result.error_pct < 5.0                           # the issue's goal on rough ground
     assert result.z_error < 0.02
+    # honest covariance: the wheels' disagreement over the bumps widens it, not past 10x
+    assert result.sigma_xy / 10.0 < result.final_error < 3.0 * result.sigma_xy

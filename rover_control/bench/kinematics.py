@@ -102,6 +102,7 @@ class DriveResult:
     sim_time: float            # s
     residual_rms: float        # mean FK residual rms, m/s
     steps: int
+    sigma_xy: float = 0.0          # the odometry's own 1-sigma xy uncertainty at the end, m
     alt_heading_source: str = ''   # the other odometry heading source, fed the same FK
     alt_final_error: float = 0.0
     alt_heading_error: float = 0.0
@@ -251,7 +252,10 @@ def drive(plant, kin: RoverKinematics, segments: Sequence[Segment], period: floa
                        z_error=abs(float(state.position[2] - truth_odom[2])),
                        heading_error=heading_error, sim_time=t,
                        residual_rms=float(np.mean(residuals)) if residuals else 0.0,
-                       steps=steps, trace=trace, alt_heading_source=alt_source,
+                       steps=steps, trace=trace,
+                       sigma_xy=float(math.sqrt(state.pose_covariance[0, 0]
+                                                + state.pose_covariance[1, 1])),
+                       alt_heading_source=alt_source,
                        alt_final_error=float(np.linalg.norm(alt.position[:2] - truth_odom[:2])),
                        alt_heading_error=abs(_unwrap(_odom_yaw(alt) - yaw_truth)))
 
@@ -334,6 +338,7 @@ def _figures(prefix: str, r: DriveResult) -> dict:
             f'{prefix}_max_error_m': r.max_error, f'{prefix}_z_error_m': r.z_error,
             f'{prefix}_heading_drift_deg_per_m': r.heading_drift_deg_per_m,
             f'{prefix}_residual_rms_m_s': r.residual_rms,
+            f'{prefix}_odom_sigma_xy_m': r.sigma_xy,
             f'{prefix}_{r.alt_heading_source}_heading_error_pct': r.alt_error_pct,
             f'{prefix}_{r.alt_heading_source}_heading_drift_deg_per_m':
                 r.alt_heading_drift_deg_per_m}
@@ -371,13 +376,15 @@ def run(args) -> tuple:
              f'IK {figures["ik_per_link_poses"]:.2f}x, FK {figures["fk_per_link_poses"]:.2f}x)',
              f'odometry heading from {args.heading} (in brackets: from {alt}, same drive)',
              f'{"run":30s} {"dist m":>7s} {"err m":>7s} {"err %":>6s} {"max m":>6s} '
-             f'{"z m":>6s} {"deg/m":>6s} {"resid":>7s} {"[err %":>7s} {"deg/m]":>7s}']
+             f'{"z m":>6s} {"deg/m":>6s} {"resid":>7s} {"sigma":>6s} {"[err %":>7s} '
+             f'{"deg/m]":>7s}']
     for name, course, r in rows:
         lines.append(f'{name:30s} {r.distance:7.2f} {r.final_error:7.3f} {r.error_pct:6.2f} '
                      f'{r.max_error:6.3f} {r.z_error:6.3f} {r.heading_drift_deg_per_m:6.3f} '
-                     f'{r.residual_rms:7.4f} {r.alt_error_pct:7.2f} '
+                     f'{r.residual_rms:7.4f} {r.sigma_xy:6.3f} {r.alt_error_pct:7.2f} '
                      f'{r.alt_heading_drift_deg_per_m:7.3f}')
-    lines.append(f'rough course: {args.rough_course}')
+    lines.append(f'rough course: {args.rough_course}; resid: mean FK residual rms, m/s; '
+                 "sigma: the odometry's own final 1-sigma xy, m")
     met = {True: 'met', False: 'NOT met'}
     lines.append(f'goals: flat <= {GOAL_FLAT_PCT:g}% ({met[figures["flat_goal_met"]]}), '
                  f'rough <= {GOAL_ROUGH_PCT:g}% ({met[figures["rough_goal_met"]]})')
