@@ -116,6 +116,8 @@ from rover_control.geometry import RoverModel
 EPS_SPEED = 1e-6      # m/s: |v| below this and |w| below EPS_RATE is a zero command
 EPS_RATE = 1e-6       # rad/s
 MAX_TILT = math.radians(75.0)   # IK: ground tangent at most this steep relative to the base
+HUBER_K = 3.0                   # FK: wheels beyond 3x the median disagreement are down-weighted
+ROBUST_ITERATIONS = 12
 
 
 class KinematicsError(ValueError):
@@ -150,6 +152,18 @@ def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
     bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
     return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
+
+
+def _weighted_solve(a: np.ndarray, b: np.ndarray, weights: np.ndarray) -> tuple:
+    """(x, (A^T W^2 A)^-1) of the weighted least squares min |W (A x - b)|."""
+    aw = a * weights[:, None]
+    normal_matrix = aw.T @ aw
+    try:   # normal equations: 6x6, positive definite unless every contact is collinear
+        cov_unit = np.linalg.inv(normal_matrix)
+        return cov_unit @ (aw.T @ (b * weights)), cov_unit
+    except np.linalg.LinAlgError:
+        x, *_ = np.linalg.lstsq(aw, b * weights, rcond=None)
+        return x, np.linalg.pinv(normal_matrix)
 
 
 def skew(p: np.ndarray) -> np.ndarray:
@@ -314,6 +328,8 @@ class FKResult:
         the fitted twist (see ``wheel_ground_speeds``).
     rolling_speed: (n,) r * omega_i, m/s (the wheel encoders' view).
     contacts: the ContactGeometry used.
+    wheel_weights: (n,) robust weight of each wheel (1 = trusted fully; < 1 = an outlier, e.g.
+        a wheel spinning or sliding).
     """
 
     twist: np.ndarray
@@ -326,6 +342,7 @@ class FKResult:
     ground_speed: np.ndarray
     rolling_speed: np.ndarray
     contacts: ContactGeometry
+    wheel_weights: Optional[np.ndarray] = None
 
     @property
     def linear(self) -> np.ndarray:
@@ -702,7 +719,8 @@ class RoverKinematics:
         return out
 
     def forward(self, q: Mapping[str, float], qdot: Mapping[str, float], attitude=None,
-                contact_angles=None, gyro=None, noise: FKNoise = FKNoise()) -> FKResult:
+                contact_angles=None, gyro=None, noise: FKNoise = FKNoise(),
+                robust: bool = True) -> FKResult:
         """Body twist from joint angles and rates by stacked wheel Jacobians (FK-1).
 
         Args:
@@ -713,6 +731,10 @@ class RoverKinematics:
             gyro: (3,) body angular velocity, rad/s, fused with weight 1 / noise.gyro; None: the
                 twist comes from the wheels alone.
             noise: FKNoise.
+            robust: re-weight (Huber, per wheel) so that one spinning or sliding wheel does not
+                drag the twist: a wheel whose residual exceeds HUBER_K times the median wheel's
+                (in units of its noise) gets weight HUBER_K * median / residual. False: plain
+                least squares.
         Returns:
             FKResult (twist in base_link, covariance, residual, ground speeds).
         """
@@ -758,15 +780,23 @@ class RoverKinematics:
             a[3 * n:, 3:] = np.eye(3)
             b[3 * n:] = g
             weights[3 * n:] = 1.0 / noise.gyro
-        aw = a * weights[:, None]
-        bw = b * weights
-        normal_matrix = aw.T @ aw
-        try:   # normal equations: 6x6, positive definite unless every contact is collinear
-            cov_unit = np.linalg.inv(normal_matrix)
-            twist = cov_unit @ (aw.T @ bw)
-        except np.linalg.LinAlgError:
-            twist, *_ = np.linalg.lstsq(aw, bw, rcond=None)
-            cov_unit = np.linalg.pinv(normal_matrix)
+        factor = np.ones(n)
+        for _ in range(ROBUST_ITERATIONS if robust else 1):
+            rows_w = weights.copy()
+            rows_w[:3 * n] *= np.repeat(factor, 3)
+            twist, cov_unit = _weighted_solve(a, b, rows_w)
+            if not robust:
+                break
+            # Huber weights per wheel on its residual in units of its noise, scaled by the
+            # median wheel (so general disagreement over bumps down-weights no one)
+            err = np.sqrt(np.sum(((a @ twist - b)[:3 * n] * weights[:3 * n]).reshape(n, 3) ** 2,
+                                 axis=1))
+            cut = HUBER_K * max(1.0, 1.4826 * float(np.median(err)))
+            new = np.minimum(1.0, cut / np.maximum(err, 1e-12))
+            if np.allclose(new, factor, rtol=1e-3, atol=1e-6):
+                break
+            factor = new
+        weights = rows_w
         res_all = a @ twist - b
         residual = res_all[:3 * n].reshape(n, 3)
         chi2 = float(np.sum((res_all * weights) ** 2))
@@ -781,7 +811,7 @@ class RoverKinematics:
                         residual_norm=np.linalg.norm(residual, axis=1),
                         residual_rms=float(math.sqrt(np.mean(residual ** 2))),
                         chi2_dof=chi2 / dof, ground_speed=ground, rolling_speed=rolling,
-                        contacts=geo)
+                        contacts=geo, wheel_weights=factor)
 
     def wheel_ground_speeds(self, q: Mapping[str, float], twist, contact_angles=None,
                             attitude=None, qdot: Optional[Mapping[str, float]] = None

@@ -12,8 +12,9 @@ A thin wrapper of ``rover_control.kinematics`` (seed 002 sections 4-5). Event-dr
    wheels) and ``wheel_setpoints`` (JointState, velocity = rolling rate, rad/s, every wheel).
    While any corner wheel is further than ``steering_settle_threshold`` from its target the
    drive is held (zero rates) and the command ramps up again from rest once it has settled;
-3. forward kinematics (stacked wheel Jacobians, fused with the gyro) + 3D odometry with the IMU
-   attitude -> ``odom`` (nav_msgs/Odometry, ``odom_frame_id`` -> ``base_frame_id``, twist in the
+3. forward kinematics (stacked wheel Jacobians, fused with the gyro, a spinning or sliding
+   wheel down-weighted and named in the diagnostics) + 3D odometry with the IMU attitude ->
+   ``odom`` (nav_msgs/Odometry, ``odom_frame_id`` -> ``base_frame_id``, twist in the
    base frame, covariances from the FK residual and the noise parameters).
 
 Inputs: ``cmd_vel`` (geometry_msgs/TwistStamped, or Twist when the read-only
@@ -327,12 +328,15 @@ class KinematicsNode(Node):
             message += '; ' + '; '.join(notes)
         cmd_age = (t - self.shaper.command_time if self.shaper.command_time is not None
                    else math.inf)
+        outliers = [n for n, wgt in zip(self.wheel_names, fk.wheel_weights) if wgt < 0.5]
         self.diag.update(level, message, cycles=self._cycles, v_cmd=v_cmd, w_cmd=w_cmd,
                          cmd_age=cmd_age, cmd_timed_out=self.shaper.timed_out,
                          steering_settled=settled, steering_error=worst,
                          turning_radius=ik.turning_radius, yaw_scale=ik.yaw_scale,
                          speed_scale=ik.speed_scale, fk_residual_rms=fk.residual_rms,
-                         fk_chi2_dof=fk.chi2_dof, odom_distance=state.distance,
+                         fk_chi2_dof=fk.chi2_dof,
+                         fk_outlier_wheels=','.join(outliers) or 'none',
+                         odom_distance=state.distance,
                          imu=imu_state, contact_angles=ca_state,
                          cmd_vel_ignored_components=self._extra_components,
                          cycle_ms=self._cycle_ms)

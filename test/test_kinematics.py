@@ -326,6 +326,21 @@ def test_fk_residual_flags_the_slipping_wheel(kin, model):
     assert np.trace(fk.covariance) > 100.0 * np.trace(clean.covariance)
 
 
+def test_robust_fk_ignores_one_spinning_wheel(kin, model):
+    ik = kin.inverse(0.3, 0.2)
+    rates = rates_dict(model, ik)
+    q = steering_dict(kin, ik)
+    rates['front_left_wheel_joint'] += 5.0       # spinning on a loose patch: +0.3 m/s
+    robust = kin.forward(q, rates)
+    plain = kin.forward(q, rates, robust=False)
+    truth = np.array([0.3, 0.0, 0.0, 0.0, 0.0, 0.2])
+    assert np.abs(robust.twist - truth).max() < 1e-3
+    assert np.abs(plain.twist - truth).max() > 0.02            # least squares is dragged
+    assert robust.wheel_weights[0] < 0.05 and np.all(robust.wheel_weights[1:] == 1.0)
+    assert int(np.argmax(robust.residual_norm)) == 0           # and the residual names it
+    assert robust.residual_norm[0] == pytest.approx(5.0 * R_W, rel=0.01)
+
+
 def test_fk_fuses_the_gyro(kin, model):
     ik = kin.inverse(0.3, 0.4)
     rates = rates_dict(model, ik)
