@@ -100,7 +100,10 @@ the wheel Jacobian of seed 002 eq. (13). Stacked for all wheels, ``[I, -[c_i]x] 
 joints' lever arms). The gyro, when given, adds ``w_b = gyro`` rows weighted by ``sigma_gyro``;
 the IMU attitude places the contact frames (seed 002 uses the inclinometers the same way). The
 residual of FK-1 (m/s per wheel) is the wheel-consistency (slip) indicator; the twist covariance
-is ``s^2 (A^T W A)^-1`` with ``s^2 = max(1, chi^2 / dof)``, so disagreeing wheels inflate it.
+is ``s^2 (A^T W A)^-1`` with ``s^2 = max(1, chi^2 / dof)``, so disagreeing wheels inflate it. By
+default the solve is made robust by iteratively re-weighted least squares with Huber weights per
+wheel (its three rows together), scaled by the median wheel: one wheel spinning in a ditch or
+sliding on a stone is down-weighted instead of dragging the twist (``FKResult.wheel_weights``).
 """
 
 from __future__ import annotations

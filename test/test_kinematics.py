@@ -41,6 +41,14 @@ def steering_dict(kin, ik):
     return dict(zip(kin.steering_joints, (float(a) for a in ik.steering)))
 
 
+def test_fast_rotation_matches_the_geometry_module():
+    from rover_control.geometry import axis_angle_matrix
+    from rover_control.kinematics import rodrigues
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    for angle in (-2.0, 0.0, 0.4, 3.0):
+        assert rodrigues(axis, angle) == pytest.approx(axis_angle_matrix(axis, angle), abs=1e-15)
+
+
 def test_the_closed_forms_use_the_config_geometry(model, kin):
     centres = model.wheel_centres()
     assert centres[:, 0] == pytest.approx([X, 0.0, -X, X, 0.0, -X])
