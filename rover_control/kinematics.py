@@ -119,6 +119,7 @@ from rover_control.geometry import RoverModel
 EPS_SPEED = 1e-6      # m/s: |v| below this and |w| below EPS_RATE is a zero command
 EPS_RATE = 1e-6       # rad/s
 MAX_TILT = math.radians(75.0)   # IK: ground tangent at most this steep relative to the base
+UNKNOWN_TILT = 0.3              # rad: roll / pitch 1-sigma when no attitude is available
 HUBER_K = 3.0                   # FK: wheels beyond 3x the median disagreement are down-weighted
 ROBUST_ITERATIONS = 12
 
@@ -914,6 +915,9 @@ class Odometry:
     crosses a bump. The excess is modelled as a first-order Markov velocity error of correlation
     time tau, whose integral grows like 2 sigma^2 tau T (not sigma^2 dt T), so it enters each
     step with weight (1 + 2 tau / dt). Never zero: the FK covariance is floored by the noise.
+    Without an attitude (no IMU yet, or a dropout) the body is taken as level (roll / pitch
+    1-sigma UNKNOWN_TILT) and the yaw is integrated from the FK, whatever heading_source says;
+    the IMU's yaw is re-anchored to the odom yaw when it returns, so the pose never jumps.
 
     Args:
         heading_source: 'imu' or 'fk'.
@@ -932,6 +936,7 @@ class Odometry:
     _cov: np.ndarray = field(default_factory=lambda: np.zeros((4, 4)), repr=False)
     _v_odom: np.ndarray = field(default_factory=lambda: np.zeros(3), repr=False)
     _wz: float = 0.0
+    _anchored: bool = False
 
     def __post_init__(self):
         if self.heading_source not in ('imu', 'fk'):
@@ -950,6 +955,7 @@ class Odometry:
         """Forget everything: the next update starts a new odom frame."""
         self._state = None
         self._cov = np.zeros((4, 4))
+        self._anchored = False
 
     def _tilt_yaw(self, rot_wb: np.ndarray) -> tuple:
         yaw = yaw_of(rot_wb)
@@ -961,34 +967,34 @@ class Odometry:
         A stamp that does not advance, or a gap longer than ``max_gap``, integrates nothing.
         """
         stamp = _finite('stamp', stamp)
+        have_attitude = attitude is not None
         rot_wb = rotation_from_attitude(attitude)
         tilt, yaw_imu = self._tilt_yaw(rot_wb)
-        sigma_o2 = self.orientation_noise ** 2
+        sigma_o2 = self.orientation_noise ** 2 if have_attitude else UNKNOWN_TILT ** 2
         first = self._state is None
         if first:
-            self._yaw0 = yaw_imu
             self._yaw = 0.0
         dt = 0.0 if first else stamp - self._state.stamp
         integrate = (not first) and 0.0 < dt <= self.max_gap
-        if first or dt < 0.0:
-            # start (or restart after time went backwards): odom at the rover, facing its x
-            if not first:
-                self._yaw0 = yaw_imu - self._yaw
-            position = np.zeros(3) if first else self._state.position.copy()
-            distance = 0.0 if first else self._state.distance
-            cov = np.diag([0.0, 0.0, 0.0, sigma_o2]) if first else self._cov
-        else:
+        if first:   # odom at the rover, facing its x
+            position, distance = np.zeros(3), 0.0
+            cov = np.diag([0.0, 0.0, 0.0, self.orientation_noise ** 2])
+        else:       # (time going backwards integrates nothing and keeps the pose)
             position = self._state.position.copy()
             distance = self._state.distance
             cov = self._cov.copy()
-
+        # The IMU's yaw is used relative to where it was when odometry first had it, so the
+        # odom yaw stays continuous across a start without IMU or a dropout.
         twist = fk.twist
         sig = fk.covariance
         wz_world_new = float((tilt @ twist[3:])[2])  # yaw rate: world z of the body rate
-        if self.heading_source == 'imu':
+        yaw = self._yaw + (0.5 * (self._wz + wz_world_new) * dt if integrate else 0.0)
+        imu_yaw = self.heading_source == 'imu' and have_attitude
+        if imu_yaw:
+            if not self._anchored:
+                self._yaw0 = yaw_imu - yaw
             yaw = wrap_angle(yaw_imu - self._yaw0)
-        else:
-            yaw = self._yaw + (0.5 * (self._wz + wz_world_new) * dt if integrate else 0.0)
+        self._anchored = imu_yaw
         rot_ob = rot_z(yaw) @ tilt
         v_odom = rot_ob @ twist[:3]
         if integrate:
@@ -1004,7 +1010,7 @@ class Odometry:
             excess = sig - fk.noise_covariance
             q = fk.noise_covariance + excess * (1.0 + 2.0 * self.correlation_time / dt)
             cov = f @ cov @ f.T + g @ q @ g.T
-        if self.heading_source == 'imu':
+        if imu_yaw:
             cov[3, :3] = 0.0
             cov[:3, 3] = 0.0
             cov[3, 3] = sigma_o2

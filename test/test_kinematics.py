@@ -437,6 +437,25 @@ def test_odometry_integrates_a_circle(kin, model, heading):
     assert cov[0, 0] > 0.0 and cov[5, 5] > 0.0
 
 
+def test_odometry_yaw_is_continuous_when_the_imu_arrives_late(kin, model):
+    w, dt = 0.5, 0.01
+    ik = kin.inverse(0.0, w)
+    q, rates = steering_dict(kin, ik), rates_dict(model, ik)
+    fk = kin.forward(q, rates)
+    odom = Odometry(heading_source='imu')
+    for i in range(50):                  # no IMU yet: yaw from the FK, tilt unknown
+        state = odom.update(i * dt, fk)
+    assert yaw_of(state.rotation) == pytest.approx(w * 49 * dt, abs=1e-9)
+    assert state.pose_covariance[3, 3] > 0.01
+    yaw_before = yaw_of(state.rotation)
+    for i in range(50, 60):              # the IMU reports an unrelated absolute yaw
+        state = odom.update(i * dt, fk, attitude=_yaw_quat(2.0 + w * (i - 50) * dt))
+        if i == 50:   # continues from the FK-integrated yaw
+            assert yaw_of(state.rotation) == pytest.approx(yaw_before + w * dt, abs=1e-9)
+    assert yaw_of(state.rotation) == pytest.approx(yaw_before + w * 10 * dt, abs=1e-9)
+    assert state.pose_covariance[3, 3] == pytest.approx(0.002 ** 2)
+
+
 def test_odometry_climbs_in_3d(kin, model):
     # nose up 10 degrees (REP 103 pitch -10 degrees), driving straight along the body x
     pitch = math.radians(-10.0)
