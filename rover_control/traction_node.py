@@ -1,0 +1,374 @@
+"""The ``traction_controller`` node: slip estimation and LQ traction control -> wheel torques.
+
+A thin wrapper of ``rover_control.traction`` (seed 002 section 6; the module docstring has the
+derivation and the structure). Event-driven: every ``joint_states`` message triggers one tick,
+and the ``wheel_torque_cmd`` of that tick carries the ``joint_states`` stamp (the plant may run
+lock-step on it; the pipeline benchmark measures latency by it). Ages of the other inputs are
+measured on those stamps (data time), so the node behaves the same with sim time or wall time.
+
+Inputs:
+
+* ``joint_states``: every movable joint's angle and rate (wheel rates for the slip, rocker /
+  bogie / steering angles and rates for the contact geometry).
+* ``wheel_setpoints`` (JointState, wheel names, velocity = rolling rate rad/s): from the
+  kinematics node. Required.
+* ``imu`` (sensor_msgs/Imu: orientation, angular velocity, specific force): the velocity
+  filter's propagation and the attitude. Required.
+* ``contact_angles`` (JointState, position = angle, velocity = 1 observed / 0 not): optional;
+  unobserved wheels, or all when absent or stale, take their tangent from their own motion (or
+  the ground parallel to the body at standstill).
+* ``wheel_torque_feedforward`` (effort = torque N m): optional; added to the speed loop when
+  ``use_feedforward`` is true and it is fresh, otherwise ignored (diagnostics say so).
+* ``odom`` (nav_msgs/Odometry): the kinematics node's odometry, which trusts every wheel. Not
+  used for control (its twist cannot reject a single slipping wheel, and it is built from the
+  same encoders); its forward speed is compared with the filter's in the diagnostics
+  (``odom_speed_minus_estimate``), which is the slip-induced odometry error.
+
+Outputs, at the joint_states rate:
+
+* ``wheel_torque_cmd`` (JointState, the six wheel names, effort = torque N m): never NaN, within
+  ``torque_limit``.
+* ``slip`` (JointState, wheel names): position = slip ratio S, velocity = the wheel's estimated
+  ground speed m/s, effort = r * omega m/s.
+* ``diagnostics``: mode, which wheels the slip limiters hold, saturation, the velocity estimate
+  and its sigma, the wheels trusted by the filter, input states, cycle time.
+
+Stale or missing input. When ``wheel_setpoints`` or ``imu`` is older than ``input_timeout``
+(data time), or joint_states stop arriving for ``input_timeout`` (steady clock, so it works when
+/clock stops too), the node stops commanding: it publishes ONE zero-torque command (so the last
+driving torque is not held) and then nothing, so the plant's own command timeout (0.25 s) brakes
+the wheels. Publishing zero torque continuously instead would keep the plant from braking and let
+the rover roll down a slope on free wheels. The diagnostics go to ERROR naming the stale inputs;
+the controller's integrators and filter are reset, so commanding resumes from a clean state when
+the inputs return. A malformed or non-finite message is rejected with a reason and never used.
+
+Parameters: every ``TractionParams`` field (ranges as declared; live: a change takes effect on the
+next tick and re-designs the LQ gains), plus ``rover_config`` (read-only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+import math
+import time
+
+from builtin_interfaces.msg import Time
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import Imu, JointState
+
+from rover_control.geometry import load_rover
+from rover_control.node_common import (Diagnostics, ERROR, OK, Param, ParamSet, run,
+                                       stamp_seconds, WARN)
+from rover_control.traction import (ImuReading, MODES, PARAM_RANGES, TractionController,
+                                    TractionError, TractionParams)
+from rover_control.wheel_msgs import (read_joint_state, read_wheel_array, wheel_array,
+                                      WheelArrayError)
+
+_D = TractionParams()
+IMU_WAIT_WINDOW = 0.1   # s: an imu this far behind a joint_states is waited for (same period)
+_UNITS = {
+    'slip_setpoint': '', 'brake_slip_setpoint': '', 'q_slip': '', 'q_integral': '1/s^2',
+    'r_torque': '1/(N m)^2', 'friction_slope': '', 'reference_speed': 'm/s',
+    'speed_kp': 'N m s/rad', 'speed_ki': 'N m/rad', 'torque_limit': 'N m',
+    'tracking_time': 's', 'observer_time': 's', 'speed_floor': 'm/s',
+    'max_schedule_speed': 'm/s', 'accel_noise': 'm/s^2', 'accel_bias_walk': 'm/s^2/sqrt(s)',
+    'wheel_speed_noise': 'm/s', 'slip_gate': '', 'trust_slip': '', 'trust_holdoff': 's',
+    'input_timeout': 's'}
+_TEXT = {
+    'slip_setpoint': 'driving slip S* the limiter holds a slipping wheel at',
+    'brake_slip_setpoint': 'braking slip magnitude the limiter allows',
+    'q_slip': 'LQ weight Q11 on the slip error at reference_speed',
+    'q_integral': 'LQ weight Q22 on the slip-error integral at reference_speed',
+    'r_torque': 'LQ weight R on the torque deviation',
+    'friction_slope': "slope mu'(S*) of the friction law the linearisation assumes "
+                      '(0 = Coulomb, as in pybullet)',
+    'reference_speed': 'speed at which the Q weights apply (Q scales with (v/v_ref)^2)',
+    'speed_kp': 'wheel speed PI proportional gain',
+    'speed_ki': 'wheel speed PI integral gain',
+    'torque_limit': 'motor torque clamp (at most the rover config limit)',
+    'tracking_time': 'anti-windup back-calculation time constant',
+    'observer_time': 'low-pass of the traction-torque observer',
+    'speed_floor': 'slip-ratio denominator floor and lowest gain-schedule speed',
+    'max_schedule_speed': 'highest gain-schedule speed',
+    'accel_noise': 'velocity filter: IMU specific-force noise per sample',
+    'accel_bias_walk': 'velocity filter: accelerometer bias random walk',
+    'wheel_speed_noise': 'velocity filter: rolling-constraint noise',
+    'slip_gate': 'velocity filter: chi-square gate of a wheel row',
+    'trust_slip': 'velocity filter: |S| above which a wheel is not trusted',
+    'trust_holdoff': 'velocity filter: time a wheel stays untrusted after slipping',
+    'input_timeout': 'wheel_setpoints / imu / joint_states older than this stop the torques',
+}
+PARAMS = [
+    Param('rover_config', 'rover_6w.yaml', 'rover description file (path or name in config/)',
+          read_only=True),
+    Param('mode', _D.mode, 'speed_pi: per-wheel speed PI (baseline); lq: with LQ slip limiters',
+          choices=MODES),
+    Param('use_feedforward', _D.use_feedforward,
+          'add wheel_torque_feedforward (torque optimiser) to the speed loop when fresh'),
+] + [Param(name, float(getattr(_D, name)), _TEXT[name], _UNITS[name], lo, hi)
+     for name, (lo, hi) in PARAM_RANGES.items()]
+_FIELDS = tuple(f.name for f in fields(TractionParams))
+
+
+def params_from(v) -> TractionParams:
+    """TractionParams from a parameter snapshot."""
+    return TractionParams(**{k: getattr(v, k) for k in _FIELDS})
+
+
+class TractionNode(Node):
+    """Thin ROS wrapper of TractionController (module docstring)."""
+
+    def __init__(self):
+        super().__init__('traction_controller')
+        self._torque_cap = math.inf
+        self.params = ParamSet(self, PARAMS, validate=self._validate)
+        v = self.params.values
+        self.model = load_rover(v.rover_config)
+        self._torque_cap = self.model.wheel_torque_limit
+        reason = self._validate(v)
+        if reason:
+            raise ValueError(f'traction_controller: bad parameters: {reason}')
+        self.ctl = TractionController(self.model, params_from(v))
+        self._params_seen = self.params.version
+        self.wheel_names = self.model.wheel_names
+        self.joints = self.model.movable_joints
+
+        self.pub_cmd = self.create_publisher(JointState, 'wheel_torque_cmd', 10)
+        self.pub_slip = self.create_publisher(JointState, 'slip', 10)
+        self.diag = Diagnostics(self)
+        self.create_subscription(JointState, 'joint_states', self._on_joints, 10)
+        self.create_subscription(JointState, 'wheel_setpoints', self._on_setpoints, 10)
+        self.create_subscription(Imu, 'imu', self._on_imu, 10)
+        self.create_subscription(JointState, 'contact_angles', self._on_contact_angles, 10)
+        self.create_subscription(JointState, 'wheel_torque_feedforward', self._on_feedforward,
+                                 10)
+        self.create_subscription(Odometry, 'odom', self._on_odom, 10)
+        # joint_states stopping also stops /clock when the plant dies: watch on a steady clock
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.01, self._watchdog, clock=self._steady)
+
+        self._data_time = None     # latest joint_states stamp, s: the node's "now"
+        self._js_wall = None       # steady time of the latest joint_states, s
+        self._setpoints = None     # (data time, (n,) rad/s)
+        self._imu = None           # (data time, ImuReading)
+        self._contact = None       # (data time, (n,) rad with NaN where unobserved)
+        self._ff = None            # (data time, (n,) N m)
+        self._odom = None          # (data time, forward speed m/s)
+        self._imu_stamp = None     # stamp of the latest imu, s
+        self._pending = None       # a joint_states waiting for the imu of its own period
+        self._pending_t = 0.0
+        self._pending_wall = 0.0
+        self._commanding = False   # a non-zero command is standing at the plant
+        self._stale_reason = 'waiting for inputs'
+        self._ticks = 0
+        self.get_logger().info(
+            f'traction_controller: {self.model.name}, mode {v.mode}, feedforward '
+            f'{v.use_feedforward}, S* {v.slip_setpoint}, torque limit {v.torque_limit} N m')
+
+    def _validate(self, v):
+        try:
+            params_from(v).validated()
+        except TractionError as exc:
+            return str(exc)
+        if v.torque_limit > self._torque_cap + 1e-12:
+            return (f'torque_limit {v.torque_limit} N m above the motor limit '
+                    f'{self._torque_cap} N m of the rover config')
+        return None
+
+    # -- inputs (validate and store) -----------------------------------------------------------
+    def _now(self) -> float:
+        return self._data_time if self._data_time is not None else -math.inf
+
+    def _on_setpoints(self, msg: JointState):
+        try:
+            arr = read_wheel_array(msg, self.wheel_names, ('velocity',))
+        except WheelArrayError as exc:
+            self.diag.reject('wheel_setpoints', str(exc))
+            return
+        self._setpoints = (self._now(), arr['velocity'])
+
+    def _on_imu(self, msg: Imu):
+        o, w, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
+        quat = np.array([o.x, o.y, o.z, o.w], dtype=float)
+        gyro = np.array([w.x, w.y, w.z], dtype=float)
+        force = np.array([a.x, a.y, a.z], dtype=float)
+        if not all(np.all(np.isfinite(x)) for x in (quat, gyro, force)):
+            self.diag.reject('imu', 'non-finite orientation, angular velocity or acceleration')
+            return
+        if msg.orientation_covariance[0] == -1.0 or np.linalg.norm(quat) < 0.5:
+            self.diag.reject('imu', 'no orientation estimate (REP 145)')
+            return
+        self._imu = (self._now(), ImuReading(quat, gyro, force))
+        self._imu_stamp = stamp_seconds(msg.header.stamp)
+        if self._pending is not None and self._imu_stamp >= self._pending_t - 1e-9:
+            self._flush_pending()
+
+    def _on_contact_angles(self, msg: JointState):
+        try:
+            arr = read_wheel_array(msg, self.wheel_names, ('position', 'velocity'))
+        except WheelArrayError as exc:
+            self.diag.reject('contact_angles', str(exc))
+            return
+        self._contact = (self._now(), np.where(arr['velocity'] > 0.5, arr['position'], np.nan))
+
+    def _on_feedforward(self, msg: JointState):
+        try:
+            arr = read_wheel_array(msg, self.wheel_names, ('effort',))
+        except WheelArrayError as exc:
+            self.diag.reject('wheel_torque_feedforward', str(exc))
+            return
+        self._ff = (self._now(), arr['effort'])
+
+    def _on_odom(self, msg: Odometry):
+        speed = float(msg.twist.twist.linear.x)
+        if not math.isfinite(speed):
+            self.diag.reject('odom', 'non-finite twist')
+            return
+        self._odom = (self._now(), speed)
+
+    def _fresh(self, entry, timeout):
+        if entry is None or self._data_time is None:
+            return None
+        return entry[1] if self._data_time - entry[0] <= timeout else None
+
+    # -- the tick -------------------------------------------------------------------------------
+    def _on_joints(self, msg: JointState):
+        """A joint_states tick, run once the imu sample of the same period has arrived.
+
+        The plant publishes joint_states and imu for each period with the same stamp, but they
+        may be delivered in either order; integrating the previous period's acceleration would
+        put the velocity filter one period behind at every impact. So a joint_states waits
+        (at most until the next joint_states, or 30 ms) for the imu stamped at its time when the
+        latest imu is just behind it; otherwise it runs at once.
+        """
+        if self._pending is not None:
+            self._flush_pending()
+        t = stamp_seconds(msg.header.stamp)
+        if self._imu_stamp is not None and t - IMU_WAIT_WINDOW < self._imu_stamp < t - 1e-9:
+            self._pending, self._pending_t = msg, t
+            self._pending_wall = self._steady.now().nanoseconds * 1e-9
+            return
+        self._tick(msg)
+
+    def _flush_pending(self):
+        msg, self._pending = self._pending, None
+        self._tick(msg)
+
+    def _tick(self, msg: JointState):
+        t0 = time.perf_counter()
+        t = stamp_seconds(msg.header.stamp)
+        if self._data_time is not None and t < self._data_time - 1e-9:
+            self.get_logger().warning(f'joint_states went back in time ({self._data_time:.3f} '
+                                      f'-> {t:.3f} s): controller and inputs reset')
+            self.ctl.reset()
+            self._setpoints = self._imu = self._contact = self._ff = self._odom = None
+        self._data_time = t
+        self._js_wall = self._steady.now().nanoseconds * 1e-9
+        v = self.params.values
+        if self.params.version != self._params_seen:
+            self._params_seen = self.params.version
+            self.ctl.configure(params_from(v))
+        try:
+            js = read_joint_state(msg, self.joints, ('position', 'velocity'))
+        except WheelArrayError as exc:
+            self.diag.reject('joint_states', str(exc))
+            self._stop(msg.header.stamp, f'bad joint_states: {exc}')
+            return
+        setpoints = self._fresh(self._setpoints, v.input_timeout)
+        imu = self._fresh(self._imu, v.input_timeout)
+        stale = [name for name, value in (('wheel_setpoints', setpoints), ('imu', imu))
+                 if value is None]
+        if stale:
+            self._stop(msg.header.stamp, 'stale or missing ' + ', '.join(stale))
+            return
+        contact = self._fresh(self._contact, v.input_timeout)
+        ff = self._fresh(self._ff, v.input_timeout) if v.use_feedforward else None
+        try:
+            out = self.ctl.step(t, js['position'], js['velocity'], imu, setpoints,
+                                feedforward=ff, contact_angles=contact)
+        except TractionError as exc:
+            self.diag.reject('tick', str(exc))
+            self._stop(msg.header.stamp, f'no output: {exc}')
+            return
+        self.pub_cmd.publish(wheel_array(self.wheel_names, msg.header.stamp,
+                                         effort=out.torque))
+        self.pub_slip.publish(wheel_array(self.wheel_names, msg.header.stamp,
+                                          position=out.slip, velocity=out.ground_speed,
+                                          effort=out.rim_speed))
+        self._commanding = True
+        self._stale_reason = ''
+        self._ticks += 1
+        self._report(v, out, contact, ff, time.perf_counter() - t0)
+
+    def _stop(self, stamp, reason: str):
+        """Stop commanding: one zero-torque command, then silence (the plant brakes)."""
+        if self._commanding:
+            self.pub_cmd.publish(wheel_array(self.wheel_names, stamp,
+                                             effort=np.zeros(len(self.wheel_names))))
+            self._commanding = False
+            self.ctl.reset()
+        if reason != self._stale_reason:
+            self.get_logger().warning(f'torque commands stopped: {reason}')
+        self._stale_reason = reason
+        self.diag.update(ERROR, f'{reason}: torque commands stopped (plant brakes after its '
+                         'command timeout)', commanding=False)
+
+    def _watchdog(self):
+        """joint_states silent for input_timeout (steady clock): stop commanding."""
+        now = self._steady.now().nanoseconds * 1e-9
+        if self._pending is not None and now - self._pending_wall > 0.03:
+            self._flush_pending()       # its imu is not coming: run with the latest
+        if self._js_wall is None:
+            return
+        age = now - self._js_wall
+        if age > self.params.values.input_timeout and self._commanding:
+            self._stop(_stamp_of(self._data_time), f'no joint_states for {age:.2f} s')
+
+    def _report(self, v, out, contact, ff, cycle_time):
+        notes = []
+        level = OK
+        if contact is None:
+            notes.append("no contact_angles (tangents from the wheels' motion)")
+        if v.use_feedforward and ff is None:
+            notes.append('use_feedforward but no fresh wheel_torque_feedforward')
+            level = WARN
+        limited = [n for n, k in zip(self.wheel_names, out.limited) if k]
+        saturated = [n for n, s in zip(self.wheel_names, out.saturated) if s]
+        message = f'{v.mode}: ' + (f'slip-limited {", ".join(limited)}' if limited
+                                   else 'tracking wheel speeds')
+        if saturated:
+            message += f'; torque saturated {", ".join(saturated)}'
+        if notes:
+            message += '; ' + '; '.join(notes)
+        odom = self._fresh(self._odom, v.input_timeout)
+        extra = {}
+        if odom is not None:
+            extra['odom_speed_minus_estimate'] = odom - float(out.body_velocity[0])
+        self.diag.update(level, message, commanding=True, mode=v.mode,
+                         feedforward=ff is not None, limited=','.join(limited) or 'none',
+                         saturated=','.join(saturated) or 'none',
+                         mean_abs_slip=float(np.mean(np.abs(out.slip))),
+                         max_abs_slip=float(np.max(np.abs(out.slip))),
+                         speed_estimate=float(out.body_velocity[0]),
+                         speed_sigma=out.velocity_sigma,
+                         trusted_wheels=int(np.sum(out.trusted)),
+                         contact_angles='given' if contact is not None else 'from motion',
+                         max_torque=float(np.max(np.abs(out.torque))),
+                         ticks=self._ticks, cycle_time_ms=1e3 * cycle_time, **extra)
+
+
+def _stamp_of(seconds: float) -> Time:
+    """builtin_interfaces/Time of float seconds."""
+    ns = int(round(seconds * 1e9))
+    return Time(sec=ns // 1000000000, nanosec=ns % 1000000000)
+
+
+def main(args=None):
+    return run(TractionNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
