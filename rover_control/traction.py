@@ -30,12 +30,15 @@ What is here, and why it is built this way
    ``speed_floor`` (guard near zero speed: at standstill S stays finite and small, a wheel
    turning at rim speed ``u`` on a stuck rover reads ``u / speed_floor``, clipped to [-1, 1]).
    ``v`` is the wheel's travelling speed along the ground, from the body velocity estimate by
-   the rigid-body transfer along the wheel's chain (``WheelGeometry``).
+   the rigid-body transfer along the wheel's chain (``WheelGeometry``); the floor is widened by
+   twice the filter's sigma, so an uncertain standstill reads as small slip, not as braking.
 
 3. Slip dynamics of one wheel, linearised, augmented with the slip-error integral; LQ gains from
    the continuous algebraic Riccati equation (``scipy.linalg.solve_continuous_are``), with the
    2x2 closed form alongside (``lq_gains_closed_form``, compared in the tests); scheduled on the
-   wheel's ground speed (``GainSchedule``).
+   wheel's ground speed (``GainSchedule``: the closed form on the 25-point grid, checked against
+   scipy's CARE at the reference speed on every re-design, because 50 scipy solves would stall a
+   live parameter change for up to a second).
 
 4. ``WheelLoop``: per wheel a speed PI that tracks the wheel-speed set-point, and two slip
    limiters (driving and braking) that take over only when the slip passes its set-point; the
@@ -184,6 +187,7 @@ GRAVITY = 9.81                   # m/s^2
 MODES = ('speed_pi', 'lq')
 KNOWN_ANGLE_SIGMA = 0.05     # rad, assumed error of a given contact angle
 UNKNOWN_ANGLE_SIGMA = 0.5    # rad, of the ground-parallel-to-the-body fallback
+TORQUE_DEADBAND = 0.02       # N m: below this a wheel's traction says nothing about its slip
 RELEASE_FRACTION = 0.5   # a slip limiter lets go when |S| falls below this share of its set-point
 OBSERVER_WARMUP = 3      # ticks before the traction-torque observer is used
 _EPS = 1e-12
@@ -415,27 +419,44 @@ class Gains:
 class GainSchedule:
     """K(v) for the driving and braking slip limiters on a log-spaced grid of ground speeds.
 
-    The weights follow Q(v) = Q (v / reference_speed)^2 (see the module docstring); the CARE is
-    solved at every grid speed; ``gains(v)`` interpolates linearly in v, clamping v to the grid.
+    The weights follow Q(v) = Q (v / reference_speed)^2 (see the module docstring) and the
+    Riccati equation is solved at every grid speed; ``gains(v)`` interpolates linearly in v,
+    clamping v to the grid.
+
+    solver: 'care' solves every grid point with scipy's ``solve_continuous_are``; the default
+    'closed_form' uses the 2x2 closed form there (equal to scipy's to 1e-8, see the tests) and
+    checks it against scipy's CARE at ``reference_speed`` here, raising TractionError if they
+    disagree. The reason: scipy takes 5-20 ms per solve, so 50 of them would stall a live
+    parameter change by up to a second of the 100 Hz loop; the closed form takes microseconds.
     """
 
     def __init__(self, params: TractionParams, wheel: WheelSlipModel,
-                 normal_force: Optional[float] = None, points: int = 25):
+                 normal_force: Optional[float] = None, points: int = 25,
+                 solver: str = 'closed_form'):
+        if solver not in ('closed_form', 'care'):
+            raise TractionError(f"solver must be 'closed_form' or 'care', got {solver!r}")
         p = params.validated()
         self.params = p
         self.wheel = wheel
         self.normal_force = normal_force
         self.speeds = np.geomspace(p.speed_floor, p.max_schedule_speed, points)
-        rows = []
-        for v in self.speeds:
-            scale = (v / p.reference_speed) ** 2
-            row = []
-            for slip in (p.slip_setpoint, -p.brake_slip_setpoint):
-                a, b = slip_linearisation(v, slip, wheel, p.friction_slope, normal_force)
-                k, _ = lq_gains(a, b, p.q_slip * scale, p.q_integral * scale, p.r_torque)
-                row.extend(k)
-            rows.append(row)
-        self.table = np.array(rows)   # (points, 4): k1, k2, k1b, k2b
+        design = lq_gains if solver == 'care' else lq_gains_closed_form
+        self.table = np.array([self._design(v, design) for v in self.speeds])  # k1 k2 k1b k2b
+        if solver == 'closed_form':
+            check = self._design(p.reference_speed, lq_gains)
+            ours = self._design(p.reference_speed, lq_gains_closed_form)
+            if not np.allclose(ours, check, rtol=1e-6, atol=1e-12):
+                raise TractionError(f'closed-form LQ gains {ours} differ from scipy CARE {check}')
+
+    def _design(self, v: float, design) -> list:
+        p = self.params
+        scale = (v / p.reference_speed) ** 2
+        row = []
+        for slip in (p.slip_setpoint, -p.brake_slip_setpoint):
+            a, b = slip_linearisation(v, slip, self.wheel, p.friction_slope, self.normal_force)
+            k, _ = design(a, b, p.q_slip * scale, p.q_integral * scale, p.r_torque)
+            row.extend(k)
+        return row
 
     def gains(self, speed) -> np.ndarray:
         """(n, 4) gains (k1, k2, k1b, k2b) at ground speeds ``speed`` (m/s, any sign)."""
@@ -473,7 +494,8 @@ class WheelLoopOutput:
 
     torque: applied (clamped) torque, N m. request: before the clamp, N m. slip: S (-).
     limited: +1 where the driving-slip limiter sets the torque, -1 the braking one, 0 the
-    speed PI. saturated: the request exceeded the torque limit.
+    speed PI. saturated: the request exceeded the torque limit. direction: +1 / -1, the
+    direction of travel S is taken in.
     """
 
     torque: np.ndarray
@@ -481,6 +503,7 @@ class WheelLoopOutput:
     slip: np.ndarray
     limited: np.ndarray
     saturated: np.ndarray
+    direction: np.ndarray
 
 
 class WheelLoop:
@@ -621,7 +644,7 @@ class WheelLoop:
                 self._z_lo[lo] += dt * (e_lo[lo] - (a_d[lo] - tau_lo[lo]) / (k2b[lo] * tt))
         self._applied = applied
         return WheelLoopOutput(torque=applied.copy(), request=request, slip=slip,
-                               limited=limited, saturated=saturated)
+                               limited=limited, saturated=saturated, direction=d.copy())
 
 
 def _vector(name: str, values, n: int) -> np.ndarray:
@@ -830,11 +853,13 @@ class BodyVelocityEstimator:
 
     Args:
         accel_noise: m/s^2 per sample, 1 sigma (white noise of f, attitude error times g).
-        bias_walk: m/s^2/sqrt(s). initial_speed_sigma: m/s. initial_bias_sigma: m/s^2.
+        bias_walk: m/s^2/sqrt(s). initial_speed_sigma: m/s (large: at start-up nothing says
+            whether the rover moves, so the first wheel rows set the velocity).
+            initial_bias_sigma: m/s^2.
     """
 
     def __init__(self, accel_noise: float = 0.05, bias_walk: float = 2e-4,
-                 initial_speed_sigma: float = 0.01, initial_bias_sigma: float = 0.03):
+                 initial_speed_sigma: float = 0.5, initial_bias_sigma: float = 0.03):
         self.accel_noise = float(accel_noise)
         self.bias_walk = float(bias_walk)
         self.initial_speed_sigma = float(initial_speed_sigma)
@@ -879,15 +904,20 @@ class BodyVelocityEstimator:
         Qd[3:, 3:] = np.eye(3) * self.bias_walk ** 2 * dt
         self.P = F @ self.P @ F.T + Qd
 
-    def update(self, H, y, var, gate: float = 9.0) -> np.ndarray:
+    def update(self, H, y, var, gate: float = 9.0, sides=None) -> np.ndarray:
         """Sequential gated scalar updates ``H[k] . v = y[k]`` (variance var[k], m^2/s^2).
 
-        Returns the (m,) mask of rows accepted.
+        A row is refused when its innovation ``nu`` fails the chi-square ``gate``; with
+        ``sides[k] = +1`` (or -1) only a positive (negative) outlier is refused and one of the
+        other sign is always taken (a wheel can only slip the way its torque pushes it, so an
+        innovation the other way says the estimate, not the wheel, is off). Rows are taken
+        most-consistent first. Returns the (m,) mask of rows accepted.
         """
         H = np.atleast_2d(np.asarray(H, dtype=float))
         y = np.asarray(y, dtype=float).reshape(-1)
         var = np.asarray(var, dtype=float).reshape(-1)
         m = len(y)
+        sides = np.zeros(m) if sides is None else np.asarray(sides, dtype=float).reshape(-1)
         accepted = np.zeros(m, dtype=bool)
         if m == 0:
             return accepted
@@ -897,7 +927,9 @@ class BodyVelocityEstimator:
             h[:3] = H[k]
             s = float(h @ self.P @ h) + var[k]
             nu = float(y[k] - h @ self.x)
-            if not (s > 0 and math.isfinite(nu)) or nu * nu > gate * s:
+            if not (s > 0 and math.isfinite(nu)):
+                continue
+            if nu * nu > gate * s and sides[k] * nu >= 0.0:
                 continue
             gain = self.P @ h / s
             self.x += gain * nu
@@ -1048,7 +1080,12 @@ class TractionController:
         sigma = est.speed_sigma
         ground, _ = rows.travel_speeds(v_body, gyro, rim, self._motion_floor())
         out = self.loop.step(dt, w_sp, omega, ground, ff, speed_uncertainty=sigma)
-        slipping = (out.limited != 0) | (np.abs(out.slip) > self.params.trust_slip)
+        # a wheel slips when its slip has the sign of its traction force (r F_t = tau - J
+        # domega/dt, the loop's observer): "braking" slip of a wheel that pushes forward is a
+        # wrong estimate, not slip
+        pushed = out.direction * self.loop.traction_torque
+        contradicted = (np.abs(pushed) > TORQUE_DEADBAND) & (out.slip * pushed < 0.0)
+        slipping = (np.abs(out.slip) > self.params.trust_slip) & ~contradicted
         self._last_slip_time[slipping] = t
         torque = out.torque
         if not np.all(np.isfinite(torque)):   # cannot happen with finite inputs; never send NaN
@@ -1063,15 +1100,22 @@ class TractionController:
         """Kalman corrections from the wheels; returns which wheels' rolling rows were used.
 
         Per wheel, with c_dot_i = v_b + carried_i (base_link) the contact point's velocity:
-        rolling ``t_i . c_dot_i = r omega_i`` (``ContactRows.rolling_model``: where the contact
-        angle is unknown and the wheel moves, the tangent is the direction of its predicted
-        motion, an extended-Kalman linearisation of ``|P o_dot_i| = ...``), only for wheels that
-        have neither been held by a slip limiter nor read |S| > trust_slip for trust_holdoff s
-        (such a wheel slips, and at low speed its slip velocity can be smaller than the gate);
-        no side slip ``a_i . c_dot_i = 0``; and, where the normal is not inferred from the
-        motion itself, no penetration ``n_i . c_dot_i = 0``, with a variance that grows with the
-        contact-angle uncertainty times the speed. The last two hold however much a wheel
-        slips along its track. Every row is gated.
+
+        * rolling ``t_i . c_dot_i = r omega_i`` (``ContactRows.rolling_model``: where the contact
+          angle is unknown and the wheel moves, the tangent is the direction of its predicted
+          motion, an extended-Kalman linearisation of ``|P o_dot_i| = ...``). Left out for a
+          wheel that slipped within ``trust_holdoff`` s (|S| > trust_slip, unless the sign of
+          its traction force, observed as ``r F_t = tau - J domega/dt``, contradicts it: a
+          sliding wheel's slip always has the sign of the friction it transmits). Gated
+          one-sided: an innovation
+          the way the wheel's traction would make it slip may be slip and must pass the gate;
+          one the other way cannot be slip and is always taken, which is how a wrong estimate
+          (every wheel apparently braking while pushing forward) corrects itself.
+        * no side slip ``a_i . c_dot_i = 0``, and no penetration ``n_i . c_dot_i = 0`` where
+          the normal is not inferred from the motion itself; its variance grows with the
+          contact-angle uncertainty times the speed (at least ``reference_speed``, so a wrong
+          fallback normal cannot pin the velocity at low speed). Both hold however much a wheel
+          slips along its track. Gated.
         """
         p = self.params
         est = self.estimator
@@ -1080,26 +1124,32 @@ class TractionController:
         speed = float(np.linalg.norm(v_prior))
         h_roll, g_roll, inferred = rows.rolling_model(v_prior, gyro, rim, self._motion_floor())
         carried = rows.carried_velocity(gyro)
-        angle_sigma = np.where(rows.known, KNOWN_ANGLE_SIGMA, UNKNOWN_ANGLE_SIGMA)
+        normal_sigma = np.where(rows.known, speed * KNOWN_ANGLE_SIGMA,
+                                max(speed, p.reference_speed) * UNKNOWN_ANGLE_SIGMA)
         noise2 = p.wheel_speed_noise ** 2
         use = self._t - self._last_slip_time > p.trust_holdoff
-        h, y, var, wheel = [], [], [], []
+        traction = self.loop.traction_torque      # r F_t: its sign is the way a wheel slips
+        side = np.where(np.abs(traction) > TORQUE_DEADBAND, np.sign(traction), 0.0)
+        h, y, var, sides, wheel = [], [], [], [], []
         for k in range(n):
             if use[k]:
                 h.append(h_roll[k])
                 y.append(rim[k] - g_roll[k])
                 var.append(noise2)
+                sides.append(side[k])
                 wheel.append(k)
             h.append(rows.axle[k])
             y.append(-rows.axle[k] @ carried[k])
             var.append(noise2)
+            sides.append(0.0)
             wheel.append(-1)
             if not inferred[k]:
                 h.append(rows.normal[k])
                 y.append(-rows.normal[k] @ carried[k])
-                var.append(noise2 + (speed * angle_sigma[k]) ** 2)
+                var.append(noise2 + normal_sigma[k] ** 2)
+                sides.append(0.0)
                 wheel.append(-1)
-        accepted = est.update(np.array(h) @ rot.T, y, var, p.slip_gate)
+        accepted = est.update(np.array(h) @ rot.T, y, var, p.slip_gate, sides)
         trusted = np.zeros(n, dtype=bool)
         for ok, k in zip(accepted, wheel):
             if k >= 0:

@@ -113,6 +113,13 @@ def test_riccati_gains_equal_the_2x2_closed_form(a, b, q1, q2, r):
     assert np.all(np.linalg.eigvals(A - B @ k.reshape(1, 2)).real < 0)
 
 
+def test_gain_schedule_closed_form_equals_scipy_care_at_every_speed(wheel):
+    for params in (TractionParams(), TractionParams(friction_slope=2.0, q_slip=1.0)):
+        fast = GainSchedule(params, wheel)
+        care = GainSchedule(params, wheel, solver='care')
+        assert np.allclose(fast.table, care.table, rtol=1e-7, atol=1e-12)
+
+
 def test_bad_weights_are_refused():
     with pytest.raises(TractionError):
         lq_gains(0.0, 100.0, 1.0, 0.0, 1.0)
@@ -345,19 +352,21 @@ def _imu_still(v_dot=(0.0, 0.0, 0.0)):
 
 
 def test_estimate_ignores_a_spinning_wheel(model):
-    """Rover at 0.05 m/s on flat ground; the front-left wheel spins at twice its rim speed.
-    The estimate stays at 0.05 (IMU + five good wheels), the spinning wheel is not trusted and
-    reads slip 0.5."""
+    """Rover at 0.05 m/s on flat ground; the front-left wheel, driven toward three times the
+    others' speed, spins at twice its rim speed. The estimate stays at 0.05 (IMU + five good
+    wheels), the spinning wheel is not trusted and reads slip 0.5."""
     ctl = TractionController(model, TractionParams(mode='speed_pi'))
     ctl.estimator.reset(velocity=[0.05, 0.0, 0.0])
     r = model.wheel_radius
     joints = [w.joint for w in model.wheels]
+    setpoints = np.full(6, 0.05 / r)
     for k in range(300):
         omega = np.full(6, 0.05 / r)
         if k >= 50:
             omega[0] = 0.10 / r
+            setpoints[0] = 0.15 / r
         vel = dict(zip(joints, omega))
-        out = ctl.step(k * DT, {}, vel, _imu_still(), np.full(6, 0.05 / r))
+        out = ctl.step(k * DT, {}, vel, _imu_still(), setpoints)
     assert out.body_velocity[0] == pytest.approx(0.05, abs=5e-4)
     assert not out.trusted[0] and out.trusted[1:].all()
     assert out.slip[0] == pytest.approx(0.5, abs=0.01)
@@ -366,7 +375,7 @@ def test_estimate_ignores_a_spinning_wheel(model):
 
 def test_estimate_rides_the_imu_when_every_wheel_spins(model):
     """Rover at rest for 5 s (the filter learns the bias), then stuck (true speed 0) with all
-    six wheels suddenly at 0.05 m/s rim speed: the filter keeps the IMU's zero, so the slip
+    six wheels spun up to 0.05 m/s rim speed: the filter keeps the IMU's zero, so the slip
     reads ~1, not 0. The IMU carries it until its own uncertainty covers the wheels' story
     (several seconds at this noise level)."""
     ctl = TractionController(model, TractionParams(mode='speed_pi'))
@@ -375,11 +384,16 @@ def test_estimate_rides_the_imu_when_every_wheel_spins(model):
     for k in range(500):
         ctl.step(k * DT, {}, dict(zip(joints, np.zeros(6))), _imu_still(), np.zeros(6))
     for k in range(500, 800):
-        out = ctl.step(k * DT, {}, dict(zip(joints, np.full(6, 0.05 / r))), _imu_still(),
+        # the wheels spin up under the controller's torque (over 0.2 s, as the rotor inertia
+        # allows), the rover does not move
+        omega = np.full(6, 0.05 / r * min((k - 499) / 20.0, 1.0))
+        out = ctl.step(k * DT, {}, dict(zip(joints, omega)), _imu_still(),
                        np.full(6, 0.05 / r))
-        assert not out.trusted.any()
-    assert abs(out.body_velocity[0]) < 1e-3
-    assert np.all(out.slip > 0.95)
+        if k >= 505:     # the first few ticks' slip is within the wheels' noise
+            assert not out.trusted.any()
+        assert np.all(out.torque > 0.0)       # driving: this slip has the traction's sign
+    assert abs(out.body_velocity[0]) < 0.005       # a tenth of the rim speed
+    assert np.all(out.slip > 0.9)
     assert out.velocity_sigma < 0.01
 
 
