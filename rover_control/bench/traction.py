@@ -8,8 +8,8 @@ the start:
   ditch  32 mm deep, 73 mm wide: crossed when the rear wheels are past it.
   curb   a 100 mm step (the field test): crossed when the rear wheels are on top.
 
-For each scenario and controller (speed_pi, lq; with the torque optimiser's feedforward too when
-that module is present and --feedforward is given): at the comparison friction (--friction) the
+For each scenario and controller (speed_pi, lq; and both again with the torque optimiser's
+feedforward, ``Feedforward``, unless --no-feedforward): at the comparison friction (--friction) the
 outcome (crossed, time), mean and peak |slip|, energy per metre, peak torque; and, by bisection,
 the lowest friction at which it still crosses.
 
@@ -32,6 +32,7 @@ figures are reported as measured, met or not.
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass, replace
 import importlib.util
 import math
@@ -92,8 +93,9 @@ def add_arguments(parser):
     parser.add_argument('--contact-angles', choices=('none', 'truth'), default='none',
                         help="what the controller gets as contact angles ('truth' stands in "
                              'for a perfect estimator)')
-    parser.add_argument('--feedforward', action='store_true',
-                        help='also run both controllers with the torque optimiser feedforward')
+    parser.add_argument('--feedforward', action=argparse.BooleanOptionalAction, default=True,
+                        help='also run both controllers with the torque optimiser feedforward '
+                             '(default: yes, when rover_control.torque_optimizer is installed)')
     parser.add_argument('--seed', type=int, default=SEED, help='plant noise seed')
 
 
@@ -108,13 +110,14 @@ def run_scenario(model, scenario: Scenario, mode: str, friction: float,
                  feedforward=None) -> dict:
     """One run of ``mode`` on ``scenario`` at ``friction``; returns the figures (see module).
 
-    feedforward: None, or a callable (plant, model) -> (n,) torques (N m) used as the
-    controller's feedforward input each tick.
+    feedforward: None, or anything true to feed the controller the torque optimiser's
+    feedforward (``Feedforward``) each tick.
     """
     params = replace(params, mode=mode, use_feedforward=feedforward is not None)
     plant = RoverPlant(model, Terrain(scenario.course), PlantConfig(friction=friction, seed=seed))
+    source = Feedforward(model, friction) if feedforward is not None else None
     try:
-        return _drive(model, plant, scenario, params, max_time, contact_angles, feedforward)
+        return _drive(model, plant, scenario, params, max_time, contact_angles, source)
     finally:
         plant.close()
 
@@ -137,8 +140,9 @@ def _drive(model, plant, scenario, params, max_time, contact_angles, feedforward
         js = plant.joint_state()
         imu = plant.imu()
         angles = plant.contacts().angle if contact_angles == 'truth' else None
-        ff = feedforward(plant, model) if feedforward is not None else None
-        out = ctl.step(plant.time, dict(zip(js.names, js.position)),
+        position = dict(zip(js.names, js.position))
+        ff = feedforward(position, imu) if feedforward is not None else None
+        out = ctl.step(plant.time, position,
                        dict(zip(js.names, js.velocity)),
                        ImuReading(imu.orientation, imu.angular_velocity,
                                   imu.linear_acceleration),
@@ -220,11 +224,48 @@ def lowest_friction(model, scenario, mode, lo, hi, iterations, progress=None, **
     return {'friction': round(hi, 4), 'bracket': [round(lo, 4), round(hi, 4)], 'runs': runs}
 
 
+class Feedforward:
+    """The torque optimiser's feedforward, as its node computes it without a contact-angle
+    estimator: from the joint angles and the IMU attitude the controller sees (no truth), the
+    ground taken parallel to the body, the quasi-static load of gravity alone, the objective
+    min_friction_ratio, the friction estimate set to the plant's true coefficient, re-solved at
+    50 Hz (the node's default rate) and held in between. A failed solve gives no feedforward.
+    """
+
+    PERIOD = 2   # control ticks per solve
+
+    def __init__(self, model, friction: float):
+        from rover_control.quasi_static import QuasiStaticModel
+        from rover_control.torque_optimizer import OptimizerSettings, TorqueOptimizer
+        self.qs = QuasiStaticModel(model)
+        self.opt = TorqueOptimizer(self.qs, OptimizerSettings(friction=max(friction, 0.001)))
+        self._tick = 0
+        self._last = None
+
+    def __call__(self, position: dict, imu) -> object:
+        from rover_control.quasi_static import QuasiStaticError, up_from_quaternion
+        from rover_control.torque_optimizer import OptimizerError
+        self._tick += 1
+        if self._last is not None and self._tick % self.PERIOD:
+            return self._last
+        try:
+            up = up_from_quaternion(imu.orientation)
+            eq = self.qs.equilibrium(position, self.qs.body_plane_contact_angles(position, up),
+                                     up)
+            sol = self.opt.solve(eq)
+        except (QuasiStaticError, OptimizerError):
+            return self._last
+        if sol.status == 'failed' or not np.all(np.isfinite(sol.torques)):
+            return self._last
+        self._last = np.asarray(sol.torques, dtype=float)
+        return self._last
+
+
 def _feedforward_source():
-    """The torque optimiser's feedforward as a callable (plant, model) -> torques, or None."""
+    """A marker that feedforward runs are possible (the torque optimiser is installed)."""
     if not _has_torque_optimizer():
         return None
-    return None   # wired in once rover_control.torque_optimizer exposes its pure solver
+    return 'torque_optimizer'
 
 
 def _progress(text):
@@ -242,7 +283,7 @@ def run(args):
         if mode not in MODES:
             raise SystemExit(f'unknown mode {mode!r}; one of {list(MODES)}')
     variants = [(m, None) for m in modes]
-    ff_note = 'not requested'
+    ff_note = 'not requested (--no-feedforward)'
     if args.feedforward:
         source = _feedforward_source()
         if source is None:
