@@ -10,18 +10,25 @@ What is here, and why it is built this way
 
 1. ``BodyVelocityEstimator``: the rover's velocity, not trusting slipping wheels. Seed 002
    integrates its accelerometer; alone that drifts (a 0.01 m/s^2 bias is 0.05 m/s after 5 s,
-   the whole commanded speed). Here a Kalman filter integrates the gravity-compensated specific
-   force, ``dv/dt = R (f - b) + g`` (attitude R from the IMU), and is corrected per wheel by
-   the rolling constraint ``t_i . (v_b + w_b x c_i + J_i qdot) = r omega_i`` (FK-1 of
-   ``rover_control.kinematics``: contact point c_i, tangent t_i, joint rates qdot), and by the
-   constraints that hold however much a wheel slips along its track: no side slip
-   (``a_i . c_dot_i = 0``) and no penetration (``n_i . c_dot_i = 0``). A wheel's rolling row is
-   used only if (a) it passes a chi-square gate against the IMU-propagated prediction and (b) the
-   wheel's slip limiter is idle (a limited wheel slips on purpose). A slipping wheel fails (a)
-   or (b), so it cannot drag the estimate toward its rim speed; when every wheel slips the IMU
-   carries the estimate alone, with the bias it learned while the wheels agreed, until its own
-   uncertainty has grown to cover the wheels' story (seconds at the plant's noise). State:
-   world-frame velocity of the base_link origin (3) and body-frame accelerometer bias (3).
+   the whole commanded speed, and the plant's white noise alone walks about 3 mm/s per
+   sqrt(s)). Here a Kalman filter integrates the gravity-compensated specific force,
+   ``dv/dt = R (f - b) + g`` (attitude R from the IMU), and is corrected per wheel by the rolling
+   constraint ``t_i . (v_b + w_b x c_i + J_i qdot) = r omega_i`` (FK-1 of
+   ``rover_control.kinematics``: contact point c_i, tangent t_i, joint rates qdot; where no
+   contact angle is given, the tangent is the direction of the wheel centre's own predicted
+   motion, an extended-Kalman row), and by the constraints that hold however much a wheel slips
+   along its track: no side slip (``a_i . c_dot_i = 0``) and no penetration
+   (``n_i . c_dot_i = 0``). Not trusting slipping wheels means three rules
+   (``TractionController._correct``): a wheel that slipped within ``trust_holdoff`` s (every
+   wheel a slip limiter holds, which slips on purpose) gives no rolling row; a rolling row must
+   pass a chi-square gate against the IMU-propagated prediction on the side its traction force
+   would make it slip; and an innovation of the other sign (a wheel slower than the estimate
+   while it pushes forward) cannot be slip, so it is always taken: that is how a wrong
+   estimate corrects itself. The traction force's sign comes from the wheel loop's observer
+   ``r F_t = tau - J domega/dt``. When every wheel slips, the IMU carries the estimate alone,
+   with the bias it learned while the wheels agreed, until its own uncertainty covers the
+   wheels' story (seconds at the plant's noise). State: world-frame velocity of the base_link
+   origin (3) and body-frame accelerometer bias (3).
 
 2. ``slip_ratio``: Yoshida & Hamano (seed 002 eq. (20)),
    ``S = (r omega - v) / (r omega)`` when ``r omega > v`` (driving, S in (0, 1]) and
@@ -46,7 +53,8 @@ What is here, and why it is built this way
    limit, and every integrator is kept consistent with the torque actually applied
    (anti-windup, below). ``mode``: ``speed_pi`` (the baseline: the speed PI alone) or ``lq``.
 
-5. ``TractionController``: 1 + 2 + 4 for the whole rover, one ``step`` per joint_states sample.
+5. ``TractionController``: 1 + 2 + 4 for the whole rover, one ``step`` per joint_states sample
+   (with the IMU sample of the same period: the node waits for it).
 
 Slip dynamics (seed 002 eq. (18)-(22), derived again because the OCR is garbled)
 ------------------------------------------------------------------------------
@@ -124,9 +132,9 @@ sampling breaks it. The paper's weights are speed dependent (``Q(v)``); here
 ``Q(v) = Q (v / v_ref)^2`` with ``v_ref = reference_speed``, which for ``a = 0`` keeps the closed
 loop's poles where they are at ``v_ref`` (the gains then scale with ``v``). The defaults put
 them at about 15 rad/s, damping 0.8, for this rover's J (the tests check the sampled loop at
-100 Hz over the whole schedule). The CARE is solved on a grid of speeds from ``speed_floor`` to
-``max_schedule_speed`` and interpolated; the wheel's estimated ground speed (at least
-``speed_floor``) selects the gains.
+100 Hz over the whole schedule). The Riccati equation is solved on a grid of speeds from
+``speed_floor`` to ``max_schedule_speed`` (closed form, checked against scipy's CARE) and the
+gains interpolated; the wheel's estimated ground speed (at least ``speed_floor``) selects them.
 
 The wheel loop, and anti-windup that is right when the motor saturates
 -----------------------------------------------------------------------
