@@ -138,6 +138,16 @@ class NodeProcess:
     def returncode(self) -> Optional[int]:
         return self.proc.poll()
 
+    def cpu_seconds(self) -> Optional[float]:
+        """User + system CPU time used so far (s), from /proc; None once it has exited."""
+        try:
+            with open(f'/proc/{self.pid}/stat') as f:
+                fields = f.read().rsplit(')', 1)[1].split()
+        except (FileNotFoundError, ProcessLookupError, IndexError):
+            return None
+        ticks = os.sysconf('SC_CLK_TCK')
+        return (int(fields[11]) + int(fields[12])) / ticks   # utime, stime (fields 14, 15)
+
     def stop(self, timeout: float = 5.0) -> Optional[int]:
         """SIGINT (a clean rclpy shutdown), then SIGTERM, then SIGKILL, to this PID only."""
         for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0),
