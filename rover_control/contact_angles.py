@@ -1,0 +1,1125 @@
+"""Wheel-ground contact angles from wheel encoders, suspension encoders and the IMU.
+
+Seed 002 section 3 (Thianwiboon & Sangveraphunsiri, after Iagnemma & Dubowsky): a closed form per
+bogie and for the rear wheel through the rocker, plus (beyond the paper) an extended Kalman
+filter that carries the angles through unobservable stretches. Pure module: no rclpy.
+
+Conventions (SI: m, s, rad)
+---------------------------
+Everything happens in the rover's *pitch plane*: the plane perpendicular to the body y axis
+y_b. Its horizontal line is h = (y_b x z_world) / |y_b x z_world| and its up direction is
+u = h x y_b. An in-plane angle is measured from h, positive towards u: nose up, or ground
+rising ahead. So
+
+* the body's in-plane pitch theta = atan2(x_b . u, x_b . h) is nose-up positive, the opposite
+  sign of REP 103 pitch (equal to minus it when there is no roll; ``plant.pitch_plane_angles``
+  returns -theta);
+* a contact angle rho_i is the plant's truth convention: the ground tangent's angle from h in
+  the wheel plane, positive when the ground rises ahead (+20 deg on a 20 deg upslope);
+* a planar vector given in body coordinates (x, z) has the body angle beta = atan2(z, x) and
+  the in-plane (world) angle theta + beta;
+* a link pitch mu (the paper's "bogie pitch from the horizon") is theta + beta of the link's
+  chord. Joint axes are +y, so a positive rocker or bogie angle pitches the child nose DOWN:
+  the rocker's x axis has pitch theta - q_rocker. All of this comes from the RoverModel tree at
+  the measured joint angles, never from hard-coded lengths.
+
+Wheel-centre velocities
+-----------------------
+Let V_i be the world-frame velocity of wheel centre i, in body coordinates. Rolling without
+slip on a single contact point with normal n_i, V_i = r w_i (a_i x n_i), where a_i is the axle
+and w_i the wheel's *absolute* spin about it. Two consequences the paper leaves implicit:
+
+1. w_i is not the encoder rate: it is the encoder rate plus the spin of the link carrying the
+   wheel, a_i . (omega_body + sum of the chain's joint rates times their axes). On this rover
+   a bogie pitching at 0.2 rad/s while the wheel turns at 0.83 rad/s would otherwise bias the
+   speed by 24 %.
+2. For a steered wheel (axle a_i = Rz(psi) y_b) the in-plane part of a_i x n_i is
+   cos(psi) (cos rho_i, sin rho_i), so the in-plane wheel-centre speed is
+   v_i = r w_i (a_i . y_b). Steering angles are taken from joint_states; the planar model
+   further assumes straight driving (no yaw rate, no lateral slip): when turning, the corner
+   wheels' lateral motion is outside this model and shows up as a kinematic residual.
+
+The velocities of all wheel centres of one side share the unknown velocity V_0 of the
+base_link origin: V_i = V_0 + W_i with W_i = omega_body x P_i + J_i(q) qdot, P_i the centre in
+base_link and J_i its point Jacobian. In the pitch plane only omega_y contributes to
+omega x P (the x and z components of omega move points along y), so
+W_i = omega_y (P_z, -P_x) + J_i[x, z] qdot, known from the gyro and the encoders. Every
+difference V_i - V_j = W_i - W_j is therefore measured.
+
+Closed form for a bogie (seed 002 eqs. (1)-(4))
+-----------------------------------------------
+Front wheel 1 and middle wheel 2 on one bogie; chord e from centre 2 to centre 1 (length L_b,
+pitch mu_b), normal n = e rotated +90 deg. A rigid bogie gives V1 - V2 = L_b mudot_b n, i.e.
+with V_i = v_i (cos rho_i, sin rho_i) in (e, n) coordinates relative to mu_b:
+
+    (1)  v1 cos(rho1 - mu_b) = v2 cos(rho2 - mu_b)
+    (2)  v1 sin(rho1 - mu_b) - v2 sin(rho2 - mu_b) = L_b mudot_b
+
+Write c_i = cos(rho_i - mu_b), s_i = sin(rho_i - mu_b), a = L_b mudot_b / v1, b = v2 / v1:
+c1 = b c2 and s1 - a = b s2. Squaring and adding, b^2 = 1 - 2 a s1 + a^2, so
+
+    (3)  rho1 = mu_b + asin((1 + a^2 - b^2) / (2 a))
+    (4)  rho2 = mu_b + asin((s1 - a) / b) = mu_b + asin((1 - a^2 - b^2) / (2 a b))
+
+(the OCR of the paper garbles both; this is the derivation). Geometrically this is a triangle
+V1 = V2 + D with D = W1 - W2 measured and |V1| = v1, |V2| = v2 known: V1 is an intersection of
+two circles. The code solves it in that form, which is exact for any D (also when the chord is
+not exactly perpendicular to D) and picks the root with the wheel velocities pointing along
+the chord (cos(rho - mu_b) > 0, the principal branch of (3)); ``paper_bogie_angles`` is the
+literal eqs. (3)-(4) and the tests check the two agree. The triangle exists only if
+| |v1| - |v2| | <= |D| <= |v1| + |v2|: a violation larger than the noise means the speeds are
+not rolling speeds (slip, or a wheel off the ground) and is flagged.
+
+Rear wheel through the rocker
+-----------------------------
+With V1 known, the bogie-pivot velocity is the rigid-body transfer V_B = V1 + (W_B - W1) =
+V1 + omega_bogie x (B - P1), and along the rocker V3 = V_B + (W3 - W_B) = V_B + omega_rocker x
+(P3 - B). The paper's eq. (5), v3 cos(rho3 - mu_r) = |V_B| cos(eta_B - mu_r) (eta_B the
+direction of V_B), is the along-rocker component of that transfer; its arccos loses the sign
+of rho3 - mu_r and is worst conditioned exactly when the rear wheel moves along the rocker
+(the common case). The perpendicular component, from the rocker rate, fixes both: here
+rho3 = theta + atan2(V3) (sign-adjusted for reversing), and eq. (5) with the measured v3
+becomes the check r3 = |V3| - |v3|, the side's kinematic residual (slip flag).
+
+Observability (the singular case)
+---------------------------------
+When the bogie does not rotate relative to the ground (flat ground, a constant slope, both
+wheels on one local slope), D -> 0: a -> 0 and (3) is 0/0. The rolling speeds then carry no
+information about the direction of motion: the contact angles are unobservable from any
+kinematic equation. The code does not test a against a magic number; it propagates the
+sensor noise (gyro, joint rates, attitude, plus an unmodelled speed error) to first order
+through the closed form and calls a wheel observed when its 1-sigma is below
+``observed_sigma``, its speed above ``min_speed`` and the equations are consistent. Otherwise
+it returns a defined fallback: the last observed value while the wheel has rolled less than
+``fallback_hold_distance``, else the chord angle (the pitch of the line through the
+neighbouring wheel centres, exact on any plane).
+
+Filter (beyond the paper; Iagnemma & Dubowsky used an EKF)
+----------------------------------------------------------
+One extended Kalman filter per side, state x = (rho_1..rho_n, s_1..s_n): the side's contact
+angles (world, rad) and its wheels' true in-plane rolling speeds (m/s). Why the speeds are
+states: they multiply the unknown directions in every equation, and an EKF that uses the
+noisy measured speeds as exact regressors correlates the Jacobian's noise with the
+innovation's; in the unobservable common mode of the angles that bias accumulates (measured:
+6 deg on flat ground from encoder-rate noise alone). With speed states the Jacobian uses the
+predicted speeds, whose noise is independent of the current sample's.
+
+* Process: the angle under a wheel is a property of the ground, so it changes with the
+  distance rolled: a random walk of intensity ``terrain_slope_rate`` (rad/sqrt(m)) in
+  ds_i = |v_i| dt; while a wheel stalls (slower than ``min_speed`` or than
+  ``stall_speed_fraction`` of its recent mean speed: it ran into something and its contact
+  can move without rolling) its angle also random-walks in time at ``stall_angle_rate``
+  (rad/sqrt(s)). The speeds random-walk in time at ``speed_process_noise``.
+* Velocity measurement: y = (W_k - W_0 for k = 1..n-1, body x-z; v_1..v_n), model
+  h(x) = (s_k u(rho_k - theta) - s_0 u(rho_0 - theta); s_1..s_n), u(b) = (cos b, sin b): the
+  closed form's rigid-body equations for all wheel pairs at once (one redundant equation per
+  three-wheel side) plus the speed readings. R is the covariance of y propagated from the
+  gyro, encoder-rate and attitude noise (shared sources correlate W and v) plus the
+  unmodelled speed error. A wheel standing still still constrains the others.
+* Observability-constrained Jacobian: with all angles equal the common mode of the angles is
+  unobservable, but the exact Jacobian's common-mode column is (s_k - s_0) perp(beta), so
+  speed noise would report information that is not there. Speed differences at the noise
+  level are shrunk to the side's mean in the angle columns (``_shrunk_speeds``).
+* Chord measurement (``_chord_update``): on locally quadratic ground the chord between two
+  wheel centres has the mean slope of their contact angles. This anchors the common mode on
+  gently varying ground; its noise is time-correlated (``chord_sigma`` per ``chord_length``
+  rolled) and grows where adjacent chords contradict the velocity-estimated relative angles
+  (a step or ditch under the wheelbase).
+* Gating and recovery: an update whose normalised innovation squared exceeds the chi-square
+  quantile ``gate_probability`` is rejected and flags the side as slipping. After
+  ``reset_after`` rejections in a row the side restarts from the closed form where it is
+  observed (else the chord) with the prior spread ``terrain_slope_sigma`` and tries again,
+  still gated (persistent slip is never forced in). Angles are clamped to +-``angle_limit``.
+* Observed: the wheel is rolling, the update was accepted and the 1-sigma is below
+  ``observed_sigma``. Through unobservable stretches the estimate is carried (and its sigma
+  grows only with distance) instead of falling back.
+
+Seed 002's own numbers for this are not reproducible (the paper shows no estimation results);
+``rover_bench contact_angles`` compares both estimators against the pybullet truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+import math
+from typing import Optional, Sequence
+
+import numpy as np
+from scipy.stats import chi2
+
+from rover_control.geometry import axis_angle_matrix, homogeneous, RoverModel
+
+ESTIMATORS = ('filter', 'closed_form')
+
+
+class ContactAngleError(ValueError):
+    """The rover has no layout the requested estimator supports, or a setting is invalid."""
+
+
+# --------------------------------------------------------------------------------------------
+# Settings
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Noise figures and tuning, SI units. ``RANGES`` gives the allowed interval of each.
+
+    gyro_noise (rad/s), joint_velocity_noise (rad/s), attitude_noise (rad): 1-sigma white noise
+    of the gyro, of every encoder rate, of the IMU attitude. speed_noise_fraction: unmodelled
+    error of each rolling speed as a fraction of it (small slip, rolling-radius change).
+    terrain_slope_sigma (rad), terrain_correlation_length (m): the filter's terrain prior.
+    gate_probability: chi-square probability of the innovation gate. reset_after: rejected
+    updates in a row before a side restarts. iterations: Gauss-Newton iterations per update
+    (a restart always uses at least 3). speed_process_noise (m/s^1.5): random-walk intensity
+    of the filter's rolling-speed states (about the wheels' acceleration noise).
+    observed_sigma (rad): largest 1-sigma still reported as observed. min_speed (m/s): below
+    it a wheel's speed carries no direction information. angle_limit (rad): physical bound.
+    fallback_hold_distance (m): how far the closed form holds its last good value.
+    """
+
+    estimator: str = 'filter'
+    gyro_noise: float = 0.002
+    joint_velocity_noise: float = 0.005
+    attitude_noise: float = 0.002
+    speed_noise_fraction: float = 0.02
+    terrain_slope_sigma: float = 0.25
+    terrain_slope_rate: float = 0.4
+    chord_sigma: float = 0.05
+    chord_length: float = 0.1
+    gate_probability: float = 0.999
+    reset_after: int = 10
+    iterations: int = 1
+    speed_process_noise: float = 0.05
+    observed_sigma: float = math.radians(3.0)
+    min_speed: float = 0.01
+    stall_angle_rate: float = 0.3
+    stall_speed_fraction: float = 0.5
+    speed_average_time: float = 0.2
+    angle_limit: float = math.pi / 2.0
+    fallback_hold_distance: float = 0.05
+
+    def validated(self) -> 'EstimatorConfig':
+        """Return self, or raise ContactAngleError naming the first bad field."""
+        if self.estimator not in ESTIMATORS:
+            raise ContactAngleError(f'estimator {self.estimator!r} not one of {ESTIMATORS}')
+        for f in fields(self):
+            if f.name == 'estimator':
+                continue
+            value = getattr(self, f.name)
+            lo, hi = RANGES[f.name]
+            if not (isinstance(value, (int, float)) and math.isfinite(value)
+                    and lo <= value <= hi):
+                raise ContactAngleError(f'{f.name} = {value!r} outside [{lo:g}, {hi:g}]')
+        return self
+
+
+RANGES = {
+    'gyro_noise': (0.0, 1.0),
+    'joint_velocity_noise': (0.0, 10.0),
+    'attitude_noise': (0.0, 1.0),
+    'speed_noise_fraction': (0.0, 1.0),
+    'terrain_slope_sigma': (0.005, 1.5),
+    'terrain_slope_rate': (1e-4, 100.0),
+    'chord_sigma': (1e-3, 1.5),
+    'chord_length': (1e-3, 100.0),
+    'gate_probability': (0.5, 0.999999999),
+    'reset_after': (1, 100000),
+    'iterations': (1, 50),
+    'speed_process_noise': (1e-6, 100.0),
+    'observed_sigma': (1e-4, 1.5),
+    'min_speed': (1e-6, 10.0),
+    'stall_angle_rate': (0.0, 100.0),
+    'stall_speed_fraction': (0.0, 1.0),
+    'speed_average_time': (1e-3, 100.0),
+    'angle_limit': (0.1, math.pi / 2.0),
+    'fallback_hold_distance': (0.0, 100.0),
+}
+
+
+# --------------------------------------------------------------------------------------------
+# Small helpers
+# --------------------------------------------------------------------------------------------
+
+def wrap(angle):
+    """Angle(s) wrapped to [-pi, pi)."""
+    return (np.asarray(angle, dtype=float) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def unit(beta: float) -> np.ndarray:
+    """Planar unit vector (cos beta, sin beta) in body (x, z) coordinates."""
+    return np.array([math.cos(beta), math.sin(beta)])
+
+
+def perp(beta: float) -> np.ndarray:
+    """d unit(beta) / d beta = (-sin beta, cos beta)."""
+    return np.array([-math.sin(beta), math.cos(beta)])
+
+
+def quat_matrix(q) -> np.ndarray:
+    """3x3 rotation body -> world of a quaternion (x, y, z, w); normalised first."""
+    x, y, z, w = (float(v) for v in q)
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def pitch_plane_pitch(orientation) -> float:
+    """In-plane body pitch theta (rad, nose UP positive) from a quaternion (x, y, z, w).
+
+    theta = atan2(x_b . u, x_b . h) with h = y_b x z / |y_b x z|, u = h x y_b (see module
+    docstring). Equals minus the REP 103 pitch without roll. Raises ValueError when the
+    body's y axis is vertical (rolled 90 deg: no pitch plane).
+    """
+    rot = quat_matrix(orientation)
+    x_b, y_b = rot[:, 0], rot[:, 1]
+    h = np.cross(y_b, [0.0, 0.0, 1.0])
+    norm = np.linalg.norm(h)
+    if norm < 1e-6:
+        raise ValueError('body y axis is vertical: no pitch plane')
+    h /= norm
+    u = np.cross(h, y_b)
+    return math.atan2(float(x_b @ u), float(x_b @ h))
+
+
+def paper_bogie_angles(a: float, b: float, mu_b: float) -> tuple:
+    """Seed 002 eqs. (3)-(4) literally: (rho1, rho2), rad, for a = L_b mudot_b / v1, b = v2/v1
+    and bogie pitch mu_b. Raises ValueError when a = 0 (singular) or the asin argument leaves
+    [-1, 1] (inconsistent speeds). For tests and reference; the estimator uses the
+    equivalent circle-intersection form."""
+    if a == 0.0 or b == 0.0:
+        raise ValueError('singular: a = 0 or b = 0')
+    s1 = (1.0 + a * a - b * b) / (2.0 * a)
+    s2 = (1.0 - a * a - b * b) / (2.0 * a * b)
+    if abs(s1) > 1.0 or abs(s2) > 1.0:
+        raise ValueError('inconsistent: |asin argument| > 1')
+    return mu_b + math.asin(s1), mu_b + math.asin(s2)
+
+
+# --------------------------------------------------------------------------------------------
+# Rover layout (from the tree)
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Side:
+    """The wheels of one side of the rover, front to back (indices into model.wheels).
+
+    For a rocker-bogie side: ``rocker`` and ``bogie`` joint names, ``bogie_wheels`` = (front,
+    middle), ``rear`` the wheel on the rocker, ``pivot_link`` the bogie link (its origin is
+    the bogie pivot). For other layouts these are None and only the filter applies.
+    """
+
+    name: str
+    wheels: tuple
+    rocker: Optional[str] = None
+    bogie: Optional[str] = None
+    bogie_wheels: Optional[tuple] = None
+    rear: Optional[int] = None
+    pivot_link: Optional[str] = None
+
+    @property
+    def rocker_bogie(self) -> bool:
+        return self.bogie_wheels is not None
+
+
+def rover_sides(model: RoverModel) -> tuple:
+    """Group the wheels into sides and find each side's rocker-bogie structure, if any.
+
+    A side's rocker is a passive joint hung from the root; its bogie a passive joint hung from
+    the rocker's link carrying exactly two wheels; its rear wheel the one wheel on the rocker
+    outside the bogie. Wheels with no rocker are grouped by the sign of their y.
+    """
+    root = model.root
+    centres = model.wheel_centres()
+    groups: dict = {}
+    for k, wheel in enumerate(model.wheels):
+        chain = model.chain(wheel.link)
+        rocker = next((j.name for j in chain if j.kind == 'passive' and j.parent == root), None)
+        key = rocker or ('left' if centres[k, 1] >= 0 else 'right')
+        groups.setdefault(key, []).append(k)
+    sides = []
+    for key, members in groups.items():
+        members = sorted(members, key=lambda k: -centres[k, 0])
+        name = 'left' if np.mean(centres[members, 1]) >= 0 else 'right'
+        side = Side(name=name, wheels=tuple(members))
+        if key in model.joints:
+            rocker_link = model.joints[key].child
+            bogies = [j for j in model.joints.values()
+                      if j.kind == 'passive' and j.parent == rocker_link]
+            if len(bogies) == 1:
+                bogie = bogies[0]
+                on_bogie = [k for k in members
+                            if bogie.name in {j.name for j in model.chain(model.wheels[k].link)}]
+                rear = [k for k in members if k not in on_bogie]
+                if len(on_bogie) == 2 and len(rear) == 1:
+                    side = replace(side, rocker=key, bogie=bogie.name,
+                                   bogie_wheels=tuple(on_bogie), rear=rear[0],
+                                   pivot_link=bogie.child)
+        if len(side.wheels) < 2:
+            raise ContactAngleError(f'side {name}: needs at least two wheels, has '
+                                    f'{len(side.wheels)}')
+        sides.append(side)
+    return tuple(sorted(sides, key=lambda s: s.name))
+
+
+# --------------------------------------------------------------------------------------------
+# Kinematics of one sample
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class PlanarSide:
+    """One side at one instant, body (x, z) coordinates, SI units.
+
+    pos (n, 2): wheel centres. w (n, 2): W_i, the centres' velocity relative to the base_link
+    origin's (V_i = V_0 + W_i). v (n,): signed in-plane rolling speeds r w_i (a_i . y_b).
+    gw (n, 2, m), gv (n, m): d w / d eps and d v / d eps for the raw noise sources
+    eps = (omega_x, omega_y, omega_z, joint rates in model.movable_joints order).
+    pivot_pos, pivot_w (2,), g_pivot (2, m): the bogie pivot, for the closed form.
+    chord (n,): body angle of each wheel's chord (line through its neighbours' centres).
+    """
+
+    pos: np.ndarray
+    w: np.ndarray
+    v: np.ndarray
+    gw: np.ndarray
+    gv: np.ndarray
+    chord: np.ndarray
+    pivot_pos: Optional[np.ndarray] = None
+    pivot_w: Optional[np.ndarray] = None
+    g_pivot: Optional[np.ndarray] = None
+
+
+class PlanarKinematics:
+    """Turns joint angles/rates and the gyro into per-side planar quantities (PlanarSide).
+
+    Everything comes from the RoverModel tree: the joints' origins are cached once, and each
+    call does a single forward-kinematics pass giving every link pose and joint frame (the
+    same result as ``RoverModel.link_poses`` / ``joint_frames`` / ``point_jacobian``, which
+    the tests check). Works for any rover whose sides move in the body x-z plane.
+    """
+
+    def __init__(self, model: RoverModel, sides: Sequence[Side]):
+        self.model = model
+        self.sides = tuple(sides)
+        self.joints = model.movable_joints
+        self._col = {name: i for i, name in enumerate(self.joints)}
+        self._tree = [(j.name, j.parent, j.child, j.origin(), j.axis, j.kind != 'fixed')
+                      for j in model.joints.values()]
+
+        def chain_cols(link):
+            return np.array([self._col[j.name] for j in model.chain(link) if j.kind != 'fixed'],
+                            dtype=int)
+
+        self._wheel_chain = [chain_cols(w.link) for w in model.wheels]
+        self._wheel_joint_axis = [model.joints[w.joint].axis for w in model.wheels]
+        self._pivot_chain = {s.name: chain_cols(s.pivot_link) for s in self.sides
+                             if s.pivot_link}
+        self.m = 3 + len(self.joints)
+
+    def forward(self, q: dict) -> tuple:
+        """(link poses {link: 4x4}, joint origins (n_movable, 3), joint axes (n_movable, 3)),
+        base_link frame, at joint angles ``q`` (rad; missing = 0)."""
+        poses = {self.model.root: np.eye(4)}
+        origins = np.zeros((len(self.joints), 3))
+        axes = np.zeros((len(self.joints), 3))
+        for name, parent, child, origin, axis, movable in self._tree:
+            frame = poses[parent] @ origin
+            angle = float(q.get(name, 0.0)) if movable else 0.0
+            if movable:
+                c = self._col[name]
+                origins[c] = frame[:3, 3]
+                axes[c] = frame[:3, :3] @ axis
+            if angle != 0.0:
+                frame = frame @ homogeneous(axis_angle_matrix(axis, angle), np.zeros(3))
+            poses[child] = frame
+        return poses, origins, axes
+
+    def _point(self, p: np.ndarray, chain: np.ndarray, origins: np.ndarray, axes: np.ndarray,
+               qdot: np.ndarray, omega_y: float) -> tuple:
+        """Position (x, z), W (x-z) and its noise Jacobian (2, m) for a point p (base frame)
+        carried by the joints ``chain``."""
+        jac = np.zeros((3, len(self.joints)))
+        a, d = axes[chain], p - origins[chain]
+        jac[0, chain] = a[:, 1] * d[:, 2] - a[:, 2] * d[:, 1]     # columns a_j x (p - o_j)
+        jac[1, chain] = a[:, 2] * d[:, 0] - a[:, 0] * d[:, 2]
+        jac[2, chain] = a[:, 0] * d[:, 1] - a[:, 1] * d[:, 0]
+        w = omega_y * np.array([p[2], -p[0]]) + jac[[0, 2]] @ qdot
+        g = np.zeros((2, self.m))
+        g[:, 1] = [p[2], -p[0]]
+        g[:, 3:] = jac[[0, 2]]
+        return np.array([p[0], p[2]]), w, g
+
+    def evaluate(self, q: dict, qdot: np.ndarray, omega: np.ndarray) -> list:
+        """PlanarSide per side for joint angles ``q`` (name -> rad), rates ``qdot`` (rad/s,
+        movable_joints order) and body angular velocity ``omega`` (rad/s, body frame)."""
+        model = self.model
+        poses, origins, axes = self.forward(q)
+        r = model.wheel_radius
+        omega_y = float(omega[1])
+        out = []
+        for side in self.sides:
+            n = len(side.wheels)
+            pos = np.zeros((n, 2))
+            w = np.zeros((n, 2))
+            gw = np.zeros((n, 2, self.m))
+            v = np.zeros(n)
+            gv = np.zeros((n, self.m))
+            for i, k in enumerate(side.wheels):
+                wheel = model.wheels[k]
+                chain = self._wheel_chain[k]
+                pose = poses[wheel.link]
+                pos[i], w[i], gw[i] = self._point(pose[:3, 3], chain, origins, axes, qdot,
+                                                  omega_y)
+                axle = pose[:3, :3] @ self._wheel_joint_axis[k]
+                scale = r * float(axle[1])            # r (a . y_b)
+                coeff = np.zeros(len(self.joints))
+                coeff[chain] = axes[chain] @ axle     # spin of the chain's joints about a
+                v[i] = scale * (float(axle @ omega) + float(coeff @ qdot))
+                gv[i, :3] = scale * axle
+                gv[i, 3:] = scale * coeff
+            chord = np.zeros(n)
+            for i in range(n):
+                ahead, behind = max(i - 1, 0), min(i + 1, n - 1)
+                d = pos[ahead] - pos[behind]
+                chord[i] = math.atan2(d[1], d[0])
+            ps = PlanarSide(pos=pos, w=w, v=v, gw=gw, gv=gv, chord=chord)
+            if side.pivot_link:
+                ps.pivot_pos, ps.pivot_w, ps.g_pivot = self._point(
+                    poses[side.pivot_link][:3, 3], self._pivot_chain[side.name], origins, axes,
+                    qdot, omega_y)
+            out.append(ps)
+        return out
+
+
+# --------------------------------------------------------------------------------------------
+# Closed form
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class ClosedFormSide:
+    """Closed-form result for one rocker-bogie side (front, middle, rear order).
+
+    beta (3,): body-frame contact angles (rad; add theta for the contact angle), defined
+    (finite) even when singular. triangle_gap (m/s): how far the bogie speeds violate the
+    triangle inequality | |v1| - |v2| | <= |D| <= |v1| + |v2| (0 when they satisfy it; with
+    D ~ 0 this is the wheel-speed disagreement). rear_residual (m/s): |V3| - |v3|.
+    singular: the bogie equations carry no direction information (D or a speed ~ 0).
+    """
+
+    beta: np.ndarray
+    triangle_gap: float
+    rear_residual: float
+    singular: bool
+    velocity: Optional[np.ndarray] = None    # (3, 2) V1, V2, V3, body x-z, m/s
+
+
+def _signed_angle(vec: np.ndarray, speed: float) -> float:
+    """Body angle of the rolling direction of a centre moving with velocity ``vec`` at signed
+    speed ``speed`` (reversing flips the direction by pi)."""
+    b = math.atan2(vec[1], vec[0])
+    return float(wrap(b + math.pi)) if speed < 0 else b
+
+
+def closed_form_side(v: np.ndarray, w: np.ndarray, pivot_w: np.ndarray, chord_b: float,
+                     min_speed: float = 1e-6) -> ClosedFormSide:
+    """Seed 002 eqs. (1)-(5) for one side (see the module docstring).
+
+    Args:
+        v: (3,) signed in-plane speeds of the front, middle, rear wheel (m/s).
+        w: (3, 2) their W_i (m/s, body x-z); pivot_w: (2,) W_B of the bogie pivot.
+        chord_b: body angle of the bogie chord (middle -> front centre), rad: picks the root.
+        min_speed: speeds below this make the side singular (m/s).
+    """
+    v1, v2, v3 = (float(x) for x in v)
+    d = w[0] - w[1]                       # V1 - V2, measured
+    dn = float(np.hypot(d[0], d[1]))
+    e = unit(chord_b)
+    gap = max(abs(abs(v1) - abs(v2)) - dn, dn - abs(v1) - abs(v2), 0.0)
+    if min(abs(v1), abs(v2)) < min_speed or dn < 1e-12:
+        beta = np.full(3, chord_b)
+        return ClosedFormSide(beta=beta, triangle_gap=gap, rear_residual=0.0, singular=True)
+    dh = d / dn
+    nh = np.array([-dh[1], dh[0]])
+    p = (v1 * v1 - v2 * v2 + dn * dn) / (2.0 * dn)   # component of V1 along D
+    h = math.sqrt(max(v1 * v1 - p * p, 0.0))   # 0 when the triangle does not close
+    cands = [p * dh + h * nh, p * dh - h * nh]
+    # Principal branch of eq. (3): both velocities along the chord in the rolling direction.
+    score = [math.copysign(1.0, v1) * (c @ e) + math.copysign(1.0, v2) * ((c - d) @ e)
+             for c in cands]
+    vel1 = cands[int(np.argmax(score))]
+    vel2 = vel1 - d
+    vel_b = vel1 + (pivot_w - w[0])        # bogie-pivot velocity (rigid-body transfer)
+    vel3 = vel_b + (w[2] - pivot_w)        # through the rocker
+    beta = np.array([_signed_angle(vel1, v1), _signed_angle(vel2, v2),
+                     _signed_angle(vel3, v3)])
+    residual = float(np.hypot(vel3[0], vel3[1])) - abs(v3)
+    return ClosedFormSide(beta=beta, triangle_gap=gap, rear_residual=residual, singular=False,
+                          velocity=np.array([vel1, vel2, vel3]))
+
+
+def closed_form_sensitivity(res: ClosedFormSide, v: np.ndarray) -> Optional[np.ndarray]:
+    """(4, 9) first-order sensitivity of (beta1, beta2, beta3, r3) to x = (v (3), w (3, 2)
+    flattened), or None where the closed form is singular.
+
+    Linearising |V1| = |v1| and |V1 - D| = |v2| about the solution gives
+    A dV1 = (s1 dv1, s2 dv2 + u2 . dD) with A = [u1; u2] (unit velocity directions,
+    s_i = sign v_i), det A = sin(beta2 - beta1): the conditioning of the bogie triangle, zero
+    on flat ground, on a constant slope and wherever the speeds cannot close the triangle.
+    Then dV2 = dV1 - dD, dV3 = dV1 + dw3 - dw1 (the pivot cancels), d beta_i = n_i . dV_i /
+    |V_i| and d r3 = u3 . dV3 - s3 dv3.
+    """
+    if res.singular or res.velocity is None:
+        return None
+    vel = res.velocity
+    speed = np.hypot(vel[:, 0], vel[:, 1])
+    if np.any(speed < 1e-12):
+        return None
+    u = vel / speed[:, None]
+    a = np.array([u[0], u[1]])
+    det = float(np.linalg.det(a))
+    if abs(det) < 1e-9:
+        return None
+    a_inv = np.linalg.inv(a)
+    sgn = np.sign(v)
+    # dD / dx and dV1 / dx, x = (v1, v2, v3, w1x, w1z, w2x, w2z, w3x, w3z)
+    d_d = np.zeros((2, 9))
+    d_d[:, 3:5] = np.eye(2)
+    d_d[:, 5:7] = -np.eye(2)
+    rhs = np.zeros((2, 9))
+    rhs[0, 0] = sgn[0]
+    rhs[1, 1] = sgn[1]
+    rhs[1] += u[1] @ d_d
+    d_v1 = a_inv @ rhs
+    d_v2 = d_v1 - d_d
+    d_v3 = d_v1.copy()
+    d_v3[:, 7:9] += np.eye(2)
+    d_v3[:, 3:5] -= np.eye(2)
+    out = np.zeros((4, 9))
+    for i, dv in enumerate((d_v1, d_v2, d_v3)):
+        n_i = np.array([-u[i, 1], u[i, 0]])
+        out[i] = n_i @ dv / speed[i]
+    out[3] = u[2] @ d_v3
+    out[3, 2] -= sgn[2]
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Noise
+# --------------------------------------------------------------------------------------------
+
+def source_covariance(cfg: EstimatorConfig, n_joints: int) -> np.ndarray:
+    """Diagonal covariance of eps = (omega (3), joint rates (n_joints))."""
+    return np.diag(np.r_[np.full(3, cfg.gyro_noise ** 2),
+                         np.full(n_joints, cfg.joint_velocity_noise ** 2)])
+
+
+def speed_model_variance(cfg: EstimatorConfig, v: np.ndarray) -> np.ndarray:
+    """Variance of the unmodelled rolling-speed error of each wheel, (m/s)^2."""
+    return (cfg.speed_noise_fraction * np.abs(v)) ** 2
+
+
+# --------------------------------------------------------------------------------------------
+# The estimator
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class Estimate:
+    """What the estimator says after one sample (arrays in model.wheels order).
+
+    angle (rad, contact angle, plant convention), observed (bool), sigma (rad, 1-sigma),
+    slip (bool: this wheel's side failed its kinematic consistency check), and the same for
+    the other estimator (``closed_form_angle`` etc.: always computed, for comparison).
+    status: 'ok' | 'stationary' | 'bad_input' | 'not_ready'; message: why.
+    """
+
+    angle: np.ndarray
+    observed: np.ndarray
+    sigma: np.ndarray
+    slip: np.ndarray
+    closed_form_angle: np.ndarray
+    closed_form_observed: np.ndarray
+    closed_form_sigma: np.ndarray
+    filter_angle: np.ndarray
+    filter_observed: np.ndarray
+    filter_sigma: np.ndarray
+    body_pitch: float = 0.0
+    status: str = 'ok'
+    message: str = ''
+    stats: dict = field(default_factory=dict)
+
+
+class _SideFilter:
+    """EKF state of one side: x = (rho (n,) world contact angles, rad; s (n,) signed in-plane
+    rolling speeds, m/s), covariance (2n, 2n)."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self.x = np.zeros(2 * n)
+        self.cov = np.eye(2 * n)
+        self.initialised = False
+        self.rejections = 0
+        self.mean_speed = np.zeros(n)    # recent mean |v| of each wheel, m/s
+
+    @property
+    def rho(self) -> np.ndarray:
+        return self.x[:self.n]
+
+
+class ContactAngleEstimator:
+    """Closed form and EKF contact angles for every wheel of ``model``.
+
+    ``update(t, names, position, velocity, orientation, angular_velocity)`` takes one
+    joint_states sample (any joint order, may hold extra joints) and one IMU sample and
+    returns an Estimate. Bad input never raises: it returns the last estimate with
+    observed = False and status 'bad_input' and a message.
+    """
+
+    def __init__(self, model: RoverModel, config: EstimatorConfig = EstimatorConfig()):
+        self.model = model
+        self.sides = rover_sides(model)
+        self.kin = PlanarKinematics(model, self.sides)
+        self.n = len(model.wheels)
+        self.config = config.validated()
+        self._check_estimator(self.config)
+        self.reset()
+
+    # -- settings -----------------------------------------------------------------------------
+    def _check_estimator(self, cfg: EstimatorConfig):
+        if cfg.estimator == 'closed_form' and not all(s.rocker_bogie for s in self.sides):
+            raise ContactAngleError('closed_form needs a rocker-bogie (rocker, two-wheel '
+                                    'bogie and rear wheel) on every side; use filter')
+
+    def configure(self, config: EstimatorConfig):
+        """Apply new settings now (state kept); raises ContactAngleError if invalid."""
+        cfg = config.validated()
+        self._check_estimator(cfg)
+        self.config = cfg
+        self._gate = {}
+
+    def reset(self):
+        """Forget all state (as at start-up)."""
+        n = self.n
+        self.t = None
+        self._filters = [_SideFilter(len(s.wheels)) for s in self.sides]
+        self._cf_last = np.zeros(n)
+        self._cf_last_valid = np.zeros(n, dtype=bool)
+        self._cf_since = np.full(n, math.inf)      # m rolled since the last observed value
+        self._cf_candidate = np.full(n, math.nan)  # last well-conditioned consistent solution
+        self._cf_candidate_sigma = np.zeros(n)
+        self._gate = {}
+        self.counters = {'samples': 0, 'bad_input': 0, 'rejected_updates': 0, 'resets': 0}
+        self._last = None
+
+    def _gate_threshold(self, dof: int) -> float:
+        if dof not in self._gate:
+            self._gate[dof] = float(chi2.ppf(self.config.gate_probability, dof))
+        return self._gate[dof]
+
+    # -- input --------------------------------------------------------------------------------
+    def _held(self, status: str, message: str) -> Estimate:
+        """The last estimate, nothing observed (defined output for bad input)."""
+        n = self.n
+        if self._last is None:
+            zero = np.zeros(n)
+            sig = np.full(n, self.config.terrain_slope_sigma)
+            no = np.zeros(n, dtype=bool)
+            return Estimate(angle=zero, observed=no, sigma=sig, slip=no.copy(),
+                            closed_form_angle=zero.copy(), closed_form_observed=no.copy(),
+                            closed_form_sigma=sig.copy(), filter_angle=zero.copy(),
+                            filter_observed=no.copy(), filter_sigma=sig.copy(),
+                            status=status, message=message, stats=dict(self.counters))
+        last = self._last
+        no = np.zeros(n, dtype=bool)
+        return replace(last, observed=no, closed_form_observed=no.copy(),
+                       filter_observed=no.copy(), status=status, message=message,
+                       stats=dict(self.counters))
+
+    def _bad(self, message: str) -> Estimate:
+        self.counters['bad_input'] += 1
+        return self._held('bad_input', message)
+
+    def update(self, t: float, names: Sequence[str], position: Sequence[float],
+               velocity: Sequence[float], orientation: Sequence[float],
+               angular_velocity: Sequence[float]) -> Estimate:
+        """One sample: joint_states (names, rad, rad/s) and IMU (quaternion x, y, z, w, world;
+        angular velocity rad/s, body) at time ``t`` (s). See the class docstring."""
+        try:
+            t = float(t)
+            index = {str(nm): i for i, nm in enumerate(names)}
+            position = np.asarray(position, dtype=float).reshape(-1)
+            velocity = np.asarray(velocity, dtype=float).reshape(-1)
+            quat = np.asarray(orientation, dtype=float).reshape(-1)
+            omega = np.asarray(angular_velocity, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            return self._bad(f'malformed input: {exc}')
+        joints = self.kin.joints
+        missing = [j for j in joints if j not in index]
+        if missing:
+            return self._bad(f'joint_states lacks joints {missing}')
+        if len(position) != len(names) or len(velocity) != len(names):
+            return self._bad(f'joint_states has {len(names)} names, {len(position)} positions '
+                             f'and {len(velocity)} velocities')
+        sel = [index[j] for j in joints]
+        q_arr, qdot = position[sel], velocity[sel]
+        bad = [j for j, a, b in zip(joints, q_arr, qdot)
+               if not (math.isfinite(a) and math.isfinite(b))]
+        if bad:
+            return self._bad(f'joint_states not finite for {bad}')
+        if quat.shape != (4,) or omega.shape != (3,) or not (np.all(np.isfinite(quat))
+                                                             and np.all(np.isfinite(omega))):
+            return self._bad('imu orientation/angular_velocity missing or not finite')
+        qn = float(np.linalg.norm(quat))
+        if not 0.5 < qn < 1.5:
+            return self._bad(f'imu orientation is not a unit quaternion (norm {qn:.3g})')
+        if not math.isfinite(t):
+            return self._bad('time stamp not finite')
+        if self.t is not None and t <= self.t:
+            if t < self.t:
+                # Time went backwards (a simulation restart, a replayed bag): start again.
+                old = self.t
+                self.reset()
+                self.t = t
+                self.counters['bad_input'] += 1
+                return self._held('bad_input', f'time went backwards ({t:.6f} s after '
+                                  f'{old:.6f} s): estimator reset')
+            return self._bad(f'zero dt: sample at {t:.6f} s already processed')
+        try:
+            theta = pitch_plane_pitch(quat)
+        except ValueError as exc:
+            return self._bad(str(exc))
+        dt = 0.0 if self.t is None else t - self.t
+        self.t = t
+        q = dict(zip(joints, q_arr))
+        planar = self.kin.evaluate(q, qdot, omega)
+        est = self._estimate(planar, theta, dt)
+        self.counters['samples'] += 1
+        self._last = est
+        return est
+
+    # -- estimation ---------------------------------------------------------------------------
+    def _estimate(self, planar: list, theta: float, dt: float) -> Estimate:
+        cfg = self.config
+        n = self.n
+        cf = np.zeros(n)
+        cf_obs = np.zeros(n, dtype=bool)
+        cf_sig = np.full(n, cfg.terrain_slope_sigma)
+        fa = np.zeros(n)
+        fo = np.zeros(n, dtype=bool)
+        fs = np.zeros(n)
+        slip = np.zeros(n, dtype=bool)
+        moving = False
+        sigma_eps = source_covariance(cfg, len(self.kin.joints))
+        for side, ps, filt in zip(self.sides, planar, self._filters):
+            idx = list(side.wheels)
+            fast = np.abs(ps.v) >= cfg.min_speed
+            moving = moving or bool(fast.any())
+            # closed form
+            cf_slip = False
+            if side.rocker_bogie:
+                a, s, sl, init = self._closed_form(side, ps, theta, sigma_eps, dt)
+                cf[idx], cf_obs[idx], cf_sig[idx] = a, s, sl
+                cf_slip = init
+            else:
+                cf[idx] = theta + ps.chord
+            # filter
+            rho, obs, sig, f_slip = self._filter_step(side, ps, filt, theta, sigma_eps, dt,
+                                                      cf[idx], cf_obs[idx])
+            fa[idx], fo[idx], fs[idx] = rho, obs, sig
+            slip[idx] = f_slip or cf_slip
+        if cfg.estimator == 'filter':
+            angle, observed, sigma = fa, fo, fs
+        else:
+            angle, observed, sigma = cf, cf_obs, cf_sig
+        status = 'ok' if moving else 'stationary'
+        message = '' if moving else f'all wheel speeds below min_speed {cfg.min_speed:g} m/s'
+        for arr in (angle, sigma, cf, cf_sig, fa, fs):
+            if not np.all(np.isfinite(arr)):   # defensive: never let a NaN out
+                return self._bad('internal: non-finite estimate, sample dropped')
+        return Estimate(angle=angle, observed=observed, sigma=sigma, slip=slip,
+                        closed_form_angle=cf, closed_form_observed=cf_obs,
+                        closed_form_sigma=cf_sig, filter_angle=fa, filter_observed=fo,
+                        filter_sigma=fs, body_pitch=theta, status=status, message=message,
+                        stats=dict(self.counters))
+
+    def _closed_form(self, side: Side, ps: PlanarSide, theta: float, sigma_eps: np.ndarray,
+                     dt: float) -> tuple:
+        """Closed-form angles, observed flags, sigmas and slip flag for one side."""
+        cfg = self.config
+        order = [side.wheels.index(k) for k in (*side.bogie_wheels, side.rear)]
+        v = ps.v[order]
+        w = ps.w[order]
+        d = ps.pos[order[0]] - ps.pos[order[1]]
+        chord_b = math.atan2(d[1], d[0])
+        res = closed_form_side(v, w, ps.pivot_w, chord_b, cfg.min_speed)
+        # Noise of x = (v, w) from the raw sources, then first order through the closed form.
+        g = np.vstack([ps.gv[order], ps.gw[order].reshape(-1, ps.gw.shape[-1])])
+        cov_x = g @ sigma_eps @ g.T
+        cov_x[:3, :3] += np.diag(speed_model_variance(cfg, v))
+        sens = closed_form_sensitivity(res, v)
+        singular = sens is None
+        if singular:
+            cov = np.diag([math.inf] * 3 + [0.0])
+        else:
+            cov = sens @ cov_x @ sens.T
+        var = np.diag(cov)[:3] + cfg.attitude_noise ** 2
+        sigma = np.sqrt(np.maximum(var, 0.0))
+        # Consistency: the bogie triangle and the rear residual against their noise.
+        gate = self._gate_threshold(1)
+        d = w[0] - w[1]
+        dh = d / max(float(np.hypot(d[0], d[1])), 1e-12)
+        cov_d = cov_x[3:5, 3:5] + cov_x[5:7, 5:7] - cov_x[3:5, 5:7] - cov_x[5:7, 3:5]
+        gap_var = float(cov_x[0, 0] + cov_x[1, 1] + dh @ cov_d @ dh) + 1e-12
+        tri_ok = res.triangle_gap ** 2 <= gate * gap_var
+        rear_ok = singular or res.rear_residual ** 2 <= gate * (float(cov[3, 3]) + 1e-12)
+        consistent = tri_ok and rear_ok
+        fast = np.abs(v) >= cfg.min_speed
+        candidate = (~np.full(3, singular) & fast & (sigma <= cfg.observed_sigma)
+                     & consistent)
+        angle = wrap(theta + res.beta)
+        # Confirmation: one sample's kinematics cannot tell an impact (a wheel hitting a facet
+        # edge, a bounce) from a terrain feature; two consecutive candidates that agree within
+        # the gate can. So a wheel is observed when this and the previous sample agree.
+        observed = np.zeros(3, dtype=bool)
+        for i, k in enumerate((*side.bogie_wheels, side.rear)):
+            prev, prev_sig = self._cf_candidate[k], self._cf_candidate_sigma[k]
+            if candidate[i]:
+                agree = (math.isfinite(prev) and (angle[i] - prev) ** 2
+                         <= gate * (sigma[i] ** 2 + prev_sig ** 2))
+                observed[i] = agree
+                self._cf_candidate[k], self._cf_candidate_sigma[k] = angle[i], sigma[i]
+            else:
+                self._cf_candidate[k] = math.nan
+        # Fallback: the last observed value within fallback_hold_distance, else the chord.
+        out_angle = np.zeros(3)
+        out_sigma = np.zeros(3)
+        chord = theta + ps.chord[order]
+        for i, k in enumerate((*side.bogie_wheels, side.rear)):
+            rolled = abs(float(v[i])) * dt
+            if observed[i]:
+                self._cf_last[k], self._cf_last_valid[k], self._cf_since[k] = angle[i], True, 0.0
+                out_angle[i], out_sigma[i] = angle[i], sigma[i]
+                continue
+            self._cf_since[k] += rolled
+            if self._cf_last_valid[k] and self._cf_since[k] <= cfg.fallback_hold_distance:
+                out_angle[i] = self._cf_last[k]
+            else:
+                out_angle[i] = chord[i]
+            out_sigma[i] = cfg.terrain_slope_sigma
+        out_angle = np.clip(out_angle, -cfg.angle_limit, cfg.angle_limit)
+        back = [order.index(side.wheels.index(k)) for k in side.wheels]
+        slip = not consistent and bool(fast[:2].all())
+        return out_angle[back], observed[back], out_sigma[back], slip
+
+    def _filter_init(self, filt: _SideFilter, ps: PlanarSide, rho: np.ndarray):
+        """(Re)start a side: angles ``rho`` with the prior spread, speeds as measured."""
+        cfg = self.config
+        n = filt.n
+        filt.x = np.r_[rho, ps.v]
+        var_v = np.diag(ps.gv @ source_covariance(cfg, len(self.kin.joints)) @ ps.gv.T)
+        filt.cov = np.diag(np.r_[np.full(n, cfg.terrain_slope_sigma ** 2),
+                                 var_v + speed_model_variance(cfg, ps.v) + 1e-12])
+        filt.initialised = True
+        filt.rejections = 0
+
+    def _filter_step(self, side: Side, ps: PlanarSide, filt: _SideFilter, theta: float,
+                     sigma_eps: np.ndarray, dt: float, cf_angle: np.ndarray,
+                     cf_observed: np.ndarray) -> tuple:
+        """Predict and update one side's EKF; returns (rho, observed, sigma, slip)."""
+        cfg = self.config
+        n = filt.n
+        restart = np.where(cf_observed, cf_angle, theta + ps.chord)
+        # A wheel is rolling when it is faster than min_speed and has not lost more than
+        # (1 - stall_speed_fraction) of its recent mean speed: a sudden drop means it ran into
+        # something (a concave corner, an edge) and its contact changed without rolling.
+        speed = np.abs(ps.v)
+        rolling = ((speed >= cfg.min_speed)
+                   & (speed >= cfg.stall_speed_fraction * filt.mean_speed))
+        stalled = ~rolling
+        alpha = min(dt / cfg.speed_average_time, 1.0) if filt.initialised else 1.0
+        filt.mean_speed = filt.mean_speed + alpha * (speed - filt.mean_speed)
+        if not filt.initialised:
+            self._filter_init(filt, ps, restart)
+        else:
+            # angles: random walk in the distance rolled, plus, for a wheel standing still, in
+            # time (a driven wheel that stops is pressed into something: its contact can move
+            # without rolling); speeds: random walk in time
+            ds = np.abs(ps.v) * dt
+            q_angle = cfg.terrain_slope_rate ** 2 * ds + stalled * cfg.stall_angle_rate ** 2 * dt
+            filt.cov = filt.cov + np.diag(np.r_[q_angle,
+                                                np.full(n, cfg.speed_process_noise ** 2 * dt)])
+        fast = speed >= cfg.min_speed
+        accepted, slip = False, False
+        if fast.any():
+            self._chord_update(ps, filt, theta, dt)
+            accepted, slip = self._filter_update(ps, filt, theta, sigma_eps, cfg.iterations)
+            if slip:
+                filt.rejections += 1
+                self.counters['rejected_updates'] += 1
+                if filt.rejections >= cfg.reset_after:
+                    # Rejected again and again: the terrain jumped (an edge) or the state is
+                    # lost. Restart from the closed form where it is observed (else the chord)
+                    # with the prior spread, and try once more, still gated: persistent slip
+                    # keeps being rejected instead of being forced in.
+                    self._filter_init(filt, ps, restart)
+                    self.counters['resets'] += 1
+                    accepted, slip = self._filter_update(ps, filt, theta, sigma_eps,
+                                                         max(cfg.iterations, 3))
+            else:
+                filt.rejections = 0
+        else:
+            self._speed_update(ps, filt, sigma_eps)
+        filt.x[:n] = np.clip(filt.x[:n], -cfg.angle_limit, cfg.angle_limit)
+        filt.cov = 0.5 * (filt.cov + filt.cov.T)
+        sigma = np.sqrt(np.clip(np.diag(filt.cov)[:n], 0.0, None))
+        observed = rolling & (sigma <= cfg.observed_sigma) & accepted
+        return filt.x[:n].copy(), observed, sigma, slip
+
+    def _speed_update(self, ps: PlanarSide, filt: _SideFilter, sigma_eps: np.ndarray):
+        """At standstill: only the speed states see their measurement (angles untouched)."""
+        n = filt.n
+        jac = np.zeros((n, 2 * n))
+        jac[:, n:] = np.eye(n)
+        r_cov = ps.gv @ sigma_eps @ ps.gv.T + np.diag(speed_model_variance(self.config, ps.v))
+        s_cov = jac @ filt.cov @ jac.T + r_cov + np.eye(n) * 1e-14
+        gain = filt.cov @ jac.T @ np.linalg.inv(s_cov)
+        filt.x = filt.x + gain @ (ps.v - filt.x[n:])
+        ikh = np.eye(2 * n) - gain @ jac
+        filt.cov = ikh @ filt.cov @ ikh.T + gain @ r_cov @ gain.T
+
+    def _chord_update(self, ps: PlanarSide, filt: _SideFilter, theta: float, dt: float):
+        """Pseudo-measurement: the chord between adjacent wheel centres has the mean slope of
+        their contact angles, (rho_k + rho_k+1) / 2 = theta + chord angle c_k.
+
+        Exact for any locally quadratic ground (a parabola's chord slope is the mean of its end
+        slopes; the wheel centres ride on the ground's offset curve, whose slopes are the
+        contact angles). It anchors the common mode that the velocity equations cannot see on
+        gently varying ground. Its error (the ground's higher-order shape) is correlated along
+        the path: one independent error of ``chord_sigma`` per ``chord_length`` rolled, so a
+        sample that rolled ds carries variance sigma_c^2 chord_length / ds.
+
+        Adaptive noise: on quadratic ground adjacent chords also satisfy
+        c_k - c_k+1 = (rho_k - rho_k+2) / 2, with the relative angles well known from the
+        velocity equations. The mean square of that consistency residual (halved: two chords
+        share it) is added to sigma_c^2, so a step or ditch under the wheelbase (chords that
+        disagree although the wheels stand on equally inclined ground) weakens the anchor
+        instead of biasing it.
+        """
+        cfg = self.config
+        n = filt.n
+        ds = float(np.mean(np.abs(ps.v))) * dt
+        if n < 2 or ds <= 0.0:
+            return
+        jac = np.zeros((n - 1, 2 * n))
+        y = np.zeros(n - 1)
+        for k in range(n - 1):
+            d = ps.pos[k] - ps.pos[k + 1]
+            y[k] = theta + math.atan2(d[1], d[0])
+            jac[k, k] = jac[k, k + 1] = 0.5
+        rho = filt.x[:n]
+        inconsistency = [((y[k] - y[k + 1]) - (rho[k] - rho[k + 2]) / 2.0) ** 2
+                         for k in range(n - 2)]
+        sigma2 = cfg.chord_sigma ** 2 + (0.5 * float(np.mean(inconsistency))
+                                         if inconsistency else 0.0)
+        r_var = sigma2 * max(cfg.chord_length / ds, 1.0) + cfg.attitude_noise ** 2
+        s_cov = jac @ filt.cov @ jac.T + np.eye(n - 1) * r_var
+        e = y - jac @ filt.x
+        gain = filt.cov @ jac.T @ np.linalg.inv(s_cov)
+        filt.x = filt.x + gain @ e
+        ikh = np.eye(2 * n) - gain @ jac
+        filt.cov = ikh @ filt.cov @ ikh.T + r_var * gain @ gain.T
+
+    def _filter_update(self, ps: PlanarSide, filt: _SideFilter, theta: float,
+                       sigma_eps: np.ndarray, iterations: int, gate: bool = True) -> tuple:
+        """(Iterated) EKF update with the rigid-body velocity equations of all the side's
+        wheels and their measured speeds. Returns (accepted, rejected_by_gate).
+
+        A wheel standing still still constrains the others (its row says V_ref = W_ref - W_k),
+        it just carries no information about its own angle (its column is proportional to its
+        speed)."""
+        idx = np.arange(filt.n)
+        ref, others = idx[0], idx[1:]
+        y = np.r_[np.concatenate([ps.w[k] - ps.w[ref] for k in others]), ps.v[idx]]
+        x0, cov0 = filt.x.copy(), filt.cov
+        x = x0.copy()
+        for it in range(iterations):
+            hx, jac, r_cov = self._measurement(ps, x, theta, idx, sigma_eps)
+            s_cov = jac @ cov0 @ jac.T + r_cov
+            if it == 0 and gate:
+                e = y - hx
+                try:
+                    nis = float(e @ np.linalg.solve(s_cov, e))
+                except np.linalg.LinAlgError:
+                    return False, False
+                if nis > self._gate_threshold(len(y)):
+                    return False, True
+            innov = y - hx - jac @ (x0 - x)
+            try:
+                x = x0 + cov0 @ jac.T @ np.linalg.solve(s_cov, innov)
+            except np.linalg.LinAlgError:
+                return False, False
+        gain = cov0 @ jac.T @ np.linalg.inv(s_cov)
+        ikh = np.eye(len(x)) - gain @ jac
+        filt.cov = ikh @ cov0 @ ikh.T + gain @ r_cov @ gain.T     # Joseph form
+        filt.x = x
+        return True, False
+
+    def _shrunk_speeds(self, spd: np.ndarray) -> np.ndarray:
+        """Speeds for the angle columns of the Jacobian: differences between the wheels'
+        speeds that are at the level of the speed noise are shrunk to the side's mean.
+
+        With all angles equal the common mode of the angles is unobservable; the exact
+        Jacobian's common-mode column is (s_k - s_ref) perp(beta), so noise in the predicted
+        speeds would report information that is not there and the EKF drifts (6 deg on flat
+        ground before this was added). Genuine differences (a wheel standing still, the
+        rigid-body speed differences on curved ground) are much larger than the noise and are
+        kept: the weight is d^2 / (d^2 + sigma^2) for a difference d, sigma the speed noise.
+        """
+        mean = float(np.mean(spd))
+        sigma2 = (self.config.joint_velocity_noise * self.model.wheel_radius) ** 2 + \
+            (self.config.speed_noise_fraction * mean) ** 2 + 1e-18
+        d = spd - mean
+        return mean + d * d * d / (d * d + sigma2)
+
+    def _measurement(self, ps: PlanarSide, x: np.ndarray, theta: float, idx: np.ndarray,
+                     sigma_eps: np.ndarray) -> tuple:
+        """h(x), dh/dx and the noise covariance R of y = (W_k - W_ref (k in idx[1:]), v_idx).
+
+        h = (s_k u(beta_k) - s_ref u(beta_ref), s_idx) with beta = rho - theta. The noise of
+        y is driven by the gyro and encoder-rate noise through the Jacobians gw, gv (shared
+        sources correlate the W's and the speeds), plus the unmodelled speed error on v and
+        the attitude noise through dh/dtheta.
+        """
+        cfg = self.config
+        n = len(ps.v)
+        ref, others = idx[0], idx[1:]
+        rho, spd = x[:n], x[n:]
+        beta = rho - theta
+        u = np.c_[np.cos(beta), np.sin(beta)]      # unit(beta_k)
+        du = np.c_[-u[:, 1], u[:, 0]]              # perp(beta_k)
+        m_w = 2 * len(others)
+        m = m_w + len(idx)
+        k_rows = np.repeat(others, 2)
+        comp = np.tile([0, 1], len(others))
+        rows = np.arange(m_w)
+        hx = np.zeros(m)
+        hx[:m_w] = spd[k_rows] * u[k_rows, comp] - spd[ref] * u[ref, comp]
+        hx[m_w:] = spd[idx]
+        jac = np.zeros((m, 2 * n))
+        # Observability-constrained Jacobian: see _shrunk_speeds.
+        s_hat = self._shrunk_speeds(spd)
+        jac[rows, k_rows] = s_hat[k_rows] * du[k_rows, comp]
+        jac[:m_w, ref] = -s_hat[ref] * du[ref, comp]
+        jac[rows, n + k_rows] = u[k_rows, comp]
+        jac[:m_w, n + ref] = -u[ref, comp]
+        jac[m_w + np.arange(len(idx)), n + idx] = 1.0
+        g = np.zeros((m, sigma_eps.shape[0]))
+        g[:m_w] = np.vstack([ps.gw[k] - ps.gw[ref] for k in others])
+        g[m_w:] = ps.gv[idx]
+        c_th = np.zeros(m)
+        c_th[:m_w] = jac[rows, k_rows] + jac[:m_w, ref]
+        r_cov = g @ sigma_eps @ g.T + np.outer(c_th, c_th) * cfg.attitude_noise ** 2
+        r_cov[m_w:, m_w:] += np.diag(speed_model_variance(cfg, ps.v[idx]))
+        r_cov += np.eye(m) * 1e-14
+        return hx, jac, r_cov
