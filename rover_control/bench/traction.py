@@ -193,7 +193,8 @@ def _drive(model, plant, scenario, params, max_time, contact_angles, feedforward
     }
 
 
-def lowest_friction(model, scenario, mode, lo, hi, iterations, progress=None, **kw) -> dict:
+def lowest_friction(model, scenario, mode, lo, hi, iterations, progress=None, label=None,
+                    **kw) -> dict:
     """Bisection over friction for the lowest value at which ``mode`` crosses ``scenario``.
 
     Assumes crossing is monotonic in friction. Returns {'friction': the lowest crossing value
@@ -207,7 +208,8 @@ def lowest_friction(model, scenario, mode, lo, hi, iterations, progress=None, **
         t0 = time.perf_counter()
         result = run_scenario(model, scenario, mode, mu, **kw)
         if progress:
-            progress(f'  {scenario.name:5s} {mode:11s} mu={mu:.4f} -> {result["end"]:7s} '
+            progress(f'  {scenario.name:5s} {label or mode:11s} mu={mu:.4f} -> '
+                     f'{result["end"]:7s} '
                      f'({result["sim_time_s"]:.0f} sim s, {time.perf_counter() - t0:.0f} s)')
         return result['crossed']
 
@@ -309,7 +311,7 @@ def run(args):
             if not args.no_bisect:
                 result['lowest_friction'] = lowest_friction(
                     model, scenario, mode, lo, hi, args.iterations, progress=_progress,
-                    feedforward=source, **kw)
+                    label=label, feedforward=source, **kw)
             entry[label] = result
         figures['scenarios'][name] = entry
     figures['goals'] = _goals(figures, names)
