@@ -22,8 +22,11 @@ contact angles and noise-free joint rates through the same ground-speed formula)
 wheels in contact, from the moment the front wheels reach the obstacle to the end of the run:
 mean |S| over wheels and ticks; peak |S| = the largest rover-mean |S| of any tick (a single
 wheel touches |S| = 1 in almost every run). Energy: the motors' mechanical output
-sum |tau omega| dt (no credit for regeneration) per metre of x progress. A run stops when the
-rover has crossed, when it has made less than 5 mm of progress in 6 s (stuck), or at --max-time.
+sum |tau omega| dt (no credit for regeneration) per metre of x progress. Friction use: over the
+run's last 2 s, sum |F_tangential| / (mu sum N) from the plant's contacts (1 = every wheel at
+its Coulomb limit: no controller gets more traction out of those normal forces). A run stops
+when the rover has crossed, when it has made less than 5 mm of progress in 6 s (stuck), or at
+--max-time.
 
 Goals (issue 5): lq crosses every scenario at a friction no higher than speed_pi needs, at least
 20% lower on two; mean |slip| on the slope at least 50% below speed_pi at the same friction. The
@@ -123,6 +126,7 @@ def run_scenario(model, scenario: Scenario, mode: str, friction: float,
 
 
 def _drive(model, plant, scenario, params, max_time, contact_angles, feedforward) -> dict:
+    friction = plant.config.friction
     ctl = TractionController(model, params)
     truth_geo = WheelGeometry(model)
     setpoints = straight_setpoints(model, SPEED)
@@ -132,7 +136,7 @@ def _drive(model, plant, scenario, params, max_time, contact_angles, feedforward
     front = float(np.max(model.wheel_centres()[:, 0])) + r
     x0 = plant.base_state().position[0]
     energy = peak_torque = 0.0
-    slips, rover_slip, est_err = [], [], []
+    slips, rover_slip, est_err, utilisation = [], [], [], []
     progress = [(0.0, x0)]
     crossed_at = None
     stuck = False
@@ -168,6 +172,10 @@ def _drive(model, plant, scenario, params, max_time, contact_angles, feedforward
                 rover_slip.append(float(np.mean(s)))
             est_err.append(float(np.linalg.norm(out.body_velocity
                                                 - rot.T @ state.linear_velocity)))
+            mu_n = friction * float(np.sum(c.normal_force))
+            if mu_n > 0.0:   # share of the available friction the wheels transmit
+                utilisation.append((plant.time, float(np.sum(np.hypot(
+                    c.traction_force, c.lateral_force))) / mu_n))
         if x >= finish:
             crossed_at = plant.time
             break
@@ -190,7 +198,13 @@ def _drive(model, plant, scenario, params, max_time, contact_angles, feedforward
         'energy_per_m_J': round(energy / distance, 3),
         'peak_torque_Nm': round(peak_torque, 3),
         'velocity_error_mps': round(float(np.mean(est_err)), 4) if est_err else None,
+        'friction_use_last_2s': _last_mean(utilisation, plant.time - 2.0),
     }
+
+
+def _last_mean(samples, since):
+    values = [v for t, v in samples if t >= since]
+    return round(float(np.mean(values)), 4) if values else None
 
 
 def lowest_friction(model, scenario, mode, lo, hi, iterations, progress=None, label=None,
@@ -360,7 +374,8 @@ def _table(figures, names, labels) -> str:
              f'(contact angles: {figures["contact_angles"]}; feedforward: '
              f'{figures["feedforward"]})',
              f'{"scenario":8s} {"mode":11s} {"crossed":>7s} {"time s":>7s} {"mean|S|":>8s} '
-             f'{"peak|S|":>8s} {"J/m":>8s} {"tau max":>8s} {"v err":>7s} {"lowest mu":>10s}']
+             f'{"peak|S|":>8s} {"J/m":>8s} {"tau max":>8s} {"v err":>7s} {"mu use":>7s} '
+             f'{"lowest mu":>10s}']
     for name in names:
         e = figures['scenarios'][name]
         for label in labels:
@@ -372,7 +387,9 @@ def _table(figures, names, labels) -> str:
                          f'{_fmt(a["time_s"], ".1f"):>7s} {_fmt(a["mean_abs_slip"]):>8s} '
                          f'{_fmt(a["peak_abs_slip"]):>8s} {_fmt(a["energy_per_m_J"], ".2f"):>8s} '
                          f'{_fmt(a["peak_torque_Nm"], ".2f"):>8s} '
-                         f'{_fmt(a["velocity_error_mps"], ".4f"):>7s} {_fmt(low, ".3f"):>10s}')
+                         f'{_fmt(a["velocity_error_mps"], ".4f"):>7s} '
+                         f'{_fmt(a.get("friction_use_last_2s"), ".2f"):>7s} '
+                         f'{_fmt(low, ".3f"):>10s}')
         if e.get('quasi_static_limit'):
             lines.append(f'{"":8s} quasi-static limit mu = {e["quasi_static_limit"]:.3f} '
                          '(no controller can hold the grade below it)')
