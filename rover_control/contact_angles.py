@@ -182,9 +182,10 @@ class EstimatorConfig:
     joint_velocity_noise: float = 0.005
     attitude_noise: float = 0.002
     speed_noise_fraction: float = 0.02
-    terrain_slope_sigma: float = 0.25
+    terrain_slope_sigma: float = 0.1
     terrain_slope_rate: float = 0.4
     chord_sigma: float = 0.05
+    chord_sigma_min: float = 0.01
     chord_length: float = 0.1
     gate_probability: float = 0.999
     reset_after: int = 10
@@ -196,7 +197,7 @@ class EstimatorConfig:
     stall_speed_fraction: float = 0.5
     speed_average_time: float = 0.2
     angle_limit: float = math.pi / 2.0
-    fallback_hold_distance: float = 0.05
+    fallback_hold_distance: float = 0.0
 
     def validated(self) -> 'EstimatorConfig':
         """Return self, or raise ContactAngleError naming the first bad field."""
@@ -221,6 +222,7 @@ RANGES = {
     'terrain_slope_sigma': (0.005, 1.5),
     'terrain_slope_rate': (1e-4, 100.0),
     'chord_sigma': (1e-3, 1.5),
+    'chord_sigma_min': (1e-4, 1.5),
     'chord_length': (1e-3, 100.0),
     'gate_probability': (0.5, 0.999999999),
     'reset_after': (1, 100000),
@@ -629,8 +631,10 @@ class Estimate:
     """What the estimator says after one sample (arrays in model.wheels order).
 
     angle (rad, contact angle, plant convention), observed (bool), sigma (rad, 1-sigma),
-    slip (bool: this wheel's side failed its kinematic consistency check), and the same for
-    the other estimator (``closed_form_angle`` etc.: always computed, for comparison).
+    slip (bool: this wheel's side failed a kinematic consistency check of either estimator;
+    ``closed_form_slip``: the bogie triangle or the rear residual, ``filter_slip``: the
+    innovation gate), and the same for both estimators (``closed_form_angle`` etc.: always
+    computed, for comparison).
     status: 'ok' | 'stationary' | 'bad_input' | 'not_ready'; message: why.
     """
 
@@ -644,6 +648,8 @@ class Estimate:
     filter_angle: np.ndarray
     filter_observed: np.ndarray
     filter_sigma: np.ndarray
+    closed_form_slip: Optional[np.ndarray] = None
+    filter_slip: Optional[np.ndarray] = None
     body_pitch: float = 0.0
     status: str = 'ok'
     message: str = ''
@@ -661,6 +667,7 @@ class _SideFilter:
         self.initialised = False
         self.rejections = 0
         self.mean_speed = np.zeros(n)    # recent mean |v| of each wheel, m/s
+        self.chord_misfit = None          # running mean square chord inconsistency, rad^2
 
     @property
     def rho(self) -> np.ndarray:
@@ -708,6 +715,7 @@ class ContactAngleEstimator:
         self._cf_since = np.full(n, math.inf)      # m rolled since the last observed value
         self._cf_candidate = np.full(n, math.nan)  # last well-conditioned consistent solution
         self._cf_candidate_sigma = np.zeros(n)
+        self._cf_prev_speed = np.zeros(n)
         self._gate = {}
         self.counters = {'samples': 0, 'bad_input': 0, 'rejected_updates': 0, 'resets': 0}
         self._last = None
@@ -808,7 +816,8 @@ class ContactAngleEstimator:
         fa = np.zeros(n)
         fo = np.zeros(n, dtype=bool)
         fs = np.zeros(n)
-        slip = np.zeros(n, dtype=bool)
+        cf_slip_all = np.zeros(n, dtype=bool)
+        f_slip_all = np.zeros(n, dtype=bool)
         moving = False
         sigma_eps = source_covariance(cfg, len(self.kin.joints))
         for side, ps, filt in zip(self.sides, planar, self._filters):
@@ -827,7 +836,8 @@ class ContactAngleEstimator:
             rho, obs, sig, f_slip = self._filter_step(side, ps, filt, theta, sigma_eps, dt,
                                                       cf[idx], cf_obs[idx])
             fa[idx], fo[idx], fs[idx] = rho, obs, sig
-            slip[idx] = f_slip or cf_slip
+            cf_slip_all[idx], f_slip_all[idx] = cf_slip, f_slip
+        slip = cf_slip_all | f_slip_all
         if cfg.estimator == 'filter':
             angle, observed, sigma = fa, fo, fs
         else:
@@ -840,7 +850,8 @@ class ContactAngleEstimator:
         return Estimate(angle=angle, observed=observed, sigma=sigma, slip=slip,
                         closed_form_angle=cf, closed_form_observed=cf_obs,
                         closed_form_sigma=cf_sig, filter_angle=fa, filter_observed=fo,
-                        filter_sigma=fs, body_pitch=theta, status=status, message=message,
+                        filter_sigma=fs, closed_form_slip=cf_slip_all, filter_slip=f_slip_all,
+                        body_pitch=theta, status=status, message=message,
                         stats=dict(self.counters))
 
     def _closed_form(self, side: Side, ps: PlanarSide, theta: float, sigma_eps: np.ndarray,
@@ -879,14 +890,19 @@ class ContactAngleEstimator:
                      & consistent)
         angle = wrap(theta + res.beta)
         # Confirmation: one sample's kinematics cannot tell an impact (a wheel hitting a facet
-        # edge, a bounce) from a terrain feature; two consecutive candidates that agree within
-        # the gate can. So a wheel is observed when this and the previous sample agree.
+        # edge, a bounce) from a terrain feature; two consecutive candidates that agree can.
+        # They agree within the gate plus the fastest physical change over the distance
+        # rolled: ds / r, a wheel pivoting about a sharp edge. So a wheel is observed when
+        # this and the previous sample agree.
         observed = np.zeros(3, dtype=bool)
         for i, k in enumerate((*side.bogie_wheels, side.rear)):
             prev, prev_sig = self._cf_candidate[k], self._cf_candidate_sigma[k]
+            speed = max(abs(float(v[i])), self._cf_prev_speed[k])
+            self._cf_prev_speed[k] = abs(float(v[i]))
             if candidate[i]:
-                agree = (math.isfinite(prev) and (angle[i] - prev) ** 2
-                         <= gate * (sigma[i] ** 2 + prev_sig ** 2))
+                change = speed * dt / self.model.wheel_radius
+                agree = (math.isfinite(prev) and abs(angle[i] - prev)
+                         <= math.sqrt(gate * (sigma[i] ** 2 + prev_sig ** 2)) + change)
                 observed[i] = agree
                 self._cf_candidate[k], self._cf_candidate_sigma[k] = angle[i], sigma[i]
             else:
@@ -977,13 +993,16 @@ class ContactAngleEstimator:
         return filt.x[:n].copy(), observed, sigma, slip
 
     def _speed_update(self, ps: PlanarSide, filt: _SideFilter, sigma_eps: np.ndarray):
-        """At standstill: only the speed states see their measurement (angles untouched)."""
+        """At standstill: only the speed states see their measurement. The angles are held
+        exactly (a Schmidt update: their gain rows are zero, the Joseph form keeps the
+        covariance consistent), since a stop carries no information about the ground."""
         n = filt.n
         jac = np.zeros((n, 2 * n))
         jac[:, n:] = np.eye(n)
         r_cov = ps.gv @ sigma_eps @ ps.gv.T + np.diag(speed_model_variance(self.config, ps.v))
         s_cov = jac @ filt.cov @ jac.T + r_cov + np.eye(n) * 1e-14
         gain = filt.cov @ jac.T @ np.linalg.inv(s_cov)
+        gain[:n] = 0.0
         filt.x = filt.x + gain @ (ps.v - filt.x[n:])
         ikh = np.eye(2 * n) - gain @ jac
         filt.cov = ikh @ filt.cov @ ikh.T + gain @ r_cov @ gain.T
@@ -999,12 +1018,14 @@ class ContactAngleEstimator:
         the path: one independent error of ``chord_sigma`` per ``chord_length`` rolled, so a
         sample that rolled ds carries variance sigma_c^2 chord_length / ds.
 
-        Adaptive noise: on quadratic ground adjacent chords also satisfy
+        Estimated noise: on quadratic ground adjacent chords also satisfy
         c_k - c_k+1 = (rho_k - rho_k+2) / 2, with the relative angles well known from the
-        velocity equations. The mean square of that consistency residual (halved: two chords
-        share it) is added to sigma_c^2, so a step or ditch under the wheelbase (chords that
-        disagree although the wheels stand on equally inclined ground) weakens the anchor
-        instead of biasing it.
+        velocity equations. Half the mean square of that consistency residual, averaged over
+        ``chord_length`` rolled, estimates the chord's error variance; ``chord_sigma_min`` is
+        its floor. So the chord pins the angles on a plane (where it is exact), is a weak
+        anchor on rough ground, and hardly counts where a step or ditch under the wheelbase
+        makes the chords disagree although the wheels stand on equally inclined ground.
+        A two-wheel side has no such check and uses ``chord_sigma``.
         """
         cfg = self.config
         n = filt.n
@@ -1018,10 +1039,17 @@ class ContactAngleEstimator:
             y[k] = theta + math.atan2(d[1], d[0])
             jac[k, k] = jac[k, k + 1] = 0.5
         rho = filt.x[:n]
-        inconsistency = [((y[k] - y[k + 1]) - (rho[k] - rho[k + 2]) / 2.0) ** 2
-                         for k in range(n - 2)]
-        sigma2 = cfg.chord_sigma ** 2 + (0.5 * float(np.mean(inconsistency))
-                                         if inconsistency else 0.0)
+        if n >= 3:
+            misfit = 0.5 * float(np.mean([((y[k] - y[k + 1]) - (rho[k] - rho[k + 2]) / 2.0) ** 2
+                                          for k in range(n - 2)]))
+            if filt.chord_misfit is None:
+                filt.chord_misfit = max(misfit, cfg.chord_sigma ** 2)
+            else:
+                alpha = min(ds / cfg.chord_length, 1.0)
+                filt.chord_misfit += alpha * (misfit - filt.chord_misfit)
+            sigma2 = cfg.chord_sigma_min ** 2 + filt.chord_misfit
+        else:
+            sigma2 = cfg.chord_sigma ** 2
         r_var = sigma2 * max(cfg.chord_length / ds, 1.0) + cfg.attitude_noise ** 2
         s_cov = jac @ filt.cov @ jac.T + np.eye(n - 1) * r_var
         e = y - jac @ filt.x
