@@ -689,11 +689,11 @@ class ContactAngleEstimator:
         self.kin = PlanarKinematics(model, self.sides)
         self.n = len(model.wheels)
         self.config = config.validated()
-        self._check_estimator(self.config)
+        self.check_estimator(self.config)
         self.reset()
 
     # -- settings -----------------------------------------------------------------------------
-    def _check_estimator(self, cfg: EstimatorConfig):
+    def check_estimator(self, cfg: EstimatorConfig):
         if cfg.estimator == 'closed_form' and not all(s.rocker_bogie for s in self.sides):
             raise ContactAngleError('closed_form needs a rocker-bogie (rocker, two-wheel '
                                     'bogie and rear wheel) on every side; use filter')
@@ -701,7 +701,7 @@ class ContactAngleEstimator:
     def configure(self, config: EstimatorConfig):
         """Apply new settings now (state kept); raises ContactAngleError if invalid."""
         cfg = config.validated()
-        self._check_estimator(cfg)
+        self.check_estimator(cfg)
         self.config = cfg
         self._gate = {}
 
@@ -726,7 +726,7 @@ class ContactAngleEstimator:
         return self._gate[dof]
 
     # -- input --------------------------------------------------------------------------------
-    def _held(self, status: str, message: str) -> Estimate:
+    def held(self, status: str, message: str) -> Estimate:
         """The last estimate, nothing observed (defined output for bad input)."""
         n = self.n
         if self._last is None:
@@ -746,7 +746,7 @@ class ContactAngleEstimator:
 
     def _bad(self, message: str) -> Estimate:
         self.counters['bad_input'] += 1
-        return self._held('bad_input', message)
+        return self.held('bad_input', message)
 
     def update(self, t: float, names: Sequence[str], position: Sequence[float],
                velocity: Sequence[float], orientation: Sequence[float],
@@ -790,8 +790,8 @@ class ContactAngleEstimator:
                 self.reset()
                 self.t = t
                 self.counters['bad_input'] += 1
-                return self._held('bad_input', f'time went backwards ({t:.6f} s after '
-                                  f'{old:.6f} s): estimator reset')
+                return self.held('bad_input', f'time went backwards ({t:.6f} s after '
+                                 f'{old:.6f} s): estimator reset')
             return self._bad(f'zero dt: sample at {t:.6f} s already processed')
         try:
             theta = pitch_plane_pitch(quat)
@@ -962,6 +962,8 @@ class ContactAngleEstimator:
             # time (a driven wheel that stops is pressed into something: its contact can move
             # without rolling); speeds: random walk in time
             ds = np.abs(ps.v) * dt
+            # (the stall growth stops at +-angle_limit: knowing nothing, not infinitely less)
+            stalled &= np.diag(filt.cov)[:n] < cfg.angle_limit ** 2
             q_angle = cfg.terrain_slope_rate ** 2 * ds + stalled * cfg.stall_angle_rate ** 2 * dt
             filt.cov = filt.cov + np.diag(np.r_[q_angle,
                                                 np.full(n, cfg.speed_process_noise ** 2 * dt)])

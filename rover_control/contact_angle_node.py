@@ -1,0 +1,229 @@
+"""The ``contact_angle_estimator`` node: wheel-ground contact angles from encoders and the IMU.
+
+A thin wrapper of ``rover_control.contact_angles`` (seed 002 section 3: the closed form per
+bogie and rear wheel, and the per-side extended Kalman filter; the module docstring has the
+derivation). It never subscribes to ground truth.
+
+Inputs:
+
+* ``joint_states`` (sensor_msgs/JointState): every movable joint's angle (rad) and rate
+  (rad/s): rocker, bogie and steering angles and rates, wheel rates. Each message is one
+  estimation step, stamped with its stamp.
+* ``imu`` (sensor_msgs/Imu): orientation (the in-plane body pitch) and angular velocity (the
+  pitch rate). The plant publishes both for a period with the same stamp, in either order: a
+  joint_states waits (until the next joint_states, or 30 ms) for the imu stamped at its time
+  when the latest imu is just behind it (or none has come yet). An imu further than
+  ``imu_timeout`` (data time) from the joint_states is stale: the output is held and flagged
+  unobserved.
+
+Outputs, one per joint_states:
+
+* ``contact_angles`` (JointState, the rover config's wheel names in order, stamped with the
+  joint_states stamp used): position = contact angle (rad, positive when the ground rises
+  ahead of the wheel), velocity = 1.0 if the wheel's angle is observed now, else 0.0,
+  effort = its 1-sigma (rad). Never NaN: on bad input the last estimate is repeated with
+  velocity 0.0.
+* ``diagnostics``: estimator, status, observed and slipping wheels, gate rejections and
+  restarts, rejected input with the reason, cycle time.
+
+Bad input (joint_states lacking joints, NaN, time going backwards, a repeated stamp, no or
+non-finite imu): a diagnostic with the reason and the defined output above; time going
+backwards (a simulation restart) also resets the estimator. Zero wheel speed is not an
+error: the angles are carried, flagged unobserved, status 'stationary'.
+
+Parameters: ``estimator`` (filter | closed_form) and every EstimatorConfig number, with ranges
+(live: a change applies on the next sample, the state is kept), ``imu_timeout`` (live),
+``rover_config`` (read-only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+import math
+import time
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import Imu, JointState
+
+from rover_control.contact_angles import (ContactAngleError, ContactAngleEstimator,
+                                          EstimatorConfig, ESTIMATORS, RANGES)
+from rover_control.geometry import load_rover
+from rover_control.node_common import (Diagnostics, ERROR, OK, Param, ParamSet, run,
+                                       stamp_seconds, WARN)
+from rover_control.wheel_msgs import wheel_array
+
+IMU_WAIT_WINDOW = 0.1   # s: an imu this far behind a joint_states is waited for (same period)
+IMU_WAIT_WALL = 0.03    # s (steady clock): longest wait for it
+_D = EstimatorConfig()
+_DOC = {
+    'gyro_noise': ('gyro white noise (1 sigma)', 'rad/s'),
+    'joint_velocity_noise': ('encoder rate noise of every joint (1 sigma)', 'rad/s'),
+    'attitude_noise': ('IMU attitude noise (1 sigma)', 'rad'),
+    'speed_noise_fraction': ('unmodelled rolling-speed error (slip, rolling radius) as a '
+                             'fraction of the speed', ''),
+    'terrain_slope_sigma': ('spread of the contact angle about the chord: start-up, restarts '
+                            'and the closed-form fallback sigma', 'rad'),
+    'terrain_slope_rate': ('filter: random-walk intensity of a contact angle per distance '
+                           'rolled', 'rad/sqrt(m)'),
+    'chord_sigma': ('filter: chord-measurement error of a two-wheel side', 'rad'),
+    'chord_sigma_min': ('filter: floor of the estimated chord-measurement error', 'rad'),
+    'chord_length': ('filter: distance over which chord errors are correlated', 'm'),
+    'gate_probability': ('chi-square probability of the innovation gate', ''),
+    'reset_after': ('filter: rejected updates in a row before a side restarts', ''),
+    'iterations': ('filter: Gauss-Newton iterations per update', ''),
+    'speed_process_noise': ('filter: random-walk intensity of the rolling-speed states',
+                            'm/s^1.5'),
+    'observed_sigma': ('largest 1-sigma still flagged observed', 'rad'),
+    'min_speed': ('below this rolling speed a wheel is not observed', 'm/s'),
+    'stall_angle_rate': ('filter: angle random walk per second while a wheel stalls',
+                         'rad/sqrt(s)'),
+    'stall_speed_fraction': ('a wheel slower than this fraction of its recent mean speed is '
+                             'stalling', ''),
+    'speed_average_time': ('time constant of that recent mean speed', 's'),
+    'angle_limit': ('physical bound of every estimate, +-', 'rad'),
+    'fallback_hold_distance': ('closed form: distance over which the last observed value is '
+                               'held before falling back to the chord', 'm'),
+}
+_NUMBERS = tuple(f.name for f in fields(EstimatorConfig) if f.name != 'estimator')
+PARAMS = [
+    Param('rover_config', 'rover_6w.yaml', 'rover description file (path or name in config/)',
+          read_only=True),
+    Param('estimator', _D.estimator, 'what contact_angles carries: filter (EKF) or '
+          'closed_form (seed 002 eqs. 1-5 per sample)', choices=ESTIMATORS),
+    Param('imu_timeout', 0.2, 'an imu older than this (data time) is stale', 's', 0.001, 10.0),
+] + [Param(name, getattr(_D, name), _DOC[name][0], _DOC[name][1], *RANGES[name])
+     for name in _NUMBERS]
+
+
+def config_from(v) -> EstimatorConfig:
+    """EstimatorConfig from a parameter snapshot."""
+    return EstimatorConfig(estimator=v.estimator, **{k: getattr(v, k) for k in _NUMBERS})
+
+
+class ContactAngleNode(Node):
+    """Thin ROS wrapper of ContactAngleEstimator (module docstring)."""
+
+    def __init__(self):
+        super().__init__('contact_angle_estimator')
+        self._est = None
+        self.params = ParamSet(self, PARAMS, validate=self._validate)
+        v = self.params.values
+        self.model = load_rover(v.rover_config)
+        try:
+            self._est = ContactAngleEstimator(self.model, config_from(v))
+        except ContactAngleError as exc:
+            raise ValueError(f'contact_angle_estimator: {exc}') from None
+        self._params_seen = self.params.version
+        self.wheel_names = self.model.wheel_names
+        self.pub = self.create_publisher(JointState, 'contact_angles', 10)
+        self.diag = Diagnostics(self)
+        self.create_subscription(JointState, 'joint_states', self._on_joints, 10)
+        self.create_subscription(Imu, 'imu', self._on_imu, 10)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.01, self._watchdog, clock=self._steady)
+        self._imu = None            # (stamp s, quaternion (4,), angular velocity (3,))
+        self._pending = None        # a joint_states waiting for the imu of its period
+        self._pending_t = 0.0
+        self._pending_wall = 0.0
+        self._samples = 0
+        self.get_logger().info(f'contact_angle_estimator: {self.model.name}, estimator '
+                               f'{v.estimator}, wheels {", ".join(self.wheel_names)}')
+
+    def _validate(self, v):
+        try:
+            cfg = config_from(v).validated()
+            if self._est is not None and cfg.estimator != self._est.config.estimator:
+                self._est.check_estimator(cfg)
+        except ContactAngleError as exc:
+            return str(exc)
+        return None
+
+    # -- inputs ---------------------------------------------------------------------------------
+    def _on_imu(self, msg: Imu):
+        o, w = msg.orientation, msg.angular_velocity
+        quat = np.array([o.x, o.y, o.z, o.w], dtype=float)
+        gyro = np.array([w.x, w.y, w.z], dtype=float)
+        if not (np.all(np.isfinite(quat)) and np.all(np.isfinite(gyro))):
+            self.diag.reject('imu', 'non-finite orientation or angular velocity')
+            return
+        if msg.orientation_covariance[0] == -1.0 or np.linalg.norm(quat) < 0.5:
+            self.diag.reject('imu', 'no orientation estimate (REP 145)')
+            return
+        self._imu = (stamp_seconds(msg.header.stamp), quat, gyro)
+        if self._pending is not None and self._imu[0] >= self._pending_t - 1e-9:
+            self._flush_pending()
+
+    def _on_joints(self, msg: JointState):
+        if self._pending is not None:
+            self._flush_pending()
+        t = stamp_seconds(msg.header.stamp)
+        if self._imu is None or t - IMU_WAIT_WINDOW < self._imu[0] < t - 1e-9:
+            self._pending, self._pending_t = msg, t
+            self._pending_wall = self._steady.now().nanoseconds * 1e-9
+            return
+        self._step(msg)
+
+    def _flush_pending(self):
+        msg, self._pending = self._pending, None
+        self._step(msg)
+
+    def _watchdog(self):
+        if self._pending is not None and (self._steady.now().nanoseconds * 1e-9
+                                          - self._pending_wall > IMU_WAIT_WALL):
+            self._flush_pending()      # its imu is not coming: run with the latest
+
+    # -- one sample -----------------------------------------------------------------------------
+    def _step(self, msg: JointState):
+        t0 = time.perf_counter()
+        v = self.params.values
+        if self.params.version != self._params_seen:
+            self._params_seen = self.params.version
+            self._est.configure(config_from(v))
+        t = stamp_seconds(msg.header.stamp)
+        if self._imu is None:
+            est = self._est.held('bad_input', 'no imu yet')
+        elif abs(t - self._imu[0]) > v.imu_timeout:
+            est = self._est.held('bad_input', f'imu stale: {t - self._imu[0]:.3f} s from '
+                                 'joint_states')
+        else:
+            est = self._est.update(t, list(msg.name), msg.position, msg.velocity,
+                                   self._imu[1], self._imu[2])
+        self.pub.publish(wheel_array(self.wheel_names, msg.header.stamp,
+                                     position=est.angle,
+                                     velocity=est.observed.astype(float),
+                                     effort=est.sigma))
+        self._samples += 1
+        self._report(v, est, time.perf_counter() - t0)
+
+    def _report(self, v, est, cycle_time: float):
+        observed = [n for n, o in zip(self.wheel_names, est.observed) if o]
+        slipping = [n for n, s in zip(self.wheel_names, est.slip) if s]
+        if est.status == 'bad_input':
+            self.diag.reject('input', est.message)
+            level = ERROR if 'imu' in est.message else WARN
+            message = f'{est.message}: last estimate held, nothing observed'
+        elif est.status == 'stationary':
+            level, message = OK, f'{v.estimator}: stationary, angles carried, unobserved'
+        else:
+            level = WARN if slipping else OK
+            message = (f'{v.estimator}: {len(observed)}/{len(self.wheel_names)} observed'
+                       + (f'; kinematic residual (slip?) on {", ".join(slipping)}'
+                          if slipping else ''))
+        stats = self._est.counters
+        self.diag.update(level, message, estimator=v.estimator, status=est.status,
+                         observed=','.join(observed) or 'none',
+                         slipping=','.join(slipping) or 'none',
+                         body_pitch_deg=math.degrees(est.body_pitch),
+                         max_sigma_deg=float(np.degrees(np.max(est.sigma))),
+                         rejected_updates=stats['rejected_updates'], restarts=stats['resets'],
+                         samples=self._samples, cycle_time_ms=1e3 * cycle_time)
+
+
+def main(args=None):
+    return run(ContactAngleNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
