@@ -86,13 +86,19 @@ Observability (the singular case)
 When the bogie does not rotate relative to the ground (flat ground, a constant slope, both
 wheels on one local slope), D -> 0: a -> 0 and (3) is 0/0. The rolling speeds then carry no
 information about the direction of motion: the contact angles are unobservable from any
-kinematic equation. The code does not test a against a magic number; it propagates the
-sensor noise (gyro, joint rates, attitude, plus an unmodelled speed error) to first order
-through the closed form and calls a wheel observed when its 1-sigma is below
-``observed_sigma``, its speed above ``min_speed`` and the equations are consistent. Otherwise
-it returns a defined fallback: the last observed value while the wheel has rolled less than
-``fallback_hold_distance``, else the chord angle (the pitch of the line through the
-neighbouring wheel centres, exact on any plane).
+kinematic equation. The code does not test a against a magic number: it linearises the
+triangle (``closed_form_sensitivity``; its determinant is sin(rho2 - rho1), zero exactly in
+the singular cases and wherever the speeds cannot close the triangle), propagates the sensor
+noise (gyro, joint rates, attitude, plus an unmodelled speed error) to first order and calls
+a wheel a candidate when its 1-sigma is below ``observed_sigma``, its speed above
+``min_speed`` and the equations are consistent (triangle gap and rear residual within the
+gate: otherwise the side is flagged as slipping). One sample cannot tell an impact from a
+terrain feature, so a wheel is observed when two consecutive candidates agree (within the
+gate plus the fastest physical change, ds / r for a wheel pivoting about an edge). Otherwise
+the output is a defined fallback: the last observed value while the wheel has rolled less
+than ``fallback_hold_distance`` (default 0), else the chord angle (the pitch of the line
+through the neighbouring wheel centres, exact on any plane), with 1-sigma
+``terrain_slope_sigma``.
 
 Filter (beyond the paper; Iagnemma & Dubowsky used an EKF)
 ----------------------------------------------------------

@@ -164,6 +164,13 @@ def run(args):
             'errors over wheel-in-contact samples (deg); observed = estimator flag\n'
             f'{"segment":7s} {"estimator":12s} {"rms_obs":>8s} {"worst":>8s} {"obs%":>7s} '
             f'{"rms_all":>8s} {"samples":>8s}')
+    all_kf, rough_kf = figures['all.filter'], figures['rough.filter']
+    goals = {'rms_observed_le_2deg': all_kf['rms_observed_deg'] <= 2.0,
+             'rough_observed_ge_80pct': rough_kf['observed_fraction'] >= 0.8,
+             'worst_observed_le_10deg': all_kf['worst_observed_deg'] <= 10.0}
+    figures['goals_met'] = goals
+    rows.append('goals (filter): ' + ', '.join(f'{k} {"met" if ok else "NOT met"}'
+                                               for k, ok in goals.items()))
     figures['simulated_s'] = float(log['t'][-1])
     figures['estimation_wall_s'] = round(wall, 2)
     return head + '\n' + '\n'.join(rows), figures
