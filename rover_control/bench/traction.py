@@ -89,7 +89,7 @@ def add_arguments(parser):
     parser.add_argument('--friction', type=float, default=0.6,
                         help='friction of the side-by-side comparison runs')
     parser.add_argument('--no-bisect', action='store_true', help='skip the lowest-friction search')
-    parser.add_argument('--friction-range', default='0.1,1.5',
+    parser.add_argument('--friction-range', default='0.1,1.2',
                         help='bisection bracket lo,hi')
     parser.add_argument('--iterations', type=int, default=7, help='bisection steps')
     parser.add_argument('--max-time', type=float, default=60.0, help='longest run, sim s')
