@@ -92,7 +92,8 @@ PARAMS = [
           read_only=True),
     Param('estimator', _D.estimator, 'what contact_angles carries: filter (EKF) or '
           'closed_form (seed 002 eqs. 1-5 per sample)', choices=ESTIMATORS),
-    Param('imu_timeout', 0.2, 'an imu older than this (data time) is stale', 's', 0.001, 10.0),
+    Param('imu_timeout', 0.2, 'an imu further than this from the joint_states stamp is stale',
+          's', 0.001, 10.0),
 ] + [Param(name, getattr(_D, name), _DOC[name][0], _DOC[name][1], *RANGES[name])
      for name in _NUMBERS]
 
