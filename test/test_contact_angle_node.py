@@ -50,6 +50,15 @@ def level(s) -> int:
     return s.level[0] if isinstance(s.level, bytes) else int(s.level)
 
 
+def set_params(ros, **values):
+    """ros2 param set, retried once: on a loaded machine the first reply of a fresh service
+    can be lost while discovery completes (setting a parameter twice is harmless)."""
+    try:
+        return ros.set_parameters(NODE, timeout=10.0, **values)
+    except TimeoutError:
+        return ros.set_parameters(NODE, timeout=10.0, **values)
+
+
 def start(processes, config_dir, **params):
     params.setdefault('use_sim_time', False)
     return processes.start_node(NODE, params_files=[config_dir / f'{NODE}.yaml'], params=params)
@@ -62,10 +71,13 @@ def samples():
 
 
 class Feeder:
-    """Publishes imu then joint_states, both stamped with the sample's data time."""
+    """Publishes imu then joint_states, both stamped with the sample's data time; with
+    ``out`` (the contact_angles recorder) it waits for each answer before the next sample,
+    so a slow (loaded) node never drops one."""
 
-    def __init__(self, ros):
+    def __init__(self, ros, out=None):
         self.ros = ros
+        self.out = out
         self.js = ros.publisher('joint_states', JointState)
         self.imu = ros.publisher('imu', Imu)
         assert ros.wait_for(lambda: self.js.get_subscription_count() > 0
@@ -80,9 +92,28 @@ class Feeder:
             msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = omega
             self.imu.publish(msg)
             self.ros.spin_for(0.003)
+        n = len(self.out) if self.out is not None else 0
         self.js.publish(JointState(header=head, name=list(names), position=list(position),
                                    velocity=list(velocity), effort=[0.0] * len(names)))
-        self.ros.spin_for(0.01)
+        if self.out is not None:
+            assert self.ros.wait_for(lambda: len(self.out) > n, 10.0), 'no answer'
+        else:
+            self.ros.spin_for(0.01)
+
+    def prime(self, s):
+        """Send the first sample until it is answered: a fresh subscription may miss the
+        first messages while discovery completes on its side. Repeats of a stamp are
+        rejected as already processed, so the estimator's state is as if it came once."""
+        out, self.out = self.out, None
+        try:
+            for _ in range(30):
+                n = len(out)
+                t = self.sample(s)
+                if self.ros.wait_for(lambda: len(out) > n, 1.0):
+                    return t
+            raise AssertionError('the node never answered')
+        finally:
+            self.out = out
 
     def sample(self, s, t_offset=0.0, **kw):
         t, q, rates, theta, theta_dot, _ = s
@@ -98,8 +129,8 @@ def test_output_is_the_pure_estimators_message_for_message(processes, ros, confi
     out = ros.record('contact_angles', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)
     assert ros.wait_for_node(NODE, 30.0), processes.logs()
-    feed = Feeder(ros)
-    sent = [feed.sample(s) for s in samples]
+    feed = Feeder(ros, out)
+    sent = [feed.prime(samples[0])] + [feed.sample(s) for s in samples[1:]]
     assert ros.wait_for(lambda: len(out) >= len(samples), 10.0), processes.logs()
     # the same inputs through the pure estimator in this process
     ref = ContactAngleEstimator(MODEL, EstimatorConfig())
@@ -108,9 +139,12 @@ def test_output_is_the_pure_estimators_message_for_message(processes, ros, confi
         quat, omega = imu_of(theta, theta_dot)
         expected[round(t, 6)] = ref.update(t, JOINTS, [q[n] for n in JOINTS],
                                            [rates[n] for n in JOINTS], quat, omega)
-    assert [round(stamp(m), 6) for m in out.messages] == [round(t, 6) for t in sent]
+    first = {}                 # the first answer per stamp (priming may repeat sample 0)
     for m in out.messages:
-        e = expected[round(stamp(m), 6)]
+        first.setdefault(round(stamp(m), 6), m)
+    assert list(first) == [round(t, 6) for t in sent]
+    for key, m in first.items():
+        e = expected[key]
         assert list(m.name) == list(WHEELS)
         assert np.allclose(m.position, e.filter_angle, atol=1e-12)
         assert np.allclose(m.velocity, e.filter_observed.astype(float))
@@ -129,8 +163,9 @@ def test_bad_input_is_reported_and_the_output_stays_defined(processes, ros, conf
     out = ros.record('contact_angles', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)
     assert ros.wait_for_node(NODE, 30.0), processes.logs()
-    feed = Feeder(ros)
-    for s in samples[:30]:
+    feed = Feeder(ros, out)
+    t = feed.prime(samples[0])
+    for s in samples[1:30]:
         t = feed.sample(s)
     assert ros.wait_for(lambda: len(out) >= 30, 10.0), processes.logs()
     good = np.array(out.last.position)
@@ -182,19 +217,22 @@ def test_parameters_are_ranged_and_live(processes, ros, config_dir, samples):
     out = ros.record('contact_angles', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)
     assert ros.wait_for_node(NODE, 30.0), processes.logs()
-    res = ros.set_parameters(NODE, estimator='kalman')['estimator']
+    ros.spin_for(1.0)    # let the parameter services' discovery settle
+    res = set_params(ros, estimator='kalman')['estimator']
     assert not res.successful and 'not one of' in res.reason
-    res = ros.set_parameters(NODE, gate_probability=1.5)['gate_probability']
+    res = set_params(ros, gate_probability=1.5)['gate_probability']
     assert not res.successful
-    res = ros.set_parameters(NODE, observed_sigma=-1.0)['observed_sigma']
+    res = set_params(ros, observed_sigma=-1.0)['observed_sigma']
     assert not res.successful
-    assert ros.get_parameters(NODE, 'estimator', 'gate_probability', 'observed_sigma') == {
+    assert ros.get_parameters(NODE, 'estimator', 'gate_probability', 'observed_sigma',
+                              timeout=10.0) == {
         'estimator': 'filter', 'gate_probability': 0.999,
         'observed_sigma': pytest.approx(math.radians(3.0), abs=1e-4)}
     # live: switch to the closed form; the published values are then the closed form's
-    assert ros.set_parameters(NODE, estimator='closed_form')['estimator'].successful
-    feed = Feeder(ros)
-    for s in samples[:40]:
+    assert set_params(ros, estimator='closed_form')['estimator'].successful
+    feed = Feeder(ros, out)
+    feed.prime(samples[0])
+    for s in samples[1:40]:
         feed.sample(s)
     assert ros.wait_for(lambda: len(out) >= 40, 10.0), processes.logs()
     ref = ContactAngleEstimator(MODEL, EstimatorConfig())
