@@ -125,8 +125,10 @@ def make_terrain(v) -> Terrain:
 class PlantNode(Node):
     """Thin ROS wrapper of RoverPlant; see the module docstring."""
 
-    def __init__(self):
-        super().__init__('plant')
+    def __init__(self, physics_thread: bool = True, **kwargs):
+        """``physics_thread=False`` leaves the stepping to the caller (``tick()``), as
+        rover_control.inprocess does; ``kwargs`` go to rclpy's Node."""
+        super().__init__('plant', **kwargs)
         self.params = ParamSet(self, PARAMS)
         v = self.params.values
         self.model = load_rover(v.rover_config)
@@ -174,7 +176,10 @@ class PlantNode(Node):
             f'plant: {self.model.name} on {terrain.course!r}, friction {v.friction}, '
             f'step {v.time_step:g} s, {v.control_rate:g} Hz, real-time factor '
             f'{v.real_time_factor:g}{", lockstep" if v.lockstep else ""}')
-        self._thread.start()
+        if physics_thread:
+            self._thread.start()
+        else:
+            self._publish_state()
 
     # -- commands (executor thread): validate and store --------------------------------------
     def _on_torque(self, msg: JointState):
@@ -212,9 +217,7 @@ class PlantNode(Node):
                     wall0, sim0, rtf_seen = time.monotonic(), self.plant.time, v.real_time_factor
                 if v.lockstep:
                     self._wait_for_answer(v.lockstep_timeout)
-                self._apply_commands(v)
-                self.plant.advance(self.period)
-                self._publish_state()
+                self.tick()
                 if rtf_seen > 0:
                     delay = wall0 + (self.plant.time - sim0) / rtf_seen - time.monotonic()
                     if delay > 0:
@@ -227,6 +230,12 @@ class PlantNode(Node):
             self.diag.update(ERROR, f'physics thread stopped: {exc!r}')
             self.get_logger().error(f'physics thread stopped: {exc!r}')
             raise
+
+    def tick(self):
+        """One control period: apply the commands received, step the physics, publish."""
+        self._apply_commands(self.params.values)
+        self.plant.advance(self.period)
+        self._publish_state()
 
     def _wait_for_answer(self, timeout: float):
         """Lock-step: block until the wheel_torque_cmd answering the last state arrives.
