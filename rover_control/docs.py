@@ -57,11 +57,32 @@ def params_table() -> str:
     return '\n'.join(lines)
 
 
+START, END = '<!-- parameters: start -->', '<!-- parameters: end -->'
+
+
+def write_readme(path) -> bool:
+    """Replace the README's generated parameter tables (between the markers); True if changed."""
+    from pathlib import Path
+    path = Path(path)
+    text = path.read_text()
+    head, rest = text.split(START, 1)
+    _, tail = rest.split(END, 1)
+    new = f'{head}{START}\n{params_table()}{END}{tail}'
+    if new != text:
+        path.write_text(new)
+        return True
+    return False
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] != ['params']:
-        print('usage: python -m rover_control.docs params', file=sys.stderr)
+        print('usage: python -m rover_control.docs params [--write README.md]', file=sys.stderr)
         return 2
+    if argv[1:2] == ['--write']:
+        changed = write_readme(argv[2] if len(argv) > 2 else 'README.md')
+        print('README parameter tables ' + ('updated' if changed else 'already current'))
+        return 0
     print(params_table())
     return 0
 
