@@ -21,6 +21,7 @@ plant drops to zero torque and brakes the wheels, and releases them when command
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import replace
 import math
 import threading
@@ -81,6 +82,8 @@ PARAMS = [
     Param('command_timeout', 0.25, 'hold the wheels when wheel_torque_cmd is older', 's',
           0.01, 10.0),
     Param('seed', 0, 'seed of all sensor noise', '', 0, 2 ** 31 - 1, read_only=True),
+    Param('settle_time', _DEFAULT.settle_time, 'simulated with the wheels braked before the '
+          'run starts (longer on steep slopes)', 's', 0.0, 30.0, read_only=True),
     Param('start_x', 0.0, 'spawn x of base_link', 'm', -3.0, 100.0, read_only=True),
     Param('start_y', 0.0, 'spawn y of base_link', 'm', -10.0, 10.0, read_only=True),
     Param('start_yaw', 0.0, 'spawn heading', 'rad', -math.pi, math.pi, read_only=True),
@@ -139,6 +142,7 @@ class PlantNode(Node):
         config = PlantConfig(time_step=v.time_step, solver_iterations=v.solver_iterations,
                              friction=v.friction, body_friction=v.body_friction, seed=v.seed,
                              start_x=v.start_x, start_y=v.start_y, start_yaw=v.start_yaw,
+                             settle_time=v.settle_time,
                              gyro_noise=v.gyro_noise, gyro_bias=v.gyro_bias,
                              accel_noise=v.accel_noise, accel_bias=v.accel_bias,
                              orientation_noise=v.orientation_noise,
@@ -170,6 +174,13 @@ class PlantNode(Node):
         self._stop = threading.Event()
         self.clamped = 0
         self.missed_lockstep = 0
+        # Loop timing: wall time each state went out, and how long its answer took.
+        self._sent_wall = {}          # state stamp (s) -> time.monotonic() when published
+        self._latencies = deque(maxlen=2000)   # s, state published -> its wheel_torque_cmd
+        self._answered_stamp = -math.inf
+        self.cycles = 0               # periods stepped since the first command
+        self.missed_cycles = 0        # of those, stepped without the answer to the last state
+        self._rate_window = deque(maxlen=200)  # wall times of recent ticks
         self._applied_friction = v.friction
         self._thread = threading.Thread(target=self._physics_loop, name='physics', daemon=True)
         self.get_logger().info(
@@ -190,6 +201,11 @@ class PlantNode(Node):
             return
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         with self._lock:
+            sent = self._sent_wall.pop(round(stamp, 6), None)
+            if sent is not None:
+                self._latencies.append(time.monotonic() - sent)
+            if stamp > self._answered_stamp:
+                self._answered_stamp = stamp
             self._torque = tau
             self._torque_stamp = stamp
             self._torque_time = self.plant.time
@@ -233,6 +249,12 @@ class PlantNode(Node):
 
     def tick(self):
         """One control period: apply the commands received, step the physics, publish."""
+        with self._lock:
+            if self._torque_time is not None:
+                self.cycles += 1
+                if self._answered_stamp < self._published_stamp - 1e-9:
+                    self.missed_cycles += 1
+        self._rate_window.append(time.monotonic())
         self._apply_commands(self.params.values)
         self.plant.advance(self.period)
         self._publish_state()
@@ -305,6 +327,7 @@ class PlantNode(Node):
         msg.name = list(js.names)
         msg.position, msg.velocity, msg.effort = (js.position.tolist(), js.velocity.tolist(),
                                                   js.effort.tolist())
+        sent = time.monotonic()
         self.pub_joints.publish(msg)
 
         imu = p.imu()
@@ -347,6 +370,10 @@ class PlantNode(Node):
                            (self.pub_odom, od), (self.pub_contacts, contacts))
         with self._lock:
             self._published_stamp = t
+            self._sent_wall[round(t, 6)] = sent
+            if len(self._sent_wall) > 500:   # unanswered states: forget the oldest
+                for key in sorted(self._sent_wall)[:250]:
+                    del self._sent_wall[key]
         self._update_diagnostics(v, c)
 
     def _update_diagnostics(self, v, contacts):
@@ -364,9 +391,25 @@ class PlantNode(Node):
             level, message = OK, 'running'
         self.diag.update(level, message, sim_time=p.time, holding=p.holding,
                          torque_clamped_commands=self.clamped,
-                         lockstep_missed=self.missed_lockstep,
+                         lockstep_missed=self.missed_lockstep, **self.loop_figures(),
                          wheels_in_contact=int(contacts.in_contact.sum()),
                          body_contacts=contacts.body_contacts, friction=p.config.friction)
+
+    def loop_figures(self) -> dict:
+        """Control-loop timing for diagnostics and benchmarks: loop rate over the last 200
+        periods (Hz, wall), latency from a state's publication to the wheel_torque_cmd stamped
+        with it (ms, median and 99th percentile of the last 2000), missed cycles (periods
+        stepped before the answer to the previous state arrived) since the first command."""
+        out = {'cycles': self.cycles, 'missed_cycles': self.missed_cycles}
+        w = self._rate_window
+        if len(w) > 1 and w[-1] > w[0]:
+            out['loop_rate_hz'] = round((len(w) - 1) / (w[-1] - w[0]), 2)
+        if self._latencies:
+            lat = sorted(self._latencies)
+            out['latency_p50_ms'] = round(1000 * lat[len(lat) // 2], 3)
+            out['latency_p99_ms'] = round(1000 * lat[min(len(lat) - 1,
+                                                         int(0.99 * len(lat)))], 3)
+        return out
 
     def destroy_node(self):
         self._stop.set()
