@@ -100,7 +100,6 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str],
 
     from rover_control.geometry import load_rover
     from rover_control.launching import ProcessGroup
-    from rover_control.resources import config_path
     from rover_control.ros_client import RosClient
 
     out_dir = Path(out_dir)
@@ -159,11 +158,7 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str],
             cmd_pub.publish(cmd)
         client.node.create_subscription(JointState, 'joint_states', drive, 200)
 
-        # the controllers first, so the lock-stepped plant finds them listening
-        for node in NODES[1:] + NODES[:1]:
-            if node in sc.nodes or node == 'plant':
-                group.start_node(node, params_files=[config_path(f'{node}.yaml')],
-                                 params=overrides.get(node, {}))
+        start_stack(group, overrides, sc.nodes)
         if not client.wait_for(lambda: rec['truth'].last is not None, 90.0):
             raise RuntimeError('no state from the plant:\n' + group.logs())
         x0 = rec['truth'].last.pose.pose.position.x
@@ -214,6 +209,17 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str],
     summary['csv'] = str(out_dir / f'{sc.name}.csv')
     summary['figure'] = str(out_dir / f'{sc.name}.png')
     return summary
+
+
+def start_stack(group, overrides: dict, nodes=NODES):
+    """Start the nodes as ``ros2 run`` would: ``<exe> --ros-args --params-file
+    config/<exe>.yaml -p ...``; the controllers first, so a lock-stepped plant finds them
+    listening. ``overrides``: {node: {parameter: value}}."""
+    from rover_control.resources import config_path
+    for node in NODES[1:] + NODES[:1]:
+        if node in nodes or node == 'plant':
+            group.start_node(node, params_files=[config_path(f'{node}.yaml')],
+                             params=overrides.get(node, {}))
 
 
 def _latest(recorder) -> float:

@@ -1,0 +1,153 @@
+"""Closed-loop performance: all five nodes as separate processes, as ``ros2 run`` starts them.
+
+1. Real time at the control rate (100 Hz by default) for ``--seconds`` of wall time on rough
+   ground at 0.1 m/s: sustained loop rate, end-to-end latency from a ``joint_states`` stamp to
+   the ``wheel_torque_cmd`` carrying that stamp (measured inside the plant: publication of the
+   state to arrival of its answer, wall clock), missed cycles (periods the plant stepped before
+   the answer to the previous state arrived) and the CPU share of each node (/proc).
+2. The same at rising control rates: the highest rate held with under 1% missed cycles.
+3. A batch run: the plant in lock-step as fast as the CPU allows; its real-time factor.
+
+The bench's own client only publishes ``cmd_vel`` (20 Hz) and reads ``diagnostics`` (1 Hz),
+so it adds next to nothing to the load it measures.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+RATES = (100.0, 150.0, 200.0, 250.0, 300.0, 400.0)
+COURSE = 'flat:0.5,rough:30:0.03:0.3:1'
+
+
+def add_arguments(parser):
+    parser.add_argument('--rate', type=float, default=100.0, help='control rate of run 1, Hz')
+    parser.add_argument('--seconds', type=float, default=20.0, help='wall seconds, run 1')
+    parser.add_argument('--sweep-seconds', type=float, default=10.0,
+                        help='wall seconds per rate of the sweep')
+    parser.add_argument('--rates', default=','.join(f'{r:g}' for r in RATES),
+                        help='rates to sweep, Hz')
+    parser.add_argument('--batch-seconds', type=float, default=10.0, help='simulated, run 3')
+
+
+def _plant_values(diagnostics) -> dict:
+    return dict(diagnostics.get('plant', {}))
+
+
+def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0) -> dict:
+    """One run of the five nodes; returns plant loop figures, CPU shares and the sim time."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import TwistStamped
+
+    from rover_control.launching import ProcessGroup
+    from rover_control.ros_client import RosClient
+    from rover_control.scenario import NODES, start_stack
+
+    time_step = min(0.0025, 1.0 / rate)
+    overrides = {'plant': {'terrain': 'course', 'terrain_course': COURSE,
+                           'control_rate': float(rate), 'time_step': time_step,
+                           'real_time_factor': 0.0 if lockstep else 1.0,
+                           'lockstep': lockstep, 'lockstep_timeout': 2.0}}
+    diag = {}
+
+    def on_diag(msg):
+        for s in msg.status:
+            diag[s.name] = {kv.key: kv.value for kv in s.values}
+    logdir = f'/tmp/rover_bench_pipeline_{os.getpid()}'
+    client = RosClient(f'bench_pipeline_{os.getpid()}')
+    try:
+        with ProcessGroup(logdir, os.environ) as group:
+            client.node.create_subscription(DiagnosticArray, 'diagnostics', on_diag, 50)
+            pub = client.publisher('cmd_vel', TwistStamped)
+
+            def spin(duration):
+                end = time.monotonic() + duration
+                while time.monotonic() < end:
+                    cmd = TwistStamped()
+                    cmd.header.frame_id = 'base_link'
+                    cmd.twist.linear.x = 0.1
+                    pub.publish(cmd)
+                    client.spin_for(0.05)
+                    if group.dead():
+                        raise RuntimeError(f'{group.dead()} died:\n{group.logs()}')
+            start_stack(group, overrides)
+            if not client.wait_for(lambda: 'plant' in diag and 'loop_rate_hz' in diag['plant'],
+                                   60.0):
+                raise RuntimeError('the plant never reported:\n' + group.logs())
+            spin(warmup)
+            v0 = _plant_values(diag)
+            cpu0 = {n: group.procs[n].cpu_seconds() for n in NODES}
+            wall0 = time.monotonic()
+            spin(seconds)
+            wall = time.monotonic() - wall0
+            cpu1 = {n: group.procs[n].cpu_seconds() for n in NODES}
+            client.spin_for(1.1)   # one more diagnostics period
+            v1 = _plant_values(diag)
+    finally:
+        client.close()
+    cycles = int(v1.get('cycles', 0)) - int(v0.get('cycles', 0))
+    missed = int(v1.get('missed_cycles', 0)) - int(v0.get('missed_cycles', 0))
+    sim = float(v1.get('sim_time', 0)) - float(v0.get('sim_time', 0))
+    return {
+        'rate_hz': rate, 'lockstep': lockstep, 'wall_s': round(wall, 2),
+        'sim_s': round(sim, 2), 'real_time_factor': round(sim / wall, 3) if wall else None,
+        'loop_rate_hz': float(v1.get('loop_rate_hz', 'nan')),
+        'latency_p50_ms': float(v1.get('latency_p50_ms', 'nan')),
+        'latency_p99_ms': float(v1.get('latency_p99_ms', 'nan')),
+        'cycles': cycles, 'missed_cycles': missed,
+        'missed_fraction': round(missed / cycles, 4) if cycles else None,
+        'cpu_share': {n: round((cpu1[n] - cpu0[n]) / wall, 3) for n in NODES
+                      if cpu0[n] is not None and cpu1[n] is not None},
+    }
+
+
+def run(args):
+    import rclpy
+
+    from rover_control.launching import claim_ros_domain, ros_env
+    claim = claim_ros_domain()
+    os.environ.update(ros_env(claim.domain_id))
+    rclpy.init()
+    lines = []
+    try:
+        main = _run(args.rate, args.seconds, lockstep=False)
+        sweep = []
+        best = None
+        for rate in (float(r) for r in args.rates.split(',') if r):
+            r = _run(rate, args.sweep_seconds, lockstep=False)
+            sweep.append(r)
+            print(f'  sweep {rate:g} Hz: loop {r["loop_rate_hz"]:.1f} Hz, missed '
+                  f'{100 * (r["missed_fraction"] or 0):.2f}%, latency p50 '
+                  f'{r["latency_p50_ms"]:.2f} ms p99 {r["latency_p99_ms"]:.2f} ms', flush=True)
+            if r['missed_fraction'] is not None and r['missed_fraction'] < 0.01:
+                best = max(best or 0.0, rate)
+        batch = _run(100.0, args.batch_seconds, lockstep=True, warmup=2.0)
+    finally:
+        rclpy.try_shutdown()
+        claim.release()
+    lines.append(f'run 1: {args.rate:g} Hz real time for {main["wall_s"]} s (five nodes, '
+                 'separate processes)')
+    lines.append(f'  sustained loop rate      {main["loop_rate_hz"]:.1f} Hz')
+    lines.append(f'  latency state -> command p50 {main["latency_p50_ms"]:.2f} ms, '
+                 f'p99 {main["latency_p99_ms"]:.2f} ms   (goals: <= 3 ms, <= 10 ms)')
+    lines.append(f'  missed cycles            {main["missed_cycles"]} of {main["cycles"]}')
+    lines.append('  CPU share per node       ' + ', '.join(
+        f'{n} {100 * c:.0f}%' for n, c in main['cpu_share'].items()))
+    lines.append('run 2: rate sweep (real time)')
+    lines.append(f'  {"rate Hz":>8}{"loop Hz":>9}{"missed %":>10}{"p50 ms":>8}{"p99 ms":>8}')
+    for r in sweep:
+        lines.append(f'  {r["rate_hz"]:>8g}{r["loop_rate_hz"]:>9.1f}'
+                     f'{100 * (r["missed_fraction"] or 0):>10.2f}{r["latency_p50_ms"]:>8.2f}'
+                     f'{r["latency_p99_ms"]:>8.2f}')
+    lines.append(f'  highest rate with < 1% missed cycles: {best} Hz   (goal: >= 250 Hz)')
+    lines.append(f'run 3: batch, lock-step at 100 Hz: {batch["real_time_factor"]}x real time')
+    figures = {'rate_hz': args.rate, 'loop_rate_hz': main['loop_rate_hz'],
+               'latency_p50_ms': main['latency_p50_ms'],
+               'latency_p99_ms': main['latency_p99_ms'],
+               'missed_cycles': main['missed_cycles'], 'cycles': main['cycles'],
+               'cpu_share': main['cpu_share'], 'sweep': sweep,
+               'highest_rate_under_1pct_missed_hz': best,
+               'batch_real_time_factor': batch['real_time_factor'],
+               'goals': {'latency_p50_ms': 3.0, 'latency_p99_ms': 10.0, 'rate_hz': 250.0}}
+    return '\n'.join(lines), figures
