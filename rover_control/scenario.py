@@ -53,6 +53,7 @@ class Scenario:
     max_time: float = 240.0          # simulated seconds before giving up
     stuck_time: float = 20.0         # simulated seconds without 2 cm of progress = stuck
     real_time: bool = False          # pace at wall-clock speed instead of lock-step
+    transport: str = 'processes'     # processes (as ros2 run) | inprocess (no DDS)
     seed: int = 0
     params: dict = field(default_factory=dict)   # node -> {parameter: value} overrides
     nodes: tuple = NODES                          # which nodes to start (the plant always)
@@ -75,22 +76,111 @@ def _pitch_from_quat(q) -> float:
 class _Recorder:
     """Topic -> {stamp: message}, the latest message per stamp."""
 
-    def __init__(self, client, topic, msg_type):
+    def __init__(self, io, topic, msg_type):
         self.by_stamp: dict = {}
         self.last = None
-        client.node.create_subscription(msg_type, topic, self._cb, 200)
+        io.subscribe(topic, msg_type, self._cb)
 
     def _cb(self, msg):
         self.by_stamp[_stamp(msg)] = msg
         self.last = msg
 
 
-def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str], None]] = None,
-                 client=None, group=None) -> dict:
-    """Run ``sc``; returns the summary dict (and writes ``<name>.csv``, ``<name>.png``).
+class _Processes:
+    """Transport: the nodes as separate processes (as ``ros2 run`` starts them) and a
+    RosClient in this process."""
 
-    ``client`` (a RosClient) and ``group`` (a ProcessGroup) may be given to reuse them; rclpy
-    must be initialised and ROS_DOMAIN_ID set by the caller.
+    def __init__(self, out_dir: Path, name: str, client=None, group=None):
+        from rover_control.launching import ProcessGroup
+        from rover_control.ros_client import RosClient
+        self.own_group, self.own_client = group is None, client is None
+        self.group = group or ProcessGroup(out_dir / 'logs' / name, os.environ)
+        self.client = client or RosClient(f'scenario_{os.getpid()}')
+
+    def subscribe(self, topic, msg_type, callback):
+        self.client.node.create_subscription(msg_type, topic, callback, 200)
+
+    def publisher(self, topic, msg_type):
+        return self.client.publisher(topic, msg_type).publish
+
+    def start(self, overrides, nodes):
+        start_stack(self.group, overrides, nodes)
+
+    def wait_for(self, predicate, timeout) -> bool:
+        return self.client.wait_for(predicate, timeout)
+
+    def advance(self):
+        self.client.spin_for(0.05)
+        dead = self.group.dead()
+        if dead:
+            raise RuntimeError(f'{dead} stopped during the run:\n' + self.group.logs())
+
+    def logs(self) -> str:
+        return self.group.logs()
+
+    def cpu(self) -> dict:
+        return {n: p.cpu_seconds() for n, p in self.group.procs.items() if n in NODES}
+
+    def close(self):
+        if self.own_group:
+            self.group.stop_all()
+        else:
+            for node in NODES:
+                if node in self.group.procs:
+                    self.group.stop(node)
+        if self.own_client:
+            self.client.close()
+
+
+class _InProcess:
+    """Transport: rover_control.inprocess.InProcessStack (the same node classes, no DDS)."""
+
+    def __init__(self):
+        self.stack = None
+        self._subs = []
+
+    def subscribe(self, topic, msg_type, callback):
+        self._subs.append((topic, callback))
+
+    def publisher(self, topic, msg_type):
+        return lambda msg: self.stack.publish(topic, msg)
+
+    def start(self, overrides, nodes):
+        from rover_control.inprocess import InProcessStack
+        self.stack = InProcessStack(nodes=nodes, overrides=overrides)
+        for topic, callback in self._subs:
+            self.stack.subscribe(topic, callback)
+
+    def wait_for(self, predicate, timeout) -> bool:
+        for _ in range(100):
+            if predicate():
+                return True
+            self.stack.step()
+        return predicate()
+
+    def advance(self):
+        for _ in range(10):
+            self.stack.step()
+
+    def logs(self) -> str:
+        return ''
+
+    def cpu(self) -> dict:
+        return dict(self.stack.cpu) if self.stack else {}
+
+    def close(self):
+        if self.stack is not None:
+            self.stack.close()
+
+
+def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str], None]] = None,
+                 client=None, group=None, outputs: bool = True) -> dict:
+    """Run ``sc``; returns the summary dict (and writes ``<name>.csv``, ``<name>.png`` unless
+    ``outputs`` is false; the recorded table is then in ``summary['table']``).
+
+    With ``sc.transport == 'processes'`` rclpy must be initialised and ROS_DOMAIN_ID set by the
+    caller (``client``, a RosClient, and ``group``, a ProcessGroup, may be given to reuse them);
+    with ``'inprocess'`` rclpy must not be initialised (the stack owns it).
     """
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import TwistStamped
@@ -99,17 +189,13 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str],
     from std_msgs.msg import Float64
 
     from rover_control.geometry import load_rover
-    from rover_control.launching import ProcessGroup
-    from rover_control.ros_client import RosClient
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     model = load_rover()
     finish = sc.finish_x()
-    own_group = group is None
-    group = group or ProcessGroup(out_dir / 'logs' / sc.name, os.environ)
-    own_client = client is None
-    client = client or RosClient(f'scenario_{os.getpid()}')
+    io = (_InProcess() if sc.transport == 'inprocess'
+          else _Processes(out_dir, sc.name, client, group))
     try:
         plant = {'terrain': 'course', 'terrain_course': sc.course, 'friction': sc.friction,
                  'seed': sc.seed, 'real_time_factor': 1.0 if sc.real_time else 0.0,
@@ -125,26 +211,22 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str],
         for node in NODES[1:]:
             if node not in overrides and node in sc.params:
                 overrides[node] = dict(sc.params[node])
-        rec = {
-            'truth': _Recorder(client, 'ground_truth/odom', Odometry),
-            'contacts': _Recorder(client, 'ground_truth/contacts', JointState),
-            'joints': _Recorder(client, 'joint_states', JointState),
-            'odom': _Recorder(client, 'odom', Odometry),
-            'slip': _Recorder(client, 'slip', JointState),
-            'angles': _Recorder(client, 'contact_angles', JointState),
-            'ff': _Recorder(client, 'wheel_torque_feedforward', JointState),
-        }
+        topics = {'truth': ('ground_truth/odom', Odometry),
+                  'contacts': ('ground_truth/contacts', JointState),
+                  'joints': ('joint_states', JointState), 'odom': ('odom', Odometry),
+                  'slip': ('slip', JointState), 'angles': ('contact_angles', JointState),
+                  'ff': ('wheel_torque_feedforward', JointState)}
+        rec = {key: _Recorder(io, topic, msg_type) for key, (topic, msg_type) in topics.items()}
         required = {}
-        client.node.create_subscription(
-            Float64, 'required_friction',
-            lambda m: required.__setitem__(_latest(rec['joints']), m.data), 50)
+        io.subscribe('required_friction', Float64,
+                     lambda m: required.__setitem__(_latest(rec['joints']), m.data))
         diagnostics = {}
 
         def on_diag(msg):
             for s in msg.status:
                 diagnostics[s.name] = (s.level, s.message)
-        client.node.create_subscription(DiagnosticArray, 'diagnostics', on_diag, 50)
-        cmd_pub = client.publisher('cmd_vel', TwistStamped)
+        io.subscribe('diagnostics', DiagnosticArray, on_diag)
+        publish_cmd = io.publisher('cmd_vel', TwistStamped)
         count = [0]
 
         def drive(msg):   # cmd_vel at 20 Hz of sim time, stamped with the state it follows
@@ -155,21 +237,18 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str],
             cmd.header.stamp = msg.header.stamp
             cmd.header.frame_id = 'base_link'
             cmd.twist.linear.x = sc.speed
-            cmd_pub.publish(cmd)
-        client.node.create_subscription(JointState, 'joint_states', drive, 200)
+            publish_cmd(cmd)
+        io.subscribe('joint_states', JointState, drive)
 
-        start_stack(group, overrides, sc.nodes)
-        if not client.wait_for(lambda: rec['truth'].last is not None, 90.0):
-            raise RuntimeError('no state from the plant:\n' + group.logs())
+        io.start(overrides, sc.nodes)
+        if not io.wait_for(lambda: rec['truth'].last is not None, 90.0):
+            raise RuntimeError('no state from the plant:\n' + io.logs())
         x0 = rec['truth'].last.pose.pose.position.x
         wall0 = time.monotonic()
         best_x, best_t, last_print = x0, 0.0, -1.0
         outcome = 'timeout'
         while True:
-            client.spin_for(0.05)
-            dead = group.dead()
-            if dead:
-                raise RuntimeError(f'{dead} stopped during the run:\n' + group.logs())
+            io.advance()
             truth = rec['truth'].last
             t, x = _stamp(truth), truth.pose.pose.position.x
             if x > best_x + 0.02:
@@ -190,24 +269,20 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str],
                 outcome = 'tipped over'
                 break
         wall = time.monotonic() - wall0
-        cpu = {n: p.cpu_seconds() for n, p in group.procs.items() if n in NODES}
+        cpu = io.cpu()
     finally:
-        if own_group:
-            group.stop_all()
-        else:
-            for node in NODES:
-                if node in group.procs:
-                    group.stop(node)
-        if own_client:
-            client.close()
+        io.close()
     table = _table(model, rec, required)
     summary = _summary(sc, model, table, outcome, finish, wall)
     summary['diagnostics'] = {k: v[1] for k, v in diagnostics.items()}
     summary['cpu_s'] = {k: round(v, 2) for k, v in cpu.items() if v is not None}
-    _write_csv(out_dir / f'{sc.name}.csv', table)
-    _plot(out_dir / f'{sc.name}.png', sc, model, table)
-    summary['csv'] = str(out_dir / f'{sc.name}.csv')
-    summary['figure'] = str(out_dir / f'{sc.name}.png')
+    if outputs:
+        _write_csv(out_dir / f'{sc.name}.csv', table)
+        _plot(out_dir / f'{sc.name}.png', sc, model, table)
+        summary['csv'] = str(out_dir / f'{sc.name}.csv')
+        summary['figure'] = str(out_dir / f'{sc.name}.png')
+    else:
+        summary['table'] = table
     return summary
 
 
@@ -237,12 +312,17 @@ def _table(model, rec, required) -> dict:
     per = {c: np.full((n, k), np.nan) for c in ('omega', 'torque', 'slip', 'angle_est',
                                                 'observed', 'angle_true', 'in_contact',
                                                 'normal_force', 'ff_torque')}
+    joints = model.movable_joints
+    per['orientation'] = np.full((n, 4), np.nan)          # truth, (x, y, z, w) body -> world
+    per['joint_pos'] = np.full((n, len(joints)), np.nan)  # model.movable_joints order, rad
     req_t = np.array(sorted(required)) if required else np.zeros(0)
     for i, s in enumerate(stamps):
         m = rec['truth'].by_stamp[s]
         p = m.pose.pose.position
         cols['t'][i], cols['x'][i], cols['y'][i], cols['z'][i] = s, p.x, p.y, p.z
-        cols['pitch'][i] = _pitch_from_quat(m.pose.pose.orientation)
+        q = m.pose.pose.orientation
+        cols['pitch'][i] = _pitch_from_quat(q)
+        per['orientation'][i] = (q.x, q.y, q.z, q.w)
         cols['speed'][i] = m.twist.twist.linear.x
         o = rec['odom'].by_stamp.get(s)
         if o is not None:
@@ -252,6 +332,8 @@ def _table(model, rec, required) -> dict:
             idx = [js.name.index(j) for j in wheel_joints]
             per['omega'][i] = np.asarray(js.velocity)[idx]
             per['torque'][i] = np.asarray(js.effort)[idx]
+            pos = dict(zip(js.name, js.position))
+            per['joint_pos'][i] = [pos.get(j, np.nan) for j in joints]
         for key, topic, field_ in (('slip', 'slip', 'position'),
                                    ('angle_est', 'angles', 'position'),
                                    ('observed', 'angles', 'velocity'),

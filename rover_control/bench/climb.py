@@ -1,0 +1,219 @@
+"""How close to the physical limit: the lowest friction at which the full stack climbs.
+
+For steps of 0.5, 1.0 and 1.5 wheel diameters and slopes of 15, 25 and 30 degrees, and for
+each mode (``speed_pi`` without feedforward, the baseline; ``lq`` with the torque optimiser's
+feedforward), a bisection over the wheel-ground friction finds the lowest at which the whole
+stack (the five node classes, rover_control.inprocess: the same code as the processes, wired
+without DDS, lock-step) gets the rover across at ``--speed``.
+
+The quasi-static bound of an obstacle is the lowest friction at which ANY torque distribution
+could hold the rover at every configuration of the climb: the torque optimiser's
+``min_friction_ratio`` (required friction s*, zero acceleration, motor limits included, wheels
+in the air carrying nothing) evaluated with the TRUE contact angles and contact flags along the
+path the rover actually took in the lowest-friction crossing (sampled every 0.1 s; the
+maximum over the path). Reported: climb / bound per obstacle and mode.
+
+A physically impossible climb (no crossing at the top of the bracket) is reported as such.
+The modes run in two worker processes (two cores), each in its own ROS domain.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import os
+import time
+
+DIAMETER = 0.12    # m, this rover's wheel diameter (checked against the rover config)
+OBSTACLES = {
+    'step_0.5D': 'flat:0.45,step:0.06,flat:1.0',
+    'step_1.0D': 'flat:0.45,step:0.12,flat:1.0',
+    'step_1.5D': 'flat:0.45,step:0.18,flat:1.0',
+    'slope_15': 'flat:0.45,slope:15:1.0,flat:0.8',
+    'slope_25': 'flat:0.45,slope:25:1.0,flat:0.8',
+    'slope_30': 'flat:0.45,slope:30:1.0,flat:0.8',
+}
+MODES = {'speed_pi': ('speed_pi', False), 'lq_ff': ('lq', True)}
+
+
+def add_arguments(parser):
+    parser.add_argument('--obstacles', default=','.join(OBSTACLES),
+                        help='which obstacles (comma separated)')
+    parser.add_argument('--modes', default=','.join(MODES), help='speed_pi, lq_ff')
+    parser.add_argument('--speed', type=float, default=0.1, help='commanded speed, m/s')
+    parser.add_argument('--low', type=float, default=0.1, help='bracket low friction')
+    parser.add_argument('--high', type=float, default=1.6, help='bracket high friction')
+    parser.add_argument('--tolerance', type=float, default=0.02,
+                        help='bisection stops at this friction interval')
+    parser.add_argument('--stuck-time', type=float, default=10.0, help='simulated s')
+
+
+def _attempt(course: str, mode: str, feedforward: bool, friction: float, speed: float,
+             stuck_time: float, keep_path: bool) -> dict:
+    from rover_control.scenario import run_scenario, Scenario
+    sc = Scenario(name='climb', course=course, friction=friction, mode=mode,
+                  feedforward=feedforward, speed=speed, stuck_time=stuck_time,
+                  max_time=120.0, transport='inprocess')
+    summary = run_scenario(sc, '/tmp/rover_bench_climb', outputs=False)
+    table = summary.pop('table')
+    out = {k: summary[k] for k in ('outcome', 'crossed', 'time_s', 'mean_abs_slip',
+                                   'peak_torque_Nm', 'energy_per_m_J', 'real_time_factor')}
+    if keep_path:
+        out['path'] = _path(table)
+    return out
+
+
+def _path(table, every: float = 0.1) -> list:
+    """Samples of the climb for the bound: joint angles, true contact angles and flags,
+    attitude quaternion (ground truth), every ``every`` s."""
+    import numpy as np
+
+    from rover_control.geometry import load_rover
+    joints = load_rover().movable_joints
+    t = table['t']
+    keep, last = [], -math.inf
+    for i in range(len(t)):
+        if (t[i] - last >= every and np.all(np.isfinite(table['angle_true'][i]))
+                and np.all(np.isfinite(table['joint_pos'][i]))):
+            keep.append(i)
+            last = t[i]
+    return [{'q': dict(zip(joints, table['joint_pos'][i].tolist())),
+             'angles': table['angle_true'][i].tolist(),
+             'in_contact': (table['in_contact'][i] > 0.5).tolist(),
+             'orientation': table['orientation'][i].tolist()} for i in keep]
+
+
+def _bound(path: list) -> float:
+    """Max over the path of the least friction any torque distribution needs (s*)."""
+    from rover_control.geometry import load_rover
+    from rover_control.torque_optimizer import OptimizerSettings, TorqueFeedforward
+    model = load_rover()
+    ff = TorqueFeedforward(model, OptimizerSettings(objective='min_friction_ratio',
+                                                    friction=5.0), acceleration_weight=0.0)
+    worst = 0.0
+    for sample in path:
+        sol = ff(sample['q'], sample['angles'], sample['orientation'], None,
+                 in_contact=sample['in_contact'])
+        if math.isfinite(sol.required_friction):
+            worst = max(worst, sol.required_friction)
+    return worst
+
+
+def _bisect(name: str, course: str, mode_name: str, args, report) -> dict:
+    mode, feedforward = MODES[mode_name]
+    t0 = time.monotonic()
+    runs = []
+
+    def attempt(mu, keep_path=False):
+        r = _attempt(course, mode, feedforward, mu, args.speed, args.stuck_time, keep_path)
+        runs.append((mu, r['outcome']))
+        report(f'{name} {mode_name}: mu {mu:.3f} -> {r["outcome"]} ({r["time_s"]} s sim, '
+               f'{r["real_time_factor"]}x)')
+        return r
+    hi, lo = args.high, args.low
+    top = attempt(hi, keep_path=True)
+    if not top['crossed']:
+        return {'obstacle': name, 'mode': mode_name, 'crossable': False, 'lowest': None,
+                'runs': runs, 'wall_s': round(time.monotonic() - t0, 1)}
+    best = top
+    while hi - lo > args.tolerance:
+        mid = 0.5 * (lo + hi)
+        r = attempt(mid, keep_path=True)
+        if r['crossed']:
+            hi, best = mid, r
+        else:
+            lo = mid
+    path = best.pop('path')
+    return {'obstacle': name, 'mode': mode_name, 'crossable': True, 'lowest': round(hi, 4),
+            'bracket': [round(lo, 4), round(hi, 4)], 'at_lowest': best, 'path': path,
+            'runs': runs, 'wall_s': round(time.monotonic() - t0, 1)}
+
+
+def _worker(mode_name: str, names: list, args, queue):
+    from rover_control.launching import claim_ros_domain, ros_env
+    claim = claim_ros_domain()
+    os.environ.update(ros_env(claim.domain_id))
+    try:
+        for name in names:
+            res = _bisect(name, OBSTACLES[name], mode_name, args,
+                          lambda text: queue.put(('progress', text)))
+            if res['crossable']:
+                res['bound_from_path'] = round(_bound(res['path']), 4)
+            res.pop('path', None)
+            queue.put(('result', res))
+    except Exception as exc:  # noqa: BLE001 - surface it in the parent
+        queue.put(('error', f'{mode_name}: {exc!r}'))
+    finally:
+        queue.put(('done', mode_name))
+        claim.release()
+
+
+def run(args):
+    from rover_control.geometry import load_rover
+    model = load_rover()
+    if abs(2 * model.wheel_radius - DIAMETER) > 1e-9:
+        raise ValueError(f'the obstacle table assumes {DIAMETER} m wheels')
+    names = [n for n in args.obstacles.split(',') if n]
+    modes = [m for m in args.modes.split(',') if m]
+    for n in names:
+        if n not in OBSTACLES:
+            raise ValueError(f'unknown obstacle {n!r}; one of {list(OBSTACLES)}')
+    for m in modes:
+        if m not in MODES:
+            raise ValueError(f'unknown mode {m!r}; one of {list(MODES)}')
+    ctx = mp.get_context('spawn')
+    queue = ctx.Queue()
+    workers = [ctx.Process(target=_worker, args=(m, names, args, queue)) for m in modes]
+    for w in workers:
+        w.start()
+    results, errors, done = [], [], 0
+    try:
+        while done < len(workers):
+            kind, payload = queue.get()
+            if kind == 'progress':
+                print('  ' + payload, flush=True)
+            elif kind == 'result':
+                results.append(payload)
+            elif kind == 'error':
+                errors.append(payload)
+            else:
+                done += 1
+    finally:
+        for w in workers:
+            w.join(timeout=10)
+            if w.is_alive():
+                w.terminate()
+    if errors:
+        raise RuntimeError('; '.join(errors))
+    # The bound of an obstacle: from the lowest-friction crossing of any mode (the path that
+    # needed least), i.e. the smallest path maximum among the modes' crossings.
+    bounds = {}
+    for r in results:
+        if r.get('bound_from_path') is not None:
+            bounds[r['obstacle']] = min(bounds.get(r['obstacle'], math.inf),
+                                        r['bound_from_path'])
+    lines = [f'lowest friction at which the stack crosses (bisection to +-{args.tolerance / 2:g}),'
+             f' {args.speed} m/s; bound = quasi-static limit along the path',
+             f'{"obstacle":<12}{"bound":>8}' + ''.join(f'{m:>12}{"ratio":>8}' for m in modes)]
+    table = {}
+    for name in names:
+        row = f'{name:<12}'
+        b = bounds.get(name)
+        row += f'{b:>8.3f}' if b is not None else f'{"-":>8}'
+        entry = {'bound': b}
+        for m in modes:
+            r = next((x for x in results if x['obstacle'] == name and x['mode'] == m), None)
+            if r is None or not r['crossable']:
+                row += f'{"no cross":>12}{"-":>8}'
+                entry[m] = {'lowest': None, 'ratio': None}
+                continue
+            ratio = r['lowest'] / b if b else None
+            row += f'{r["lowest"]:>12.3f}' + (f'{ratio:>8.3f}' if ratio else f'{"-":>8}')
+            entry[m] = {'lowest': r['lowest'], 'ratio': round(ratio, 3) if ratio else None,
+                        'bound_own_path': r.get('bound_from_path'),
+                        'runs': len(r['runs']), 'wall_s': r['wall_s']}
+        table[name] = entry
+        lines.append(row)
+    lines.append('goal: lq_ff within 1.15 of the bound on every obstacle it can cross')
+    return '\n'.join(lines), {'speed_mps': args.speed, 'tolerance': args.tolerance,
+                              'obstacles': table, 'goal_ratio': 1.15}
