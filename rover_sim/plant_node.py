@@ -17,6 +17,9 @@ Safety: a command with NaN/inf, the wrong length or unknown/missing wheel names 
 (diagnostic + throttled log) and never applied; torques beyond the limit are clamped and
 counted; when no valid ``wheel_torque_cmd`` has arrived for ``command_timeout`` s (sim time) the
 plant drops to zero torque and brakes the wheels, and releases them when commands return.
+A controller that knows it cannot drive (its own inputs went stale) asks for the brake at once
+with a ``wheel_torque_cmd`` whose ``effort`` is empty and whose ``velocity`` is 0 for every
+wheel (hold the wheels at zero speed); the next torque command releases it.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ import time
 
 from geometry_msgs.msg import Quaternion, Vector3
 from nav_msgs.msg import Odometry
+import numpy as np
 from rclpy.node import Node
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
@@ -103,6 +107,7 @@ PARAMS = [
     Param('world_frame', 'world', 'frame of the ground truth', read_only=True),
     Param('base_frame', 'base_link', 'frame of the rover body (and the IMU)', read_only=True),
 ]
+BRAKE = object()   # a stored wheel_torque_cmd that asks for the brake
 _LIVE_NOISE = ('gyro_noise', 'accel_noise', 'orientation_noise', 'joint_position_noise',
                'joint_velocity_noise')
 
@@ -173,6 +178,7 @@ class PlantNode(Node):
         self._published_stamp = -math.inf
         self._stop = threading.Event()
         self.clamped = 0
+        self.brake_requests = 0
         self.missed_lockstep = 0
         # Loop timing: wall time each state went out, and how long its answer took.
         self._sent_wall = {}          # state stamp (s) -> time.monotonic() when published
@@ -195,7 +201,15 @@ class PlantNode(Node):
     # -- commands (executor thread): validate and store --------------------------------------
     def _on_torque(self, msg: JointState):
         try:
-            tau = read_wheel_array(msg, self.wheel_names, ('effort',))['effort']
+            if not len(msg.effort) and len(msg.velocity):
+                # A brake request: velocity 0 for every wheel, no effort (see the docstring).
+                rates = read_wheel_array(msg, self.wheel_names, ('velocity',))['velocity']
+                if np.any(rates != 0.0):
+                    raise WheelArrayError('velocity commands other than 0 (brake) are not '
+                                          'supported: send torques in effort')
+                tau = BRAKE
+            else:
+                tau = read_wheel_array(msg, self.wheel_names, ('effort',))['effort']
         except WheelArrayError as exc:
             self.diag.reject('wheel_torque_cmd', str(exc))
             return
@@ -301,7 +315,10 @@ class PlantNode(Node):
                 self.diag.reject('steering_cmd', 'angles beyond the joint limits clamped for '
                                  f'{[n for n, c in zip(self.steer_names, report.clamped) if c]}')
         stale = last is None or self.plant.time - last > v.command_timeout
-        if torque is not None and not stale:
+        if torque is BRAKE:
+            self.plant.hold()
+            self.brake_requests += 1
+        elif torque is not None and not stale:
             report = self.plant.command_torques(torque)
             if report.clamped.any():
                 self.clamped += 1
@@ -382,15 +399,18 @@ class PlantNode(Node):
             last = self._torque_time
         if last is None:
             level, message = OK, 'holding: no wheel_torque_cmd yet'
-        elif p.holding:
+        elif p.holding and p.time - last > v.command_timeout:
             level, message = WARN, (f'holding: wheel_torque_cmd stale '
                                     f'({p.time - last:.2f} s > {v.command_timeout} s)')
+        elif p.holding:
+            level, message = WARN, 'holding: brake requested by the controller'
         elif self.clamped:
             level, message = WARN, 'running; some torques clamped to the motor limit'
         else:
             level, message = OK, 'running'
         self.diag.update(level, message, sim_time=p.time, holding=p.holding,
                          torque_clamped_commands=self.clamped,
+                         brake_requests=self.brake_requests,
                          lockstep_missed=self.missed_lockstep, **self.loop_figures(),
                          wheels_in_contact=int(contacts.in_contact.sum()),
                          body_contacts=contacts.body_contacts, friction=p.config.friction)

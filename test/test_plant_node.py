@@ -1,6 +1,7 @@
 """The plant node over ROS: rates, names, units, stale-command hold, rejection, parameters."""
 
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
@@ -163,3 +164,38 @@ def test_lockstep_runs_are_reproducible(processes, ros, config_dir):
     assert len(common) >= 100
     assert all(a[t] == b[t] for t in common)
     assert a[common[-1]] != a[common[0]]   # it moved
+
+
+def test_a_brake_request_holds_at_once_and_torque_releases(processes, ros, config_dir):
+    start_plant(processes, config_dir)
+    js = ros.record('joint_states', JointState)
+    diag = ros.record('diagnostics', DiagnosticArray)
+    pub = ros.publisher('wheel_torque_cmd', JointState)
+    assert ros.wait_for(lambda: len(js) > 0, 30.0), processes.logs()
+
+    def send(**arrays):
+        pub.publish(wheel_array(WHEELS, js.last.header.stamp, **arrays))
+
+    for _ in range(100):
+        send(effort=[0.15] * 6)
+        ros.spin_for(0.01)
+    assert np.all(wheel_rates(js.last) > 0.5)
+    diag.clear()
+    t_brake = time.monotonic()
+    send(velocity=[0.0] * 6)        # the brake, now: no waiting for the command timeout
+
+    def braked():
+        status = plant_status(diag)[0]
+        return status is not None and 'brake requested' in status.message
+    assert ros.wait_for(braked, 3.0)
+    # the plant announces a change of level at once: it held well inside the 0.25 s timeout
+    assert diag.times[-1] - t_brake < 0.1
+    ros.spin_for(0.2)
+    assert np.all(np.abs(wheel_rates(js.last)) < 0.05)
+    send(velocity=[1.0] * 6)        # a velocity command that is not a brake: refused
+    ros.spin_for(1.2)
+    assert 'velocity commands other than 0' in plant_status(diag)[1]['last_rejection']
+    for _ in range(50):
+        send(effort=[0.4] * 6)
+        ros.spin_for(0.01)
+    assert np.all(wheel_rates(js.last) > 0.2)
