@@ -1,0 +1,249 @@
+"""Faults, launch-free: the five nodes as processes in real time, then things go wrong.
+
+* A controller node dies (SIGKILL) mid-run. Nodes whose output the wheels cannot do without
+  (traction_controller, kinematics) leave the plant without fresh torque commands: it must brake
+  the wheels within 0.3 s, and the rover resumes when the node is restarted. Nodes that only
+  refine the control (contact_angle_estimator, torque_optimizer) leave it under control with
+  their inputs marked stale: no runaway, and their output is used again after a restart. No
+  other node crashes either way.
+* Garbage on every input topic (cmd_vel flooded at 2 kHz, NaN and absurd values, wrong array
+  lengths, unknown wheel names): every node stays up, publishes only finite values, and says in
+  diagnostics what it rejected.
+* A gain changed live through the parameter services (what `ros2 param set` does) changes the
+  closed loop measurably; an out-of-range value is refused and the old value kept.
+"""
+
+import math
+import os
+import signal
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from sensor_msgs.msg import Imu, JointState
+
+from rover_control.geometry import load_rover
+from rover_control.scenario import NODES, start_stack
+
+MODEL = load_rover()
+WHEELS = MODEL.wheel_names
+OUTPUTS = {'wheel_torque_cmd': JointState, 'wheel_setpoints': JointState,
+           'steering_cmd': JointState, 'odom': Odometry, 'contact_angles': JointState,
+           'slip': JointState, 'wheel_torque_feedforward': JointState}
+
+pytestmark = pytest.mark.slow
+
+
+def stamp(msg):
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+class Stack:
+    """The five nodes in real time plus a driver publishing cmd_vel at 20 Hz."""
+
+    def __init__(self, processes, ros, course='flat:30', speed=0.1, **plant):
+        self.processes, self.ros, self.speed = processes, ros, speed
+        self.diag = {}
+        ros.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, 100)
+        self.truth = ros.record('ground_truth/odom', Odometry, keep=20000)
+        self.cmd = ros.publisher('cmd_vel', TwistStamped)
+        overrides = {'plant': {'terrain': 'course', 'terrain_course': course, **plant}}
+        start_stack(processes, overrides)
+        assert ros.wait_for(lambda: len(self.truth) > 0, 60.0), processes.logs()
+        for node in NODES:
+            assert ros.wait_for_node(node, 30.0), processes.logs()
+
+    def _on_diag(self, msg):
+        for s in msg.status:
+            self.diag[s.name] = (s.level, s.message, {kv.key: kv.value for kv in s.values})
+
+    def drive(self, seconds, speed=None):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            cmd = TwistStamped()
+            cmd.header.frame_id = 'base_link'
+            cmd.twist.linear.x = self.speed if speed is None else speed
+            self.cmd.publish(cmd)
+            self.ros.spin_for(0.05)
+
+    def speed_now(self):
+        return self.truth.last.twist.twist.linear.x
+
+    def alive(self):
+        return [n for n in NODES if self.processes.procs[n].running]
+
+
+@pytest.mark.parametrize('victim', ['traction_controller', 'kinematics'])
+def test_killing_a_node_the_wheels_need_brakes_them_within_0p3_s(processes, ros, victim):
+    stack = Stack(processes, ros)
+    diag = ros.record('diagnostics', DiagnosticArray)
+    stack.drive(4.0)
+    assert stack.speed_now() > 0.05, processes.logs()
+    kill_wall = time.monotonic()
+    os.kill(processes.procs[victim].pid, signal.SIGKILL)
+    processes.procs[victim].proc.wait(5)
+    stack.drive(1.0)
+    # the plant publishes its diagnostics at once when it starts holding (a change of level)
+    held_at = None
+    for t_wall, msg in zip(diag.times, diag.messages):
+        for s in msg.status:
+            values = {kv.key: kv.value for kv in s.values}
+            if s.name == 'plant' and t_wall > kill_wall and values.get('holding') == 'True':
+                held_at = t_wall
+                break
+        if held_at is not None:
+            break
+    assert held_at is not None, f'the plant never held after {victim} died'
+    assert held_at - kill_wall < 0.3, f'held {held_at - kill_wall:.2f} s after {victim} died'
+    assert abs(stack.speed_now()) < 0.01, 'the rover still moves while held'
+    assert sorted(stack.alive()) == sorted(n for n in NODES if n != victim)
+    processes.start_node(victim, params_files=[_config(victim)])
+    assert ros.wait_for_node(victim, 30.0)
+    stack.drive(4.0)
+    assert stack.speed_now() > 0.05, 'the rover did not resume after the restart'
+    assert sorted(stack.alive()) == sorted(NODES)
+
+
+@pytest.mark.parametrize('victim, topic', [('contact_angle_estimator', 'contact_angles'),
+                                           ('torque_optimizer', 'wheel_torque_feedforward')])
+def test_killing_a_refining_node_degrades_without_runaway(processes, ros, victim, topic):
+    stack = Stack(processes, ros)
+    out = ros.record(topic, JointState)
+    stack.drive(4.0)
+    assert len(out) > 0
+    os.kill(processes.procs[victim].pid, signal.SIGKILL)
+    processes.procs[victim].proc.wait(5)
+    out.clear()
+    speeds = []
+    end = time.monotonic() + 3.0
+    while time.monotonic() < end:
+        stack.drive(0.2)
+        speeds.append(stack.speed_now())
+    assert len(out) == 0
+    assert max(speeds) < 0.1 * 1.5 and np.mean(speeds[-5:]) > 0.05   # still driving, in control
+    assert sorted(stack.alive()) == sorted(n for n in NODES if n != victim)
+    processes.start_node(victim, params_files=[_config(victim)])
+    assert ros.wait_for_node(victim, 30.0)
+    stack.drive(2.0)
+    assert len(out) > 10, f'{topic} did not come back after the restart'
+
+
+def _config(node):
+    from rover_control.resources import config_path
+    return config_path(f'{node}.yaml')
+
+
+def _garbage_joint_states(k):
+    names = [j for j in MODEL.movable_joints]
+    variants = [
+        JointState(name=names, position=[math.nan] * len(names),
+                   velocity=[0.0] * len(names), effort=[0.0] * len(names)),
+        JointState(name=names[:5], position=[0.0] * 5, velocity=[0.0] * 5, effort=[0.0] * 5),
+        JointState(name=names, position=[0.0] * 3, velocity=[0.0] * 3, effort=[0.0] * 3),
+        JointState(name=names, position=[1e9] * len(names), velocity=[math.inf] * len(names),
+                   effort=[0.0] * len(names)),
+    ]
+    return variants[k % len(variants)]
+
+
+def _garbage_wheels(k, field):
+    variants = [
+        dict(name=list(WHEELS), values=[math.nan] * 6),
+        dict(name=list(WHEELS[:4]), values=[0.1] * 4),
+        dict(name=list(WHEELS[:5]) + ['spare'], values=[0.1] * 6),
+        dict(name=list(WHEELS), values=[0.1] * 3),
+        dict(name=list(WHEELS), values=[1e12] * 6),
+    ]
+    v = variants[k % len(variants)]
+    msg = JointState(name=v['name'])
+    for f in ('position', 'velocity', 'effort'):
+        setattr(msg, f, v['values'] if f == field or field == 'all' else [0.0] * len(v['name']))
+    return msg
+
+
+def test_garbage_on_every_input_leaves_every_node_up_and_every_output_finite(processes, ros):
+    stack = Stack(processes, ros)
+    outs = {t: ros.record(t, m) for t, m in OUTPUTS.items()}
+    stack.drive(3.0)
+    pubs = {t: ros.publisher(t, m) for t, m in (
+        ('joint_states', JointState), ('imu', Imu), ('contact_angles', JointState),
+        ('wheel_setpoints', JointState), ('wheel_torque_feedforward', JointState),
+        ('wheel_torque_cmd', JointState), ('steering_cmd', JointState))}
+    cmd = ros.publisher('cmd_vel', TwistStamped)
+    bad_cmds = [(math.nan, 0.0), (0.0, math.inf), (1e6, 0.0), (-1e6, 1e6), (0.1, math.nan)]
+    end = time.monotonic() + 4.0
+    k = 0
+    while time.monotonic() < end:
+        for _ in range(20):    # cmd_vel at ~2 kHz: 20 per 10 ms
+            c = TwistStamped()
+            v, w = bad_cmds[k % len(bad_cmds)] if k % 2 else (0.1, 0.0)
+            c.twist.linear.x, c.twist.angular.z = v, w
+            cmd.publish(c)
+            k += 1
+        if k % 40 == 0:
+            pubs['joint_states'].publish(_garbage_joint_states(k // 40))
+            imu = Imu()
+            imu.orientation.w = math.nan
+            imu.linear_acceleration.z = math.inf
+            pubs['imu'].publish(imu)
+            pubs['contact_angles'].publish(_garbage_wheels(k // 40, 'all'))
+            pubs['wheel_setpoints'].publish(_garbage_wheels(k // 40, 'velocity'))
+            pubs['wheel_torque_feedforward'].publish(_garbage_wheels(k // 40, 'effort'))
+            pubs['wheel_torque_cmd'].publish(_garbage_wheels(k // 40, 'effort'))
+            pubs['steering_cmd'].publish(_garbage_wheels(k // 40, 'position'))
+        ros.spin_for(0.01)
+    stack.drive(2.0)
+    assert sorted(stack.alive()) == sorted(NODES), processes.logs()
+    for topic, rec in outs.items():
+        assert len(rec) > 0, f'no {topic} at all'
+        for msg in rec.messages:
+            values = _numbers(msg)
+            assert np.all(np.isfinite(values)), f'non-finite value on {topic}'
+    rejected = {name: {k: v for k, v in vals.items() if k.startswith('rejected.')}
+                for name, (_, _, vals) in stack.diag.items()}
+    assert rejected['plant'], 'plant did not report rejecting garbage commands'
+    for node in ('kinematics', 'contact_angle_estimator', 'traction_controller',
+                 'torque_optimizer'):
+        assert rejected.get(node), f'{node} reported no rejected input: {stack.diag.get(node)}'
+
+
+def _numbers(msg):
+    if isinstance(msg, Odometry):
+        p, o, t = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
+        return np.array([p.x, p.y, p.z, o.x, o.y, o.z, o.w, t.linear.x, t.linear.y,
+                         t.linear.z, t.angular.x, t.angular.y, t.angular.z,
+                         *msg.pose.covariance, *msg.twist.covariance])
+    return np.concatenate([np.asarray(msg.position, float), np.asarray(msg.velocity, float),
+                           np.asarray(msg.effort, float)])
+
+
+def test_a_live_gain_change_changes_the_loop_and_a_bad_one_is_refused(processes, ros):
+    """speed_pi on a 15 degree slope without feedforward: with the integral gain the speed
+    loop holds the commanded speed; with speed_ki set to 0 (live) a proportional loop needs a
+    speed error to make the torque the slope needs, so the rover climbs measurably slower."""
+    stack = Stack(processes, ros, course='flat:0.3,slope:15:6')
+    assert ros.set_parameters('traction_controller', mode='speed_pi',
+                              use_feedforward=False)['mode'].successful
+    stack.drive(8.0)
+    before = _mean_speed(stack, 2.0)
+    res = ros.set_parameters('traction_controller', speed_ki=-1.0)['speed_ki']
+    assert not res.successful and res.reason
+    ki = ros.get_parameters('traction_controller', 'speed_ki')['speed_ki']
+    assert ki > 0
+    assert ros.set_parameters('traction_controller', speed_ki=0.0)['speed_ki'].successful
+    stack.drive(4.0)
+    after = _mean_speed(stack, 2.0)
+    assert before == pytest.approx(0.1, abs=0.015)
+    assert after < before - 0.01, (before, after)
+
+
+def _mean_speed(stack, seconds):
+    speeds = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        stack.drive(0.1)
+        speeds.append(stack.speed_now())
+    return float(np.mean(speeds))
