@@ -132,47 +132,10 @@ class KinematicsError(ValueError):
 # Small helpers
 # --------------------------------------------------------------------------------------------
 
-def cross3(a, b) -> np.ndarray:
-    """a x b for two 3-vectors (np.cross is slow on single small vectors)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
-
-
 def rodrigues(k, angle: float) -> np.ndarray:
-    """Rotation by ``angle`` rad about the unit axis k (as geometry.axis_angle_matrix, in plain
-    floats: this is on the IK / FK hot path)."""
-    c, s = math.cos(angle), math.sin(angle)
-    v = 1.0 - c
-    x, y, z = float(k[0]), float(k[1]), float(k[2])
-    return np.array([[c + x * x * v, x * y * v - z * s, x * z * v + y * s],
-                     [y * x * v + z * s, c + y * y * v, y * z * v - x * s],
-                     [z * x * v - y * s, z * y * v + x * s, c + z * z * v]])
-
-
-def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross products of (n, 3) arrays (either may be a single 3-vector)."""
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
-    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
-
-
-def _weighted_solve(a: np.ndarray, b: np.ndarray, weights: np.ndarray) -> tuple:
-    """(x, (A^T W^2 A)^-1) of the weighted least squares min |W (A x - b)|."""
-    aw = a * weights[:, None]
-    normal_matrix = aw.T @ aw
-    try:   # normal equations: 6x6, positive definite unless every contact is collinear
-        cov_unit = np.linalg.inv(normal_matrix)
-        return cov_unit @ (aw.T @ (b * weights)), cov_unit
-    except np.linalg.LinAlgError:
-        x, *_ = np.linalg.lstsq(aw, b * weights, rcond=None)
-        return x, np.linalg.pinv(normal_matrix)
-
-
-def skew(p: np.ndarray) -> np.ndarray:
-    """3x3 matrix [p]x with [p]x u = p x u."""
-    return np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
+    """Rotation by ``angle`` rad about the unit axis k, 3x3 (as geometry.axis_angle_matrix;
+    the hot path uses the same formula on plain floats, ``_axis_rot9``)."""
+    return np.array(_axis_rot9(_vec3(k), float(angle))).reshape(3, 3)
 
 
 def rotation_from_attitude(attitude) -> np.ndarray:
@@ -254,10 +217,119 @@ def _per_wheel(name: str, values, n: int, allow_nan: bool = False) -> Optional[n
     arr = np.asarray(values, dtype=float).reshape(-1)
     if arr.shape != (n,):
         raise KinematicsError(f'{name} needs {n} values (one per wheel), got {arr.size}')
-    bad = ~np.isfinite(arr) if not allow_nan else np.isinf(arr)
-    if np.any(bad):
-        raise KinematicsError(f'{name} must be finite, got {arr.tolist()}')
+    values = arr.tolist()
+    if allow_nan:
+        bad = any(math.isinf(x) for x in values)
+    else:
+        bad = not all(math.isfinite(x) for x in values)
+    if bad:
+        raise KinematicsError(f'{name} must be finite, got {values}')
     return arr
+
+
+# --------------------------------------------------------------------------------------------
+# Plain-float 3-vectors and 3x3 matrices (tuples; a matrix is 9 floats, row-major). The IK / FK
+# hot path handles a few 3-vectors per wheel, where numpy's per-call overhead (about 1 us per
+# operation on a 3-vector) would be most of the cost.
+# --------------------------------------------------------------------------------------------
+
+_IDENTITY9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+_COS_MAX_TILT2 = math.cos(MAX_TILT) ** 2
+
+
+def _mat9(m) -> tuple:
+    """A 3x3 array as a row-major 9-tuple of floats."""
+    return tuple(float(x) for x in np.asarray(m, dtype=float).reshape(9))
+
+
+def _vec3(v) -> tuple:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _mm(a: tuple, b: tuple) -> tuple:
+    """a @ b of two 3x3 9-tuples."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = b
+    return (a0 * b0 + a1 * b3 + a2 * b6, a0 * b1 + a1 * b4 + a2 * b7, a0 * b2 + a1 * b5 + a2 * b8,
+            a3 * b0 + a4 * b3 + a5 * b6, a3 * b1 + a4 * b4 + a5 * b7, a3 * b2 + a4 * b5 + a5 * b8,
+            a6 * b0 + a7 * b3 + a8 * b6, a6 * b1 + a7 * b4 + a8 * b7, a6 * b2 + a7 * b5 + a8 * b8)
+
+
+_AXIS_CODES = {(1.0, 0.0, 0.0): (0, 1.0), (0.0, 1.0, 0.0): (1, 1.0), (0.0, 0.0, 1.0): (2, 1.0),
+               (-1.0, 0.0, 0.0): (0, -1.0), (0.0, -1.0, 0.0): (1, -1.0),
+               (0.0, 0.0, -1.0): (2, -1.0)}
+
+
+def _rotate_about_column(r: tuple, code: tuple, angle: float) -> tuple:
+    """r @ Rot(sign e_i, angle) for a coordinate axis (``_AXIS_CODES``): two columns of r mix,
+    the same product as ``_mm(r, _axis_rot9(axis, angle))`` at a third of the cost."""
+    i, sign = code
+    c, s = math.cos(angle), sign * math.sin(angle)
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = r
+    if i == 1:      # Ry: col0' = c col0 - s col2, col2' = s col0 + c col2
+        return (c * r0 - s * r2, r1, s * r0 + c * r2, c * r3 - s * r5, r4, s * r3 + c * r5,
+                c * r6 - s * r8, r7, s * r6 + c * r8)
+    if i == 2:      # Rz: col0' = c col0 + s col1, col1' = -s col0 + c col1
+        return (c * r0 + s * r1, c * r1 - s * r0, r2, c * r3 + s * r4, c * r4 - s * r3, r5,
+                c * r6 + s * r7, c * r7 - s * r6, r8)
+    # Rx: col1' = c col1 + s col2, col2' = -s col1 + c col2
+    return (r0, c * r1 + s * r2, c * r2 - s * r1, r3, c * r4 + s * r5, c * r5 - s * r4,
+            r6, c * r7 + s * r8, c * r8 - s * r7)
+
+
+def _mv(a: tuple, v: tuple) -> tuple:
+    """a @ v of a 3x3 9-tuple and a 3-vector."""
+    x, y, z = v
+    return (a[0] * x + a[1] * y + a[2] * z, a[3] * x + a[4] * y + a[5] * z,
+            a[6] * x + a[7] * y + a[8] * z)
+
+
+def _axis_rot9(k: tuple, angle: float) -> tuple:
+    """Rodrigues rotation by ``angle`` rad about the unit axis k as a 9-tuple (``rodrigues``)."""
+    c, s = math.cos(angle), math.sin(angle)
+    v = 1.0 - c
+    x, y, z = k
+    return (c + x * x * v, x * y * v - z * s, x * z * v + y * s,
+            y * x * v + z * s, c + y * y * v, y * z * v - x * s,
+            z * x * v - y * s, z * y * v + x * s, c + z * z * v)
+
+
+def _turn(k: tuple, c: float, s: float, v: tuple) -> tuple:
+    """Rot(k, psi) v for the unit axis k, c = cos psi, s = sin psi (Rodrigues' formula,
+    v c + (k x v) s + k (k . v)(1 - c))."""
+    kx, ky, kz = k
+    x, y, z = v
+    d = (kx * x + ky * y + kz * z) * (1.0 - c)
+    return (x * c + (ky * z - kz * y) * s + kx * d, y * c + (kz * x - kx * z) * s + ky * d,
+            z * c + (kx * y - ky * x) * s + kz * d)
+
+
+def _cross(a: tuple, b: tuple) -> tuple:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _unit(v: tuple) -> tuple:
+    """v / |v| (|v| floored at 1e-12, as the contact frames have always done)."""
+    n = max(math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]), 1e-12)
+    return (v[0] / n, v[1] / n, v[2] / n)
+
+
+def _contact_frame(centre: tuple, axle: tuple, rho: float, z_world: tuple,
+                   radius: float) -> tuple:
+    """(contact point, unit normal, unit rolling tangent) of one wheel, base_link: the seed 002
+    contact frame C_i of the module docstring. ``rho`` NaN: ground parallel to the base x-y
+    plane (normal = base z projected into the wheel plane)."""
+    if math.isfinite(rho):
+        f = _unit(_cross(axle, z_world))
+        u = _cross(f, axle)
+        sr, cr = math.sin(rho), math.cos(rho)
+        nrm = (-sr * f[0] + cr * u[0], -sr * f[1] + cr * u[1], -sr * f[2] + cr * u[2])
+    else:
+        az = axle[2]
+        nrm = _unit((-az * axle[0], -az * axle[1], 1.0 - az * axle[2]))
+    t = _unit(_cross(axle, nrm))
+    return ((centre[0] - radius * nrm[0], centre[1] - radius * nrm[1],
+             centre[2] - radius * nrm[2]), nrm, t)
 
 
 # --------------------------------------------------------------------------------------------
@@ -381,11 +453,30 @@ class FKNoise:
 # The kinematics of one rover
 # --------------------------------------------------------------------------------------------
 
+class _Geometry:
+    """What depends on the joint angles only, computed once per distinct set of angles (IK and
+    FK of one control period share it). Plain floats, base_link.
+
+    links: {link: (rotation 9-tuple, origin)}; frames: {joint: (origin, unit axis)} (as
+    ``RoverModel.joint_frames``); centre, axle: per wheel; chains: per wheel, the
+    (joint, origin, axis, is_axle) of the movable joints on its chain (FK-1); steer: per wheel
+    None (unsteered) or (steering index, joint origin, joint axis, centre offset and axle at zero
+    steering, ``_root_coefficients``); x_c: the turning-centre line, m.
+    """
+
+    __slots__ = ('links', 'frames', 'centre', 'axle', 'chains', 'steer', 'x_c')
+
+
 class RoverKinematics:
     """Inverse and forward kinematics of one RoverModel (see the module docstring).
 
     Args:
         model: the rover description.
+
+    The joint-angle-dependent geometry (link poses, joint frames, zero-steer wheel offsets) is
+    computed once per distinct set of rocker / bogie / steering angles and shared by every call
+    with those angles (the wheels' own spin angles move nothing the kinematics use); the
+    constant joint origins are converted once, here.
 
     Example::
 
@@ -403,7 +494,6 @@ class RoverKinematics:
         self.steering_joints = tuple(w.steering for w in self.steered)
         self.radius = float(model.wheel_radius)
         self.movable = model.movable_joints
-        self._origins = {n: j.origin() for n, j in model.joints.items()}
         self._wheel_steer_index = {}
         for k, w in enumerate(model.wheels):
             if w.steering:
@@ -414,78 +504,141 @@ class RoverKinematics:
         self.lower = np.array([model.joints[j].lower for j in self.steering_joints], dtype=float)
         self.upper = np.array([model.joints[j].upper for j in self.steering_joints], dtype=float)
         self._unsteered = [k for k, w in enumerate(model.wheels) if not w.steering]
-        self._pose_cache = None
+        self._wheel_axes = [_vec3(model.joints[w.joint].axis) for w in model.wheels]
+        self._walk, self._key_joints = self._tree_walk(model)
+        self._geo_cache = None
+
+    @staticmethod
+    def _tree_walk(model: RoverModel) -> tuple:
+        """The joints on the wheels' chains in tree order, their constant origins as floats,
+        and the joints whose angle moves something the kinematics use: every movable one but a
+        wheel's own axle when nothing hangs below the wheel (its spin turns the wheel about the
+        axle, which moves neither the centre nor the axle)."""
+        on_chains = []
+        for w in model.wheels:
+            for j in model.chain(w.link):
+                if j.name not in on_chains:
+                    on_chains.append(j.name)
+        walk_names = [n for n in model.joints if n in on_chains]     # tree order
+        parents = {model.joints[n].parent for n in walk_names}
+        wheel_links = {w.link for w in model.wheels}
+        walk, key = [], []
+        for name in walk_names:
+            j = model.joints[name]
+            origin = j.origin()
+            rot9 = _mat9(origin[:3, :3])
+            leaf_wheel = (j.kind == 'wheel' and j.child in wheel_links
+                          and j.child not in parents)
+            rotates = j.kind != 'fixed' and not leaf_wheel
+            if rotates:
+                key.append(name)
+            axis = _vec3(j.axis)
+            walk.append((name, j.parent, j.child, None if rot9 == _IDENTITY9 else rot9,
+                         _vec3(origin[:3, 3]), axis, _AXIS_CODES.get(axis), rotates))
+        return walk, tuple(key)
 
     # -- geometry at q --------------------------------------------------------------------------
-    def _poses(self, q: Optional[Mapping[str, float]]) -> tuple:
-        """(link poses, joint frames {name: (origin, axis)}) at q, base_link, in one tree walk.
+    def _geometry(self, q: Optional[Mapping[str, float]]) -> _Geometry:
+        """The _Geometry at joint angles q (cached for the last distinct angles).
 
         Same chain as ``RoverModel.link_poses`` / ``joint_frames`` (T_parent_child(q) =
-        origin @ Rot(axis, q)), with the constant joint origins cached.
+        origin @ Rot(axis, q)). Raises KinematicsError for a non-finite angle.
         """
         q = q or {}
-        key = tuple(float(q.get(name, 0.0)) for name in self.movable)
-        if self._pose_cache is not None and self._pose_cache[0] == key:
-            return self._pose_cache[1]   # IK and FK of one cycle share the joint angles
-        poses = {self.model.root: np.eye(4)}
+        key = tuple(float(q.get(name, 0.0)) for name in self._key_joints)
+        cache = self._geo_cache
+        if cache is not None and cache[0] == key:
+            return cache[1]
+        if not all(math.isfinite(a) for a in key):
+            bad = [n for n, a in zip(self._key_joints, key) if not math.isfinite(a)]
+            raise KinematicsError(f'joint angles must be finite: {", ".join(bad)}')
+        angles = dict(zip(self._key_joints, key))
+        links = {self.model.root: (_IDENTITY9, (0.0, 0.0, 0.0))}
         frames = {}
-        for name, joint in self.model.joints.items():
-            frame = poses[joint.parent] @ self._origins[name]
-            if joint.kind == 'fixed':
-                poses[joint.child] = frame
-                continue
-            frames[name] = (frame[:3, 3], frame[:3, :3] @ joint.axis)
-            angle = float(q.get(name, 0.0))
-            if angle != 0.0:
-                child = frame.copy()
-                child[:3, :3] = frame[:3, :3] @ rodrigues(joint.axis, angle)
-                poses[joint.child] = child
+        for name, parent, child, rot9, pos, axis, code, rotates in self._walk:
+            rp, pp = links[parent]
+            rf = rp if rot9 is None else _mm(rp, rot9)
+            x, y, z = pos
+            pf = (rp[0] * x + rp[1] * y + rp[2] * z + pp[0],
+                  rp[3] * x + rp[4] * y + rp[5] * z + pp[1],
+                  rp[6] * x + rp[7] * y + rp[8] * z + pp[2])
+            if code is None:
+                frames[name] = (pf, _mv(rf, axis))
+            else:       # a coordinate axis (times +-1): a column of the frame's rotation
+                i, sign = code
+                frames[name] = (pf, (sign * rf[i], sign * rf[3 + i], sign * rf[6 + i]))
+            angle = angles.get(name, 0.0) if rotates else 0.0
+            if angle == 0.0:
+                links[child] = (rf, pf)
+            elif code is None:
+                links[child] = (_mm(rf, _axis_rot9(axis, angle)), pf)
             else:
-                poses[joint.child] = frame
-        self._pose_cache = (key, (poses, frames))
-        return poses, frames
+                links[child] = (_rotate_about_column(rf, code, angle), pf)
+        geo = _Geometry()
+        geo.links, geo.frames = links, frames
+        wheels = self.model.wheels
+        geo.centre = [links[w.link][1] for w in wheels]
+        geo.axle = [_mv(links[w.link][0], a) for w, a in zip(wheels, self._wheel_axes)]
+        geo.chains = [[(name, *frames[name], name == w.joint) for name in chain]
+                      for w, chain in zip(wheels, self._chains)]
+        steer = []
+        for k, w in enumerate(wheels):
+            if not w.steering:
+                steer.append(None)
+                continue
+            origin, axis = frames[w.steering]
+            # The poses hold the current steering angle; undo it to get the zero-steer pose.
+            a = -angles.get(w.steering, 0.0)
+            c, s = math.cos(a), math.sin(a)
+            centre = geo.centre[k]
+            offset = (centre[0] - origin[0], centre[1] - origin[1], centre[2] - origin[2])
+            axle0 = _turn(axis, c, s, geo.axle[k])
+            steer.append((self._wheel_steer_index[k], origin, axis, _turn(axis, c, s, offset),
+                          axle0, _root_coefficients(axis, axle0)))
+        geo.steer = steer
+        idx = self._unsteered or list(range(len(wheels)))
+        geo.x_c = math.fsum(geo.centre[k][0] for k in idx) / len(idx)
+        self._geo_cache = (key, geo)
+        return geo
 
     def turning_centre_x(self, q: Optional[Mapping[str, float]] = None, poses=None) -> float:
-        """x_c, m: mean x of the unsteered wheel centres (of all wheels if every one steers)."""
-        poses = poses if poses is not None else self.model.link_poses(q)
+        """x_c, m: mean x of the unsteered wheel centres (of all wheels if every one steers).
+
+        poses: optional {link: 4x4} (as ``RoverModel.link_poses``) instead of q."""
+        if poses is None:
+            return self._geometry(q).x_c
         idx = self._unsteered or list(range(len(self.model.wheels)))
         return float(np.mean([poses[self.model.wheels[k].link][0, 3] for k in idx]))
+
+    def _contacts(self, centres, axles, rho, z_world) -> list:
+        """[(point, normal, tangent)] per wheel (see ``_contact_frame``)."""
+        r = self.radius
+        if rho is None:
+            nan = math.nan
+            return [_contact_frame(c, a, nan, z_world, r) for c, a in zip(centres, axles)]
+        return [_contact_frame(c, a, float(x), z_world, r)
+                for c, a, x in zip(centres, axles, rho)]
 
     def contact_geometry(self, q: Optional[Mapping[str, float]] = None, attitude=None,
                          contact_angles=None, poses=None) -> ContactGeometry:
         """Seed 002 contact frames C_i at joint angles q (see the module docstring).
 
         contact_angles: (n,) rad or None; a NaN entry means unknown for that wheel (ground
-        taken parallel to the base x-y plane there).
+        taken parallel to the base x-y plane there). poses: optional {link: 4x4} in base_link
+        (as ``RoverModel.link_poses``) used instead of q.
         """
         model = self.model
         n = len(model.wheels)
         rho = _per_wheel('contact_angles', contact_angles, n, allow_nan=True)
-        poses = poses if poses is not None else model.link_poses(q)
-        rot = rotation_from_attitude(attitude)
-        z_world = rot.T @ np.array([0.0, 0.0, 1.0])     # world up, base_link coordinates
-        z_body = np.array([0.0, 0.0, 1.0])
-        centre = np.empty((n, 3))
-        axle = np.empty((n, 3))
-        normal = np.empty((n, 3))
-        for k, w in enumerate(model.wheels):
-            pose = poses[w.link]
-            centre[k] = pose[:3, 3]
-            a = pose[:3, :3] @ model.joints[w.joint].axis
-            axle[k] = a
-            if rho is not None and math.isfinite(rho[k]):
-                f = cross3(a, z_world)
-                f /= max(math.sqrt(f @ f), 1e-12)
-                u = cross3(f, a)
-                normal[k] = -math.sin(rho[k]) * f + math.cos(rho[k]) * u
-            else:
-                nk = z_body - (z_body @ a) * a
-                normal[k] = nk / max(math.sqrt(nk @ nk), 1e-12)
-        point = centre - self.radius * normal
-        tangent = cross_rows(axle, normal)
-        tangent /= np.maximum(np.sqrt(np.einsum('ij,ij->i', tangent, tangent)), 1e-12)[:, None]
-        return ContactGeometry(centre=centre, axle=axle, normal=normal, point=point,
-                               tangent=tangent)
+        if poses is None:
+            geo = self._geometry(q)
+            centres, axles = geo.centre, geo.axle
+        else:
+            centres = [_vec3(poses[w.link][:3, 3]) for w in model.wheels]
+            axles = [_vec3(poses[w.link][:3, :3] @ model.joints[w.joint].axis)
+                     for w in model.wheels]
+        contacts = self._contacts(centres, axles, rho, _world_up(attitude))
+        return _contact_arrays(centres, axles, contacts)
 
     # -- inverse kinematics (seed 002 section 5) -----------------------------------------------
     def inverse(self, v: float, w: float, q: Optional[Mapping[str, float]] = None,
@@ -515,7 +668,7 @@ class RoverKinematics:
             upper = np.broadcast_to(np.asarray(steering_limits[1], dtype=float), (m,))
             if not np.all(lower < upper):
                 raise KinematicsError('steering_limits need lower < upper')
-        q = dict(q or {})
+        q = q or {}
         if current_steering is None:
             current = np.array([float(q.get(j, 0.0)) for j in self.steering_joints])
         else:
@@ -523,13 +676,13 @@ class RoverKinematics:
             if current.shape != (m,) or not np.all(np.isfinite(current)):
                 raise KinematicsError(f'current_steering needs {m} finite angles')
         rho = _per_wheel('contact_angles', contact_angles, n, allow_nan=True)
-        if rho is None:
-            rho = np.full(n, np.nan)
-        z_world = rotation_from_attitude(attitude).T @ np.array([0.0, 0.0, 1.0])
-        poses, frames = self._poses(q)
-        x_c = self.turning_centre_x(poses=poses)
-        geo = self._steering_geometry(poses, frames, q)
-        ctx = (x_c, geo, current, lower, upper, rho, z_world)
+        ground = ([(False, 0.0, 1.0, math.nan)] * n if rho is None else
+                  [(math.isfinite(x), math.sin(x), math.cos(x), x) if math.isfinite(x)
+                   else (False, 0.0, 1.0, x) for x in rho.tolist()])
+        z_world = _world_up(attitude)
+        geo = self._geometry(q)
+        x_c = geo.x_c
+        ctx = (x_c, geo, current.tolist(), lower.tolist(), upper.tolist(), ground, z_world)
 
         if abs(v) < EPS_SPEED and abs(w) < EPS_RATE:
             return IKResult(steering=np.clip(current, lower, upper), rolling_rate=np.zeros(n),
@@ -563,71 +716,72 @@ class RoverKinematics:
                 raise KinematicsError('no steering solution inside the steering limits '
                                       f'[{lower.tolist()}, {upper.tolist()}]')
         steering, flipped, speed = sol
-        rate = speed / self.radius
+        rate = [u / self.radius for u in speed]
 
         speed_scale = 1.0
-        peak = float(np.max(np.abs(rate))) if n else 0.0
+        peak = max(abs(x) for x in rate) if n else 0.0
         if peak > model.wheel_max_speed:
             speed_scale = model.wheel_max_speed / peak
-            rate = rate * speed_scale
-            speed = speed * speed_scale
+            rate = [x * speed_scale for x in rate]
+            speed = [u * speed_scale for u in speed]
             v, w = v * speed_scale, w * speed_scale
         radius = math.inf if abs(w) < EPS_RATE else v / w
-        return IKResult(steering=steering, rolling_rate=rate, ground_speed=speed, v=v, w=w,
-                        x_c=x_c, turning_radius=radius, flipped=flipped,
-                        speed_scale=speed_scale, yaw_scale=yaw_scale,
-                        steered_names=self.steered_names, wheel_names=self.wheel_names)
+        return IKResult(steering=np.array(steering), rolling_rate=np.array(rate),
+                        ground_speed=np.array(speed), v=v, w=w, x_c=x_c, turning_radius=radius,
+                        flipped=np.array(flipped, dtype=bool), speed_scale=speed_scale,
+                        yaw_scale=yaw_scale, steered_names=self.steered_names,
+                        wheel_names=self.wheel_names)
 
-    def _steering_geometry(self, poses, frames, q) -> list:
-        """Per wheel: (steering index, joint origin, joint axis, centre offset and axle at zero
-        steering), or (None, centre, None, None, axle) for an unsteered wheel; base_link."""
-        out = []
-        for k, w in enumerate(self.model.wheels):
-            pose = poses[w.link]
-            centre = pose[:3, 3]
-            axle = pose[:3, :3] @ self.model.joints[w.joint].axis
-            if not w.steering:
-                out.append((None, centre, None, None, axle))
-                continue
-            origin, axis = frames[w.steering]
-            # The poses hold the current steering angle; undo it to get the zero-steer pose.
-            undo = rodrigues(axis, -float(q.get(w.steering, 0.0)))
-            out.append((self._wheel_steer_index[k], origin, axis, undo @ (centre - origin),
-                        undo @ axle))
-        return out
-
-    def _contact(self, centre, axle, rho, z_world) -> tuple:
-        """(contact point, unit rolling tangent) of one wheel, base_link (see contact_geometry)."""
-        if math.isfinite(rho):
-            f = cross3(axle, z_world)
-            f /= max(math.sqrt(f @ f), 1e-12)
-            u = cross3(f, axle)
-            nrm = -math.sin(rho) * f + math.cos(rho) * u
-        else:
-            nrm = np.array([0.0, 0.0, 1.0]) - axle[2] * axle
-            nrm /= max(math.sqrt(nrm @ nrm), 1e-12)
-        t = cross3(axle, nrm)
-        return centre - self.radius * nrm, t / max(math.sqrt(t @ t), 1e-12)
+    def _wheel_at(self, g, psi, v, w, x_c, ground, z_world) -> tuple:
+        """(planar contact velocity (vx, vy), tangent (tx, ty)) of steered wheel g at steering
+        angle psi: IK-1 at its contact point, the contact frame of ``_contact_frame`` inlined
+        (this is the innermost loop of the IK). g = (index, origin, axis, offset, axle0, root
+        coefficients); ground = (contact angle known, sin rho, cos rho, rho)."""
+        (ox, oy, _), (kx, ky, kz), (fx, fy, fz), (ax, ay, az) = g[1], g[2], g[3], g[4]
+        c, s = math.cos(psi), math.sin(psi)
+        c1 = 1.0 - c
+        # axle a = Rot(k, psi) a0 and centre o + Rot(k, psi) offset (Rodrigues)
+        d = (kx * ax + ky * ay + kz * az) * c1
+        ax, ay, az = (ax * c + (ky * az - kz * ay) * s + kx * d,
+                      ay * c + (kz * ax - kx * az) * s + ky * d,
+                      az * c + (kx * ay - ky * ax) * s + kz * d)
+        d = (kx * fx + ky * fy + kz * fz) * c1
+        px = ox + fx * c + (ky * fz - kz * fy) * s + kx * d
+        py = oy + fy * c + (kz * fx - kx * fz) * s + ky * d
+        known, sr, cr, _ = ground
+        if known:   # heading f = a x z_w / |.|, wheel-plane up u = f x a, n = -sin f + cos u
+            zx, zy, zz = z_world
+            hx, hy, hz = ay * zz - az * zy, az * zx - ax * zz, ax * zy - ay * zx
+            h = max(math.sqrt(hx * hx + hy * hy + hz * hz), 1e-12)
+            hx, hy, hz = hx / h, hy / h, hz / h
+            nx = -sr * hx + cr * (hy * az - hz * ay)
+            ny = -sr * hy + cr * (hz * ax - hx * az)
+            nz = -sr * hz + cr * (hx * ay - hy * ax)
+        else:       # base z projected into the wheel plane
+            nx, ny, nz = -az * ax, -az * ay, 1.0 - az * az
+            h = max(math.sqrt(nx * nx + ny * ny + nz * nz), 1e-12)
+            nx, ny, nz = nx / h, ny / h, nz / h
+        r = self.radius
+        # t = a x n is a unit vector already (a and n are unit and perpendicular)
+        return ((v - w * (py - r * ny), w * (px - r * nx - x_c)),
+                (ay * nz - az * ny, az * nx - ax * nz))
 
     @staticmethod
-    def _planar(v, w, x_c, p) -> np.ndarray:
-        """IK-1: velocity of body point p in the base x-y plane, m/s."""
-        return np.array([v - w * p[1], w * (p[0] - x_c), 0.0])
-
-    @staticmethod
-    def _roots(axis, axle0, vel) -> Optional[tuple]:
-        """The two steering angles psi (rad, about ``axis``) at which the steered axle
-        a(psi) = Rot(axis, psi) axle0 is perpendicular to the contact velocity (no side slip).
+    def _roots(coeffs, vel) -> Optional[tuple]:
+        """The two steering angles psi (rad, about the steering axis k) at which the steered
+        axle a(psi) = Rot(k, psi) a0 is perpendicular to the planar contact velocity
+        vel = (vx, vy, 0) (no side slip).
 
         a(psi) . vel = A cos psi + B sin psi + C with A = (a0 - k (k.a0)) . vel,
         B = (k x a0) . vel, C = (k . a0)(k . vel) (Rodrigues); for a steering axis square to the
         axle (C = 0) the roots are phi +- pi/2, phi = atan2(B, A): IK-2 and its flip. None when
-        the velocity vanishes (any angle will do).
+        the velocity vanishes (any angle will do). ``coeffs``: the x and y components of
+        a0 - k (k.a0), k x a0 and (k.a0) k (``_root_coefficients``).
         """
-        ka = axis @ axle0
-        big_a = (axle0 - ka * axis) @ vel
-        big_b = cross3(axis, axle0) @ vel
-        big_c = ka * (axis @ vel)
+        vx, vy = vel
+        big_a = coeffs[0] * vx + coeffs[1] * vy
+        big_b = coeffs[2] * vx + coeffs[3] * vy
+        big_c = coeffs[4] * vx + coeffs[5] * vy
         amp = math.hypot(big_a, big_b)
         if amp < 1e-12:
             return None
@@ -635,66 +789,70 @@ class RoverKinematics:
         d = math.acos(max(-1.0, min(1.0, -big_c / amp)))
         return phi + d, phi - d
 
-    def _wheel_at(self, g, psi, v, w, x_c, rho, z_world) -> tuple:
-        """(contact velocity, axle, tangent) of steered wheel geometry g at angle psi."""
-        _, origin, axis, offset, axle0 = g
-        rot = rodrigues(axis, psi)
-        a = rot @ axle0
-        p, t = self._contact(origin + rot @ offset, a, rho, z_world)
-        return self._planar(v, w, x_c, p), a, t
+    def _branch(self, g, psi, v, w, x_c, ground, z_world) -> tuple:
+        """Refine one steering root by fixed-point iteration (the contact point moves with the
+        angle when the wheel is offset from, or tilted against, its steering axis).
 
-    def _branch(self, g, psi, v, w, x_c, rho, z_world) -> float:
-        """Refine one steering root by fixed-point iteration: the contact point moves with the
-        angle when the wheel is offset from, or tilted against, its steering axis."""
+        Returns (psi, contact velocity, tangent), the last two evaluated at the previous
+        iterate (within 1e-13 rad of psi on convergence)."""
+        coeffs = g[5]
         for _ in range(12):
-            vel, _, _ = self._wheel_at(g, psi, v, w, x_c, rho, z_world)
-            roots = self._roots(g[2], g[4], vel)
+            vel, t = self._wheel_at(g, psi, v, w, x_c, ground, z_world)
+            roots = self._roots(coeffs, vel)
             if roots is None:
-                return psi
-            new = min((psi + wrap_angle(r - psi) for r in roots), key=lambda r: abs(r - psi))
+                return psi, vel, t
+            r0 = psi + wrap_angle(roots[0] - psi)
+            r1 = psi + wrap_angle(roots[1] - psi)
+            new = r0 if abs(r0 - psi) <= abs(r1 - psi) else r1
             if abs(new - psi) < 1e-13:
-                return new
+                return new, vel, t
             psi = new
-        return psi
+        vel, t = self._wheel_at(g, psi, v, w, x_c, ground, z_world)
+        return psi, vel, t
 
     @staticmethod
     def _along(vel, t) -> float:
-        """Signed ground speed along tangent t whose base x-y projection matches vel:
-        vel . t_h / |t_h|^2 (t_h the projection, |t_h| floored at cos(MAX_TILT))."""
-        th2 = max(t[0] * t[0] + t[1] * t[1], math.cos(MAX_TILT) ** 2)
-        return float((vel[0] * t[0] + vel[1] * t[1]) / th2)
+        """Signed ground speed along tangent t whose base x-y projection matches the planar
+        velocity vel: vel . t_h / |t_h|^2 (t_h the projection, |t_h| floored at
+        cos(MAX_TILT))."""
+        th2 = max(t[0] * t[0] + t[1] * t[1], _COS_MAX_TILT2)
+        return (vel[0] * t[0] + vel[1] * t[1]) / th2
 
-    def _solve(self, v, w, x_c, geo, current, lower, upper, rho, z_world):
+    def _solve(self, v, w, x_c, geo, current, lower, upper, ground, z_world):
         """IK for every wheel at (v, w), or None when a steered wheel cannot fit its limits.
 
-        Returns (steering (m,), flipped (m,), ground speed along each tangent (n,), m/s).
+        ground: per wheel (contact angle known, sin rho, cos rho, rho). Returns (steering [m],
+        flipped [m], ground speed along each tangent [n], m/s) as lists.
         """
         m = len(self.steered)
-        steering = np.zeros(m)
-        flipped = np.zeros(m, dtype=bool)
-        speed = np.zeros(len(geo))
-        for k, g in enumerate(geo):
-            s = g[0]
-            if s is None:   # unsteered: (None, centre, None, None, axle)
-                p, t = self._contact(g[1], g[4], rho[k], z_world)
-                speed[k] = self._along(self._planar(v, w, x_c, p), t)
+        steering = [0.0] * m
+        flipped = [False] * m
+        speed = [0.0] * len(geo.steer)
+        radius = self.radius
+        along = self._along
+        for k, g in enumerate(geo.steer):
+            gk = ground[k]
+            if g is None:   # unsteered
+                p, _, t = _contact_frame(geo.centre[k], geo.axle[k], gk[3], z_world, radius)
+                speed[k] = along((v - w * p[1], w * (p[0] - x_c)), t)
                 continue
-            vel, _, _ = self._wheel_at(g, 0.0, v, w, x_c, rho[k], z_world)
-            roots = self._roots(g[2], g[4], vel)
+            s = g[0]
+            vel, _ = self._wheel_at(g, 0.0, v, w, x_c, gk, z_world)
+            roots = self._roots(g[5], vel)
+            lo, hi = lower[s], upper[s]
             if roots is None:       # the wheel's contact does not move: keep its angle
-                cands = [(float(np.clip(current[s], lower[s], upper[s])), False, 0.0)]
+                cands = [(min(max(current[s], lo), hi), False, 0.0)]
             else:
                 cands = []
                 for r in roots:
                     # a root well outside the limits is not refined (the usual flipped one)
-                    if not lower[s] - 0.1 <= wrap_angle(r) <= upper[s] + 0.1:
+                    if not lo - 0.1 <= wrap_angle(r) <= hi + 0.1:
                         continue
-                    psi = self._branch(g, r, v, w, x_c, rho[k], z_world)
-                    vel, _, t = self._wheel_at(g, psi, v, w, x_c, rho[k], z_world)
-                    u = self._along(vel, t)
+                    psi, vel, t = self._branch(g, r, v, w, x_c, gk, z_world)
+                    u = along(vel, t)
                     cands.append((wrap_angle(psi), u < 0.0, u))
                 cands.sort(key=lambda c: c[1])     # the forward-rolling one first
-            choice = self._pick(cands, current[s], lower[s], upper[s])
+            choice = self._pick(cands, current[s], lo, hi)
             if choice is None:
                 return None
             steering[s], flipped[s], speed[k] = choice
@@ -714,13 +872,28 @@ class RoverKinematics:
         return min(fits, key=lambda c: abs(c[0]))
 
     # -- forward kinematics (seed 002 section 4) -----------------------------------------------
-    def _columns(self, frames, point: np.ndarray, k: int) -> list:
-        """[(joint, k_j x (c - p_j))] for the movable joints on wheel k's chain (FK-1)."""
-        out = []
-        for name in self._chains[k]:
-            origin, axis = frames[name]
-            out.append((name, cross3(axis, point - origin)))
-        return out
+    @staticmethod
+    def _carried(chain, point, qdot) -> tuple:
+        """The FK-1 columns at a contact point: (sum over the chain's joints of
+        qdot_j k_j x (c - p_j) without the axle, the axle's column, and the sum of |column|^2
+        over the non-axle joints)."""
+        cx, cy, cz = point
+        vx = vy = vz = 0.0
+        lever2 = 0.0
+        axle_col = (0.0, 0.0, 0.0)
+        for name, origin, axis, is_axle in chain:
+            dx, dy, dz = cx - origin[0], cy - origin[1], cz - origin[2]
+            kx, ky, kz = axis
+            col = (ky * dz - kz * dy, kz * dx - kx * dz, kx * dy - ky * dx)
+            if is_axle:
+                axle_col = col
+                continue
+            rate = float(qdot.get(name, 0.0))
+            vx += rate * col[0]
+            vy += rate * col[1]
+            vz += rate * col[2]
+            lever2 += col[0] * col[0] + col[1] * col[1] + col[2] * col[2]
+        return (vx, vy, vz), axle_col, lever2
 
     def forward(self, q: Mapping[str, float], qdot: Mapping[str, float], attitude=None,
                 contact_angles=None, gyro=None, noise: FKNoise = FKNoise(),
@@ -741,6 +914,12 @@ class RoverKinematics:
                 least squares.
         Returns:
             FKResult (twist in base_link, covariance, residual, ground speeds).
+
+        The weighted normal equations are accumulated per wheel in closed form: wheel k's rows
+        are ``[I, -[c_k]x] (v_b, w_b) = b_k`` with one weight s_k for its three rows, so
+        ``A^T W A = sum_k s_k [[I, -[c_k]x], [[c_k]x, |c_k|^2 I - c_k c_k^T]]`` (+ s_g I in the
+        angular block for the gyro rows) and ``A^T W b = sum_k s_k (b_k, c_k x b_k)``
+        (+ s_g (0, gyro)): the same least squares as stacking the 3n x 6 system.
         """
         noise = noise.validated()
         model = self.model
@@ -748,74 +927,76 @@ class RoverKinematics:
         for name, value in qdot.items():
             if not math.isfinite(float(value)):
                 raise KinematicsError(f'qdot[{name!r}] must be finite')
-        poses, frames = self._poses(q)
-        geo = self.contact_geometry(attitude=attitude, contact_angles=contact_angles,
-                                    poses=poses)
-        rows = 3 * n + (3 if gyro is not None else 0)
-        a = np.zeros((rows, 6))
-        b = np.zeros(rows)
-        weights = np.empty(rows)
-        carrier = np.zeros((n, 3))   # contact-point velocity from all joints but the axle
-        rolling = np.empty(n)
-        wheel_var = noise.wheel_rate ** 2
-        joint_var = noise.joint_rate ** 2
-        for k, wheel in enumerate(model.wheels):
-            c = geo.point[k]
-            rhs = np.zeros(3)
-            var = 0.0
-            for name, col in self._columns(frames, c, k):
-                rate = float(qdot.get(name, 0.0))
-                rhs -= rate * col
-                if name == wheel.joint:
-                    var += wheel_var * float(col @ col)
-                else:
-                    var += joint_var * float(col @ col)
-                    carrier[k] += rate * col
-            rolling[k] = self.radius * float(qdot.get(wheel.joint, 0.0))
-            i = 3 * k
-            a[i:i + 3, :3] = np.eye(3)
-            a[i:i + 3, 3:] = -skew(c)
-            b[i:i + 3] = rhs
-            weights[i:i + 3] = 1.0 / math.sqrt(var)
+        g = None
         if gyro is not None:
             g = np.asarray(gyro, dtype=float).reshape(-1)
             if g.shape != (3,) or not np.all(np.isfinite(g)):
                 raise KinematicsError(f'gyro needs 3 finite rates, got {gyro!r}')
-            a[3 * n:, 3:] = np.eye(3)
-            b[3 * n:] = g
-            weights[3 * n:] = 1.0 / noise.gyro
-        factor = np.ones(n)
+            g = _vec3(g)
+        geo = self._geometry(q)
+        rho = _per_wheel('contact_angles', contact_angles, n, allow_nan=True)
+        contacts = self._contacts(geo.centre, geo.axle, rho, _world_up(attitude))
+        wheel_var = noise.wheel_rate ** 2
+        joint_var = noise.joint_rate ** 2
+        points, rhs, carrier, rolling, base_w2 = [], [], [], [], []
+        for k, wheel in enumerate(model.wheels):
+            c = contacts[k][0]
+            carried, axle_col, lever2 = self._carried(geo.chains[k], c, qdot)
+            omega = float(qdot.get(wheel.joint, 0.0))
+            var = joint_var * lever2 + wheel_var * (axle_col[0] * axle_col[0]
+                                                    + axle_col[1] * axle_col[1]
+                                                    + axle_col[2] * axle_col[2])
+            points.append(c)
+            # FK-1: v_b + w_b x c = -(carried + omega * axle column)
+            rhs.append((-(carried[0] + omega * axle_col[0]), -(carried[1] + omega * axle_col[1]),
+                        -(carried[2] + omega * axle_col[2])))
+            carrier.append(carried)
+            rolling.append(self.radius * omega)
+            base_w2.append(1.0 / var)
+        gyro_w2 = 1.0 / noise.gyro ** 2 if g is not None else 0.0
+        factor = [1.0] * n
         for _ in range(ROBUST_ITERATIONS if robust else 1):
-            rows_w = weights.copy()
-            rows_w[:3 * n] *= np.repeat(factor, 3)
-            twist, cov_unit = _weighted_solve(a, b, rows_w)
+            row_w2 = [b * f * f for b, f in zip(base_w2, factor)]
+            twist, cov_unit = _normal_solve(points, rhs, row_w2, gyro_w2, g)
             if not robust:
                 break
             # Huber weights per wheel on its residual in units of its noise, scaled by the
             # median wheel (so general disagreement over bumps down-weights no one)
-            err = np.sqrt(np.sum(((a @ twist - b)[:3 * n] * weights[:3 * n]).reshape(n, 3) ** 2,
-                                 axis=1))
-            cut = HUBER_K * max(1.0, 1.4826 * float(np.median(err)))
-            new = np.minimum(1.0, cut / np.maximum(err, 1e-12))
-            if np.allclose(new, factor, rtol=1e-3, atol=1e-6):
+            res = _residuals(twist, points, rhs)
+            err = [math.sqrt((r[0] * r[0] + r[1] * r[1] + r[2] * r[2]) * b)
+                   for r, b in zip(res, base_w2)]
+            cut = HUBER_K * max(1.0, 1.4826 * _median(err))
+            new = [min(1.0, cut / max(e, 1e-12)) for e in err]
+            if all(abs(a - b) <= 1e-6 + 1e-3 * abs(b) for a, b in zip(new, factor)):
                 break
             factor = new
-        weights = rows_w
-        res_all = a @ twist - b
-        residual = res_all[:3 * n].reshape(n, 3)
-        chi2 = float(np.sum((res_all * weights) ** 2))
-        dof = max(a.shape[0] - 6, 1)
+        res = _residuals(twist, points, rhs)
+        sq = [r[0] * r[0] + r[1] * r[1] + r[2] * r[2] for r in res]
+        chi2 = math.fsum(s * wgt for s, wgt in zip(sq, row_w2))
+        rows = 3 * n
+        if g is not None:
+            dw = (twist[3] - g[0], twist[4] - g[1], twist[5] - g[2])
+            chi2 += gyro_w2 * (dw[0] * dw[0] + dw[1] * dw[1] + dw[2] * dw[2])
+            rows += 3
+        dof = max(rows - 6, 1)
         scale2 = max(1.0, chi2 / dof)
         cov = scale2 * cov_unit
-        v_b, w_b = twist[:3], twist[3:]
-        moving = v_b + cross_rows(w_b, geo.point) + carrier
-        ground = np.einsum('ij,ij->i', moving, geo.tangent)
-        return FKResult(twist=twist, covariance=0.5 * (cov + cov.T),
+        vx, vy, vz, wx, wy, wz = twist
+        ground = []
+        for (c, _, t), car in zip(contacts, carrier):
+            mx = vx + wy * c[2] - wz * c[1] + car[0]
+            my = vy + wz * c[0] - wx * c[2] + car[1]
+            mz = vz + wx * c[1] - wy * c[0] + car[2]
+            ground.append(mx * t[0] + my * t[1] + mz * t[2])
+        residual = np.array(res)
+        return FKResult(twist=np.array(twist), covariance=0.5 * (cov + cov.T),
                         noise_covariance=0.5 * (cov_unit + cov_unit.T), residual=residual,
-                        residual_norm=np.linalg.norm(residual, axis=1),
-                        residual_rms=float(math.sqrt(np.mean(residual ** 2))),
-                        chi2_dof=chi2 / dof, ground_speed=ground, rolling_speed=rolling,
-                        contacts=geo, wheel_weights=factor)
+                        residual_norm=np.sqrt(np.array(sq)),
+                        residual_rms=math.sqrt(math.fsum(sq) / (3 * n)),
+                        chi2_dof=chi2 / dof, ground_speed=np.array(ground),
+                        rolling_speed=np.array(rolling),
+                        contacts=_contact_arrays(geo.centre, geo.axle, contacts),
+                        wheel_weights=np.array(factor))
 
     def wheel_ground_speeds(self, q: Mapping[str, float], twist, contact_angles=None,
                             attitude=None, qdot: Optional[Mapping[str, float]] = None
@@ -839,19 +1020,111 @@ class RoverKinematics:
         tw = np.asarray(twist, dtype=float).reshape(-1)
         if tw.shape != (6,) or not np.all(np.isfinite(tw)):
             raise KinematicsError(f'twist needs 6 finite values, got {twist!r}')
-        poses, frames = self._poses(q)
-        geo = self.contact_geometry(attitude=attitude, contact_angles=contact_angles,
-                                    poses=poses)
-        out = np.empty(len(self.model.wheels))
+        vx, vy, vz, wx, wy, wz = tw.tolist()
+        geo = self._geometry(q)
+        rho = _per_wheel('contact_angles', contact_angles, len(self.model.wheels),
+                         allow_nan=True)
+        contacts = self._contacts(geo.centre, geo.axle, rho, _world_up(attitude))
         qdot = qdot or {}
-        for k, wheel in enumerate(self.model.wheels):
-            c = geo.point[k]
-            vel = tw[:3] + cross3(tw[3:], c)
-            for name, col in self._columns(frames, c, k):
-                if name != wheel.joint:
-                    vel = vel + float(qdot.get(name, 0.0)) * col
-            out[k] = vel @ geo.tangent[k]
-        return out
+        out = []
+        for (c, _, t), chain in zip(contacts, geo.chains):
+            car, _, _ = self._carried(chain, c, qdot)
+            mx = vx + wy * c[2] - wz * c[1] + car[0]
+            my = vy + wz * c[0] - wx * c[2] + car[1]
+            mz = vz + wx * c[1] - wy * c[0] + car[2]
+            out.append(mx * t[0] + my * t[1] + mz * t[2])
+        return np.array(out)
+
+
+def _root_coefficients(k: tuple, a0: tuple) -> tuple:
+    """x and y components of a0 - k (k.a0), k x a0 and (k.a0) k: the A, B, C of
+    ``RoverKinematics._roots`` are their dot products with the planar contact velocity."""
+    ka = k[0] * a0[0] + k[1] * a0[1] + k[2] * a0[2]
+    kxa = _cross(k, a0)
+    return (a0[0] - ka * k[0], a0[1] - ka * k[1], kxa[0], kxa[1], ka * k[0], ka * k[1])
+
+
+def _world_up(attitude) -> tuple:
+    """World up in base_link coordinates: the bottom row of the rotation base_link -> world
+    (``rotation_from_attitude``; a quaternion is handled in plain floats, same checks)."""
+    if attitude is None:
+        return (0.0, 0.0, 1.0)
+    a = np.asarray(attitude, dtype=float)
+    if a.shape != (4,):
+        return _vec3(rotation_from_attitude(a)[2])
+    x, y, z, w = a.tolist()
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(w)):
+        raise KinematicsError('attitude must be finite')
+    n2 = x * x + y * y + z * z + w * w
+    if n2 < 1e-18:
+        raise KinematicsError('attitude quaternion has zero norm')
+    return (2.0 * (x * z - y * w) / n2, 2.0 * (y * z + x * w) / n2,
+            1.0 - 2.0 * (x * x + y * y) / n2)
+
+
+def _contact_arrays(centres, axles, contacts) -> ContactGeometry:
+    return ContactGeometry(centre=np.array(centres), axle=np.array(axles),
+                           normal=np.array([c[1] for c in contacts]),
+                           point=np.array([c[0] for c in contacts]),
+                           tangent=np.array([c[2] for c in contacts]))
+
+
+def _residuals(twist, points, rhs) -> list:
+    """FK-1 residual per wheel, v_b + w_b x c_k - b_k, m/s."""
+    vx, vy, vz, wx, wy, wz = twist
+    return [(vx + wy * c[2] - wz * c[1] - b[0], vy + wz * c[0] - wx * c[2] - b[1],
+             vz + wx * c[1] - wy * c[0] - b[2]) for c, b in zip(points, rhs)]
+
+
+def _median(values: list) -> float:
+    s = sorted(values)
+    h = len(s) // 2
+    return s[h] if len(s) % 2 else 0.5 * (s[h - 1] + s[h])
+
+
+def _normal_solve(points, rhs, w2, gyro_w2, gyro) -> tuple:
+    """(twist as 6 floats, (A^T W A)^-1) of the weighted FK-1 least squares, from the normal
+    equations accumulated per wheel (``RoverKinematics.forward``). A singular system (every
+    contact collinear) gets the minimum-norm solution by the pseudo-inverse."""
+    s0 = s1x = s1y = s1z = 0.0
+    sxx = sxy = sxz = syy = syz = szz = 0.0
+    rv0 = rv1 = rv2 = rw0 = rw1 = rw2 = 0.0
+    for (cx, cy, cz), (b0, b1, b2), s in zip(points, rhs, w2):
+        s0 += s
+        s1x += s * cx
+        s1y += s * cy
+        s1z += s * cz
+        sxx += s * (cy * cy + cz * cz)
+        syy += s * (cx * cx + cz * cz)
+        szz += s * (cx * cx + cy * cy)
+        sxy -= s * cx * cy
+        sxz -= s * cx * cz
+        syz -= s * cy * cz
+        rv0 += s * b0
+        rv1 += s * b1
+        rv2 += s * b2
+        rw0 += s * (cy * b2 - cz * b1)
+        rw1 += s * (cz * b0 - cx * b2)
+        rw2 += s * (cx * b1 - cy * b0)
+    if gyro is not None:
+        sxx += gyro_w2
+        syy += gyro_w2
+        szz += gyro_w2
+        rw0 += gyro_w2 * gyro[0]
+        rw1 += gyro_w2 * gyro[1]
+        rw2 += gyro_w2 * gyro[2]
+    normal = np.array([[s0, 0.0, 0.0, 0.0, s1z, -s1y],
+                       [0.0, s0, 0.0, -s1z, 0.0, s1x],
+                       [0.0, 0.0, s0, s1y, -s1x, 0.0],
+                       [0.0, -s1z, s1y, sxx, sxy, sxz],
+                       [s1z, 0.0, -s1x, sxy, syy, syz],
+                       [-s1y, s1x, 0.0, sxz, syz, szz]])
+    b = np.array([rv0, rv1, rv2, rw0, rw1, rw2])
+    try:   # 6x6, positive definite unless every contact is collinear
+        cov_unit = np.linalg.inv(normal)
+    except np.linalg.LinAlgError:
+        cov_unit = np.linalg.pinv(normal)
+    return (cov_unit @ b).tolist(), cov_unit
 
 
 def wheel_ground_speeds(model: RoverModel, q: Mapping[str, float], twist, contact_angles=None,
