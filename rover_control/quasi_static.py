@@ -131,21 +131,27 @@ def load_per_unit_mass(up: Sequence[float], specific_force: Optional[Sequence[fl
     return g - acceleration_weight * (s + g)
 
 
+_NEXT = np.array([1, 2, 0])
+_PREV = np.array([2, 0, 1])
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product over the last axis (broadcasting); np.cross is slow on small arrays."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+    """Cross product over the last axis (broadcasting); np.cross (and stacking the three
+    components) is several times slower on these small arrays."""
+    return a.take(_NEXT, -1) * b.take(_PREV, -1) - a.take(_PREV, -1) * b.take(_NEXT, -1)
 
 
 def _unit(v, name: str) -> np.ndarray:
     arr = np.asarray(v, dtype=float).reshape(-1)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+    if arr.shape != (3,):
         raise QuasiStaticError(f'{name} must be 3 finite numbers, got {v!r}')
-    n = float(np.linalg.norm(arr))
+    x, y, z = arr.tolist()
+    n = math.sqrt(x * x + y * y + z * z)
+    if not math.isfinite(n):
+        raise QuasiStaticError(f'{name} must be 3 finite numbers, got {v!r}')
     if n < 1e-9:
         raise QuasiStaticError(f'{name} must be non-zero')
-    return arr / n
+    return np.array([x / n, y / n, z / n])
 
 
 # --------------------------------------------------------------------------------------------
@@ -256,17 +262,36 @@ class QuasiStaticModel:
                                for k in self._joint_axis])
         self._skew2 = self._skew @ self._skew
         self._eye = np.eye(3)[None, :, :]
-        depth = {m.root: 0}
-        joint_depth = []
-        for j in m.joints.values():  # tree order: parents first
-            depth[j.child] = depth[j.parent] + 1
-            joint_depth.append(depth[j.child])
-        self._levels = []
-        for d in sorted(set(joint_depth)):
-            js = np.array([k for k, jd in enumerate(joint_depth) if jd == d])
-            turning = np.flatnonzero([self._turning[k] for k in js])
-            self._levels.append((js, self._joint_parent[js], self._joint_child[js],
-                                 self._r0[js], self._p0[js][:, :, None], turning))
+        # The forward-kinematics walk (tree order: parents first). Per joint: parent and child
+        # link, the fixed origin rotation (None when it is the identity, the usual case) and
+        # offset, the index among the turning joints (-1 for fixed and wheel joints).
+        self._turning_names = [name for name, t in zip(self._joint_names, self._turning) if t]
+        # Fixed joints and wheel joints ending the tree (the wheels) are done in one batch
+        # after the walk: nothing hangs below them and their angle does not matter.
+        parents = set(self._joint_parent.tolist())
+        leaf = [not t and int(self._joint_child[k]) not in parents
+                for k, t in enumerate(self._turning)]
+        self._chain = [(k, int(self._joint_parent[k]), int(self._joint_child[k]))
+                       for k in range(len(self._joint_names)) if not leaf[k]]
+        leaves = np.flatnonzero(leaf)
+        self._leaf_joint = leaves
+        self._leaf_parent = self._joint_parent[leaves]
+        self._leaf_child = self._joint_child[leaves]
+        # Joint transforms at zero angle [r0, p0; 0 1]; the turning joints' rotation blocks
+        # become r0 Rot(k, q) per call.
+        self._joint_tf = np.zeros((len(self._joint_names), 4, 4))
+        self._joint_tf[:, :3, :3] = self._r0
+        self._joint_tf[:, :3, 3] = self._p0
+        self._joint_tf[:, 3, 3] = 1.0
+        self._turn_joint = np.array([self._joint_names.index(n) for n in self._turning_names],
+                                    dtype=int)
+        self._turn_r0 = self._r0[self._turn_joint]
+        self._turn_skew = self._skew[self._turn_joint]
+        self._turn_skew2 = self._skew2[self._turn_joint]
+        self._pose_key = None          # one-entry cache of _poses (same q: same poses)
+        self._pose_value = None
+        self._geometry_key = None      # one-entry cache of _q_geometry
+        self._geometry_value = None
         n_links, n_joints = len(self._links), len(self._joint_names)
         # below[j, l]: link l lies in the subtree moved by joint j.
         below = np.zeros((n_joints, n_links), dtype=bool)
@@ -322,6 +347,7 @@ class QuasiStaticModel:
         below = self._below[self._passive_idx]
         self._passive_moves = below[:, np.tile(self._wheel_link, 3)].astype(float)
         self._passive_mass = below.astype(float) @ self._mass
+        self._below_passive = below.astype(float)
         # Gear constraints are linear in q: their basis never changes. Point constraints
         # (closed four-bar loops) depend on the configuration: recomputed per call.
         self._basis = None if self._point_constraints else self._passive_basis(None)
@@ -369,31 +395,59 @@ class QuasiStaticModel:
     # -- kinematics ---------------------------------------------------------------------------
     def _poses(self, q: Mapping[str, float]):
         """Link rotations R (n_links, 3, 3), positions p (n_links, 3), joint origins and axes
-        (n_joints, 3), all in base_link. Joints of one tree depth are done together."""
-        rot = np.empty((len(self._links), 3, 3))
-        pos = np.empty((len(self._links), 3))
-        rot[0] = np.eye(3)
-        pos[0] = 0.0
-        origins = np.empty((len(self._joint_names), 3))
-        axes = np.empty((len(self._joint_names), 3))
-        angles = np.array([float(q.get(name, 0.0)) if turning else 0.0
-                           for name, turning in zip(self._joint_names, self._turning)])
-        sin, one_minus_cos = np.sin(angles), 1.0 - np.cos(angles)  # (n_joints,)
-        for joints, parents, children, r0, p0, turning in self._levels:
-            r_parent = rot[parents]
-            r_frame = r_parent @ r0
-            origins[joints] = pos[parents] + (r_parent @ p0)[:, :, 0]
-            pos[children] = origins[joints]
-            if turning.size:
-                # Rodrigues: Rot(k, q) = I + sin q K + (1 - cos q) K^2.
-                t = joints[turning]
-                rq = (self._eye + sin[t, None, None] * self._skew[t]
-                      + one_minus_cos[t, None, None] * self._skew2[t])
-                r_frame[turning] = r_frame[turning] @ rq
-            rot[children] = r_frame
+        (n_joints, 3), all in base_link, for joint angles ``q`` (rad; missing = 0; wheel spin
+        ignored). The last result is kept: the same angles give the same (read-only) arrays,
+        so the fallback contact angles and the equilibrium of one cycle share one pass."""
+        key = tuple([float(q.get(name, 0.0)) for name in self._turning_names])
+        if key == self._pose_key:
+            return self._pose_value
+        # Homogeneous transforms: link = parent link @ [r0 Rot(k, q), p0; 0 1], one 4x4 product
+        # per joint of the walk, the joint transforms made for all joints at once (Rodrigues:
+        # Rot(k, q) = I + sin q K + (1 - cos q) K^2).
+        joint_tf = self._joint_tf.copy()
+        if key:
+            angles = np.array(key)
+            turn = (self._eye + np.sin(angles)[:, None, None] * self._turn_skew
+                    + (1.0 - np.cos(angles))[:, None, None] * self._turn_skew2)
+            joint_tf[self._turn_joint, :3, :3] = np.matmul(self._turn_r0, turn)
+        tf = np.empty((len(self._links), 4, 4))
+        tf[0] = np.eye(4)
+        for joint, parent, child in self._chain:
+            tf[child] = tf[parent] @ joint_tf[joint]
+        if self._leaf_child.size:
+            tf[self._leaf_child] = np.matmul(tf[self._leaf_parent], joint_tf[self._leaf_joint])
+        rot = tf[:, :3, :3]
+        pos = tf[:, :3, 3]
+        origins = pos[self._joint_child]
         # A joint's axis is fixed in its child frame (Rot(k, q) k = k).
-        axes[:] = (rot[self._joint_child] @ self._axis[:, :, None])[:, :, 0]
-        return rot, pos, origins, axes
+        axes = np.matmul(rot[self._joint_child], self._axis[:, :, None])[:, :, 0]
+        for arr in (rot, pos, origins, axes):
+            arr.flags.writeable = False
+        self._pose_key, self._pose_value = key, (rot, pos, origins, axes)
+        return self._pose_value
+
+    def _q_geometry(self, poses):
+        """What the equilibrium needs from the joint angles alone (kept for the last poses):
+        wheel axles and centres (n, 3); the total first mass moment sum m_k p_k (3,);
+        per passive joint its axis a_j and a_j x o_j (origin o_j), and a_j x arm_j with
+        ``arm_j = sum_{k below j} m_k (p_k - o_j)`` (the load's generalised force is
+        ``Q_j = a_j . (arm_j x w) = (a_j x arm_j) . w``); the admissible-motion basis."""
+        if poses is self._geometry_key:
+            return self._geometry_value
+        rot, pos, origins, axes = poses
+        wl = self._wheel_link
+        axle = np.matmul(rot[wl], self._wheel_axis[:, :, None])[:, :, 0]
+        centre = pos[wl]
+        m_com = self._mass[:, None] * (pos + np.matmul(rot, self._com_local[:, :, None])[:, :, 0])
+        pj = self._passive_idx
+        o_p, a_p = origins[pj], axes[pj]
+        arm = self._below_passive @ m_com - self._passive_mass[:, None] * o_p
+        basis = self._basis if self._basis is not None else self._passive_basis(poses)
+        geo = dict(axle=axle, centre=centre, m_com_sum=m_com.sum(axis=0), axes=a_p,
+                   axis_x_origin=_cross(a_p, o_p), axis_x_arm=_cross(a_p, arm),
+                   basis_t=np.ascontiguousarray(basis.T))
+        self._geometry_key, self._geometry_value = poses, geo
+        return geo
 
     def _world_point(self, poses, link: str, point) -> np.ndarray:
         rot, pos, _, _ = poses
@@ -422,21 +476,24 @@ class QuasiStaticModel:
             contact_angles: (n,) rad, wheel order.
             up: world up in the body frame (``up_from_quaternion``).
         """
+        rho = self._angles(contact_angles)
+        up = _unit(up, 'up')
+        geo = self._q_geometry(poses if poses is not None else self._poses(q))
+        return self._frames(geo['axle'], geo['centre'], rho, up)
+
+    def _angles(self, contact_angles) -> np.ndarray:
         rho = np.asarray(contact_angles, dtype=float).reshape(-1)
-        if rho.shape != (self.n_wheels,) or not np.all(np.isfinite(rho)):
+        if rho.shape != (self.n_wheels,) or not np.isfinite(rho).all():
             raise QuasiStaticError(f'need {self.n_wheels} finite contact angles, got '
                                    f'{contact_angles!r}')
-        if np.any(np.abs(rho) > 0.5 * math.pi):
+        if (np.abs(rho) > 0.5 * math.pi).any():
             raise QuasiStaticError(f'contact angles {rho} outside [-pi/2, pi/2]')
-        up = _unit(up, 'up')
-        rot, pos, _, _ = poses if poses is not None else self._poses(q)
-        axle = np.einsum('kij,kj->ki', rot[self._wheel_link], self._wheel_axis)
-        return self._frames(axle, pos[self._wheel_link], rho, up)
+        return rho
 
     def _frames(self, axle, centre, rho, up) -> ContactFrames:
-        heading = _cross(axle, up[None, :])
-        norm = np.linalg.norm(heading, axis=1)
-        if np.any(norm < 1e-6):
+        heading = _cross(axle, up)
+        norm = np.sqrt((heading * heading).sum(axis=1))
+        if (norm < 1e-6).any():
             bad = [self.wheel_names[k] for k in np.flatnonzero(norm < 1e-6)]
             raise QuasiStaticError(f'axle of {bad} is vertical: no wheel plane heading')
         heading = heading / norm[:, None]
@@ -453,13 +510,11 @@ class QuasiStaticModel:
         the fallback when no contact-angle estimate is available. A wheel's angle is the
         incline of the body plane in that wheel's plane, rho = atan2(-z.f, z.u)."""
         up = _unit(up, 'up')
-        rot, _, _, _ = self._poses(q)
-        axle = np.einsum('kij,kj->ki', rot[self._wheel_link], self._wheel_axis)
-        heading = np.cross(axle, up)
-        heading /= np.maximum(np.linalg.norm(heading, axis=1), 1e-12)[:, None]
-        inplane_up = np.cross(heading, axle)
-        z = np.array([0.0, 0.0, 1.0])
-        return np.arctan2(-heading @ z, inplane_up @ z)
+        axle = self._q_geometry(self._poses(q))['axle']
+        heading = _cross(axle, up)
+        heading /= np.maximum(np.sqrt((heading * heading).sum(axis=1)), 1e-12)[:, None]
+        inplane_up = _cross(heading, axle)
+        return np.arctan2(-heading[:, 2], inplane_up[:, 2])
 
     # -- equilibrium --------------------------------------------------------------------------
     @property
@@ -472,33 +527,37 @@ class QuasiStaticModel:
                     load: Optional[Sequence[float]] = None) -> Equilibrium:
         """The equilibrium rows for joint angles ``q`` (rad), contact angles (rad), world up in
         the body frame and the load per unit mass (m/s^2, body; default gravity along -up).
+
+        Generalised force of a unit contact-force column d at contact c on passive joint j
+        (axis a_j through o_j), for contacts below j: ``Q_j = a_j . ((c - o_j) x d)
+        = a_j . (c x d) - (a_j x o_j) . d`` (scalar triple product), i.e. the joint axis
+        against the column's moment about base_link minus a per-joint row against its
+        direction: two small matrix products. What depends on q alone is computed once per
+        joint configuration (``_q_geometry``).
         """
         up = _unit(up, 'up')
-        load = -GRAVITY * up if load is None else np.asarray(load, dtype=float).reshape(3)
-        if not np.all(np.isfinite(load)):
-            raise QuasiStaticError(f'load {load!r} is not finite')
-        poses = self._poses(q)
-        frames = self.contact_frames(q, contact_angles, up, poses=poses)
-        rot, pos, origins, axes = poses
-        dirs = np.vstack([frames.normal, frames.tangent, frames.axle])        # (3n, 3)
-        points = np.tile(frames.point, (3, 1))                                 # (3n, 3)
-        com = pos + np.einsum('kij,kj->ki', rot, self._com_local)              # (links, 3)
-        m_com = self._mass[:, None] * com
-
-        pj = self._passive_idx
-        basis = self._basis if self._basis is not None else self._passive_basis(poses)
-        # Generalised force of unit contact-force columns on each passive joint j:
-        # Q_j = axis_j . ((c - o_j) x d) for contacts below joint j, 0 otherwise.
-        lever = _cross(points[None, :, :] - origins[pj][:, None, :], dirs[None, :, :])
-        g_cols = np.einsum('pkc,pc->pk', lever, axes[pj]) * self._passive_moves
-        below = self._below[pj]                                                # (n_p, links)
-        arm = below.astype(float) @ m_com - self._passive_mass[:, None] * origins[pj]
-        g_load = np.einsum('pc,pc->p', axes[pj], _cross(arm, load[None, :]))
-
-        matrix = np.vstack([dirs.T, _cross(points, dirs).T, basis.T @ g_cols])
-        rhs = np.concatenate([-self.total_mass * load,
-                              -_cross(m_com.sum(axis=0), load),
-                              -basis.T @ g_load])
+        if load is None:
+            load = -GRAVITY * up
+        else:
+            load = np.asarray(load, dtype=float).reshape(3)
+            if not np.isfinite(load).all():
+                raise QuasiStaticError(f'load {load!r} is not finite')
+        rho = self._angles(contact_angles)
+        geo = self._q_geometry(self._poses(q))
+        frames = self._frames(geo['axle'], geo['centre'], rho, up)
+        n = self.n_wheels
+        dirs = np.concatenate([frames.normal, frames.tangent, frames.axle])   # (3n, 3)
+        moments = _cross(np.concatenate([frames.point] * 3), dirs)           # (3n, 3)
+        g_cols = (geo['axes'] @ moments.T - geo['axis_x_origin'] @ dirs.T) * self._passive_moves
+        basis_t = geo['basis_t']
+        matrix = np.empty((6 + basis_t.shape[0], 3 * n))
+        matrix[:3] = dirs.T
+        matrix[3:6] = moments.T
+        matrix[6:] = basis_t @ g_cols
+        rhs = np.empty(matrix.shape[0])
+        rhs[:3] = -self.total_mass * load
+        rhs[3:6] = -_cross(geo['m_com_sum'], load)
+        rhs[6:] = -(basis_t @ (geo['axis_x_arm'] @ load))
         return Equilibrium(matrix=matrix, rhs=rhs, rows=self.rows, pattern=self._pattern,
                            frames=frames, load=load, up=up, total_mass=self.total_mass,
                            wheel_radius=self.radius)

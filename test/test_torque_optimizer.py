@@ -108,6 +108,42 @@ def test_fast_equilibrium_equals_virtual_work_with_point_jacobian(qs, model):
         assert np.all(fast.matrix[~fast.pattern] == 0.0)      # the fixed sparsity holds
 
 
+def test_fast_equilibrium_with_rotated_joint_frames_and_the_pose_cache(model):
+    """Joint origins with non-zero rpy (a tilted bogie pivot, a canted steering fork, a
+    cambered middle wheel) exercise every rotation of the forward-kinematics walk and of the
+    batched leaf joints; the one-entry pose cache must never serve stale angles."""
+    with open(config_path('rover_6w.yaml'), encoding='utf-8') as f:
+        cfg = copy.deepcopy(yaml.safe_load(f))
+    tilt = {'left_bogie_joint': [0.05, -0.1, 0.08], 'front_left_steering_joint': [0.0, 0.12, 0.0],
+            'middle_left_wheel_joint': [0.07, 0.0, 0.0]}
+    for link in cfg['links']:
+        joint = link.get('joint', {})
+        if joint.get('name') in tilt:
+            joint['rpy'] = tilt[joint['name']]
+    tilted = QuasiStaticModel(rover_from_dict(cfg, source='tilted'))
+    rng = np.random.default_rng(4)
+    for _ in range(4):
+        q = suspension(rng, model)
+        q.update({n: rng.uniform(-0.5, 0.5) for n in model.joints_of_kind('steering')})
+        rho = rng.uniform(-0.5, 0.5, 6)
+        up = pitched_up(rng.uniform(-0.3, 0.3), rng.uniform(-0.2, 0.2))
+        plane = tilted.body_plane_contact_angles(q, up)         # fills the pose cache with q
+        fast = tilted.equilibrium(q, rho, up)
+        ref = tilted.equilibrium_by_point_jacobian(q, rho, up)
+        assert np.allclose(fast.matrix, ref.matrix, atol=1e-12)
+        assert np.allclose(fast.rhs, ref.rhs, atol=1e-10)
+        # the fallback angles are those of the body plane in each wheel plane (closed form)
+        f = ref.frames
+        inplane_up = np.cross(f.heading, f.axle)
+        assert np.allclose(plane, np.arctan2(-f.heading[:, 2], inplane_up[:, 2]))
+        # same angles again: the same rows; other angles: other rows (no stale cache)
+        assert np.array_equal(tilted.equilibrium(dict(q), rho, up).matrix, fast.matrix)
+        moved = dict(q, left_bogie_joint=q['left_bogie_joint'] + 0.1)
+        assert np.allclose(tilted.equilibrium(moved, rho, up).matrix,
+                           tilted.equilibrium_by_point_jacobian(moved, rho, up).matrix,
+                           atol=1e-12)
+
+
 def test_rows_are_the_wrench_and_one_per_passive_freedom(qs):
     # 6 wrench rows + 3 passive freedoms: the two rockers are ONE freedom (the differential)
     assert qs.rows == ('force_x', 'force_y', 'force_z', 'moment_x', 'moment_y', 'moment_z',
