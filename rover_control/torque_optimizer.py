@@ -100,6 +100,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 import osqp
+from osqp import ext_builtin as _ext
 import scipy.sparse as sp
 
 from rover_control.quasi_static import (Equilibrium, load_per_unit_mass, QuasiStaticModel,
@@ -199,7 +200,8 @@ class TorqueSolution:
     constraints at the solution.  solver_status: the last OSQP status text.  iterations,
     solves: OSQP iterations and solves of this optimisation.  solve_time: s inside OSQP
     (solve_time + polish).  wall_time: s for the whole optimisation.  residual: largest
-    equilibrium residual of the published forces, N or N m.
+    equilibrium residual of the published forces, N or N m.  solve_times, solve_walls: per
+    OSQP solve, s inside OSQP and s of the whole solve call.
     """
 
     torques: np.ndarray
@@ -222,6 +224,7 @@ class TorqueSolution:
     residual: float = 0.0
     ratio_iterations: int = 0
     solve_times: tuple = field(default_factory=tuple)
+    solve_walls: tuple = field(default_factory=tuple)
 
 
 def friction_polygon(facets: int, lateral_ratio: float = 1.0) -> np.ndarray:
@@ -258,6 +261,13 @@ class _Program:
 
     ``mask`` (rows, vars) marks every entry that may ever be non-zero; values live in ``data``
     (CSC order) and ``pos[r, c]`` gives an entry's index in it.
+
+    The solver is OSQP's compiled ``OSQPSolver`` itself (``osqp.ext_builtin``, what
+    ``osqp.OSQP`` wraps): set up once here, then ``update_data_mat`` / ``update_data_vec`` and
+    ``solve``. The Python wrapper's per-call work (re-clipping bounds, a derivative cache, a
+    namespace of the whole info struct on every solve) cost ~40 us a solve, a quarter of an
+    ADMM solve of these programmes; everything it would check is fixed by construction here
+    (CSC with sorted indices, P diagonal hence upper triangular, bounds clipped to +-1e30).
     """
 
     def __init__(self, name: str, mask: np.ndarray, values: np.ndarray, p_diag: np.ndarray,
@@ -277,8 +287,12 @@ class _Program:
         self.q = q.astype(float)
         self.lower = np.maximum(lower.astype(float), -_INF)
         self.upper = np.minimum(upper.astype(float), _INF)
-        self.solver = osqp.OSQP()
-        self.solver.setup(P=p, q=self.q, A=a, l=self.lower, u=self.upper, **settings)
+        self.settings = _ext.OSQPSettings()
+        _ext.osqp_set_default_settings(self.settings)
+        for key, value in settings.items():
+            setattr(self.settings, key, value)
+        self.solver = _ext.OSQPSolver(_ext.CSC(p), self.q, _ext.CSC(a), self.lower, self.upper,
+                                      rows, cols, self.settings)
         self.n_var = cols
 
     def positions(self, rows, cols) -> np.ndarray:
@@ -288,37 +302,45 @@ class _Program:
             raise AssertionError(f'{self.name}: entry outside the sparsity pattern')
         return p
 
-    def push(self, matrix: bool = True, bounds: bool = True):
-        """Hand the changed data to OSQP in one update call (same sparsity: no new setup)."""
-        kw = {}
-        if matrix:
-            kw['Ax'] = self.data
-        if bounds:
-            kw['l'], kw['u'] = self.lower, self.upper
-        if kw:
-            self.solver.update(**kw)
+    def update_settings(self, **changes):
+        """Change OSQP settings (tolerances, max_iter) without a new setup."""
+        for key, value in changes.items():
+            setattr(self.settings, key, value)
+        self.solver.update_settings(self.settings)
 
-    def solve(self):
-        """(status_val, status text, x or None, iterations, time s, polished)."""
-        res = self.solver.solve(raise_error=False)
-        info = res.info
-        spent = float(info.solve_time) + float(info.polish_time)
-        x = np.asarray(res.x, dtype=float) if res.x is not None else None
-        if x is not None and (x.shape != (self.n_var,) or not np.all(np.isfinite(x))):
+    def push(self, matrix: bool = True, bounds: bool = True):
+        """Hand the changed data to OSQP (same sparsity: no new setup; a new A refactors the
+        KKT matrix)."""
+        if matrix:
+            self.solver.update_data_mat(None, None, self.data, None)
+        if bounds:
+            self.solver.update_data_vec(None, self.lower, self.upper)
+
+    def solve(self, log=None):
+        """(status_val, status text, x or None, iterations, time s, polished); the call is
+        added to ``log`` when given."""
+        t0 = time.perf_counter()
+        self.solver.solve()
+        wall = time.perf_counter() - t0
+        info = self.solver.info
+        status = info.status_val
+        spent = info.solve_time + info.polish_time
+        x = self.solver.solution.x if status in _OK else None      # a fresh array
+        if x is not None and (x.shape != (self.n_var,) or not np.isfinite(x).all()):
             x = None
-        return info.status_val, str(info.status), x, int(info.iter), spent, \
-            info.status_polish == 1
+        text, iterations = info.status, info.iter
+        if log is not None:
+            log.add(text, iterations, spent, wall)
+        return status, text, x, iterations, spent, info.status_polish == 1
 
     def solve_refined(self, eps_abs: float, eps_rel: float, log):
         """Solve; if polishing failed (the ADMM iterate is only eps-accurate), continue from it
         once with tolerances ten times tighter. Returns (status_val, x)."""
-        status, text, x, it, spent, polished = self.solve()
-        log.add(text, it, spent)
+        status, text, x, it, spent, polished = self.solve(log)
         if status in _OK and not polished:
-            self.solver.update_settings(eps_abs=eps_abs * 0.1, eps_rel=eps_rel * 0.1)
-            status2, text, x2, it, spent, _ = self.solve()
-            log.add(text, it, spent)
-            self.solver.update_settings(eps_abs=eps_abs, eps_rel=eps_rel)
+            self.update_settings(eps_abs=eps_abs * 0.1, eps_rel=eps_rel * 0.1)
+            status2, text, x2, it, spent, _ = self.solve(log)
+            self.update_settings(eps_abs=eps_abs, eps_rel=eps_rel)
             if status2 in _OK and x2 is not None:
                 status, x = status2, x2
         return status, x
@@ -367,8 +389,8 @@ class TorqueOptimizer:
         if (settings.eps_abs, settings.eps_rel, settings.max_iter) != (
                 old.eps_abs, old.eps_rel, old.max_iter):
             for prog in self._programs():
-                prog.solver.update_settings(eps_abs=settings.eps_abs, eps_rel=settings.eps_rel,
-                                            max_iter=settings.max_iter)
+                prog.update_settings(eps_abs=settings.eps_abs, eps_rel=settings.eps_rel,
+                                     max_iter=settings.max_iter)
 
     def _osqp_settings(self) -> dict:
         s = self.settings
@@ -697,8 +719,7 @@ class TorqueOptimizer:
             prog.data[prog._fricpos] = -s_k
             prog.data[zpos] = -w
             prog.push(bounds=k == 0)            # later iterations change only s and w
-            status, text, x, it, spent, polished = prog.solve()
-            log.add(text, it, spent)
+            status, text, x, it, spent, polished = prog.solve(log)
             if status in _INFEASIBLE:
                 return None
             if status not in _OK or x is None:
@@ -713,10 +734,9 @@ class TorqueOptimizer:
                 # About to stop on an eps-accurate iterate: s* and the stopping test are only
                 # as good as z. Continue this LP once with ten times tighter tolerances.
                 refined = True
-                prog.solver.update_settings(eps_abs=0.1 * s.eps_abs, eps_rel=0.1 * s.eps_rel)
-                status, text, x2, it, spent, _ = prog.solve()
-                prog.solver.update_settings(eps_abs=s.eps_abs, eps_rel=s.eps_rel)
-                log.add(text, it, spent)
+                prog.update_settings(eps_abs=0.1 * s.eps_abs, eps_rel=0.1 * s.eps_rel)
+                status, text, x2, it, spent, _ = prog.solve(log)
+                prog.update_settings(eps_abs=s.eps_abs, eps_rel=s.eps_rel)
                 if status in _OK and x2 is not None:
                     x = x2
                     s_new, z = self._ratio_of(x, contact, lay)
@@ -804,7 +824,8 @@ class TorqueOptimizer:
             active=self._active(nn, tt, used, weight), solver_status=log.last,
             iterations=log.iterations, solves=log.solves, solve_time=log.time,
             wall_time=time.perf_counter() - t0, residual=residual,
-            ratio_iterations=log.ratio_iterations, solve_times=tuple(log.times))
+            ratio_iterations=log.ratio_iterations, solve_times=tuple(log.times),
+            solve_walls=tuple(log.walls))
 
     def _active(self, normal, traction, used, weight) -> str:
         s = self.settings
@@ -831,14 +852,16 @@ class _Log:
         self.solves = 0
         self.time = 0.0
         self.times = []
+        self.walls = []
         self.ratio_iterations = 0
 
-    def add(self, text: str, iterations: int, spent: float):
+    def add(self, text: str, iterations: int, spent: float, wall: float):
         self.last = text
         self.iterations += iterations
         self.solves += 1
         self.time += spent
         self.times.append(spent)
+        self.walls.append(wall)
 
 
 class TorqueFeedforward:
