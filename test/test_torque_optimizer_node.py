@@ -34,6 +34,19 @@ def status(diag):
     return None, {}
 
 
+def wait_status(ros, diag, predicate, timeout=10.0):
+    """Wait until the node's latest diagnostics status satisfies ``predicate(values)``;
+    diagnostics come at 1 Hz (or at once on a level change), so a check right after feeding
+    may find none yet, or one from before the inputs. Returns (status, values)."""
+    ros.wait_for(lambda: status(diag)[0] is not None and predicate(status(diag)[1]), timeout)
+    return status(diag)
+
+
+def cycled(values) -> bool:
+    """The status reports at least one optimisation."""
+    return int(values.get('cycles', 0)) >= 1
+
+
 def level(s) -> int:
     """DiagnosticStatus.level as an int (rclpy gives a one-byte bytes)."""
     return s.level[0] if isinstance(s.level, bytes) else int(s.level)
@@ -104,7 +117,8 @@ def test_feedforward_on_a_slope(processes, ros, config_dir):
     assert torque.sum() / MODEL.wheel_radius == pytest.approx(
         WEIGHT * math.sin(math.radians(20.0)), rel=1e-3)
     assert req.last.data == pytest.approx(math.tan(math.radians(20.0)), abs=1e-3)
-    s, values = status(diag)
+    s, values = wait_status(ros, diag, cycled)
+    assert s is not None, processes.logs()
     assert level(s) == 0 and values['status'] == 'optimal'
     assert values['solver_status'] == 'solved' and int(values['osqp_iterations']) > 0
     assert float(values['osqp_solve_time_ms']) > 0
@@ -127,7 +141,8 @@ def test_contact_angles_rate_and_live_parameters(processes, ros, config_dir):
     assert np.min(np.diff(times)) >= 0.05 - 1e-6              # at most 20 Hz of data time
     assert len(ff) <= 21            # 1 s of data; the first messages may precede discovery
     assert req.last.data == pytest.approx(math.tan(math.radians(15.0)), abs=1e-3)
-    assert '6/6 observed' in status(diag)[1]['contact_angles']
+    _, values = wait_status(ros, diag, cycled)
+    assert '6/6 observed' in values.get('contact_angles', ''), processes.logs()
 
     # too little friction: a warning, the least-slipping distribution, still finite
     assert ros.set_parameters('torque_optimizer', friction=0.2)['friction'].successful
