@@ -181,7 +181,7 @@ observed traction torque (measured, so better than any prediction of the frictio
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 from typing import Mapping, Optional
 
@@ -189,7 +189,6 @@ import numpy as np
 from scipy.linalg import solve_continuous_are
 
 from rover_control.geometry import RoverModel
-from rover_control.kinematics import RoverKinematics
 
 GRAVITY = 9.81                   # m/s^2
 MODES = ('speed_pi', 'lq')
@@ -199,6 +198,10 @@ TORQUE_DEADBAND = 0.02       # N m: below this a wheel's traction says nothing a
 RELEASE_FRACTION = 0.5   # a slip limiter lets go when |S| falls below this share of its set-point
 OBSERVER_WARMUP = 3      # ticks before the traction-torque observer is used
 _EPS = 1e-12
+_DIAG6 = np.arange(6)
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+_LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
+_LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
 
 
 class TractionError(ValueError):
@@ -331,10 +334,7 @@ def slip_ratio(rim_speed, ground_speed, speed_floor: float = 0.01) -> np.ndarray
     v = np.asarray(ground_speed, dtype=float)
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
         raise TractionError('slip_ratio needs finite speeds')
-    lead = np.where(np.abs(x) >= np.abs(v), x, v)
-    direction = np.where(lead < 0.0, -1.0, 1.0)
-    denom = np.maximum(np.maximum(np.abs(x), np.abs(v)), speed_floor)
-    return np.clip(direction * (x - v) / denom, -1.0, 1.0)
+    return _slip_and_direction(x, v, speed_floor)[0]
 
 
 # --------------------------------------------------------------------------------------------
@@ -490,10 +490,13 @@ class GainSchedule:
 # --------------------------------------------------------------------------------------------
 
 def _slip_and_direction(rim_speed: np.ndarray, ground_speed: np.ndarray, floor: float):
-    """(S, d): slip_ratio and the direction of travel it is taken in (+1 / -1)."""
-    lead = np.where(np.abs(rim_speed) >= np.abs(ground_speed), rim_speed, ground_speed)
+    """(S, d): slip_ratio of finite arrays and the direction of travel it is taken in (+1 /
+    -1)."""
+    ax, av = np.abs(rim_speed), np.abs(ground_speed)
+    lead = np.where(ax >= av, rim_speed, ground_speed)
     direction = np.where(lead < 0.0, -1.0, 1.0)
-    return slip_ratio(rim_speed, ground_speed, floor), direction
+    denom = np.maximum(np.maximum(ax, av), floor)
+    return np.clip(direction * (rim_speed - ground_speed) / denom, -1.0, 1.0), direction
 
 
 @dataclass
@@ -587,17 +590,23 @@ class WheelLoop:
         Returns:
             WheelLoopOutput.
         """
-        p = self.params
         n = self.n
         w_sp = _vector('omega_sp', omega_sp, n)
         w = _vector('omega', omega, n)
         v = _vector('ground_speed', ground_speed, n)
-        ff = np.zeros(n) if feedforward is None else _vector('feedforward', feedforward, n)
+        ff = None if feedforward is None else _vector('feedforward', feedforward, n)
         if not (math.isfinite(dt) and dt >= 0.0):
             raise TractionError(f'dt must be finite and >= 0, got {dt}')
+        return self.step_checked(dt, w_sp, w, v, ff, float(speed_uncertainty))
+
+    def step_checked(self, dt: float, w_sp: np.ndarray, w: np.ndarray, v: np.ndarray,
+                     ff: Optional[np.ndarray], speed_uncertainty: float) -> WheelLoopOutput:
+        """``step`` on inputs already validated ((n,) finite float arrays, dt >= 0)."""
+        p = self.params
+        n = self.n
         self._observe(dt, w)
         r = self.wheel.radius
-        floor = p.speed_floor + 2.0 * max(float(speed_uncertainty), 0.0)
+        floor = p.speed_floor + 2.0 * max(speed_uncertainty, 0.0)
         slip, d = _slip_and_direction(r * w, v, floor)
         flipped = d != self._direction
         self._active_hi &= ~flipped
@@ -605,7 +614,9 @@ class WheelLoop:
         self._direction = d
 
         e_w = w_sp - w
-        tau_spd = ff + p.speed_kp * e_w + self.integral
+        tau_spd = p.speed_kp * e_w + self.integral
+        if ff is not None:
+            tau_spd += ff
         tau_d = d * tau_spd
         limited = np.zeros(n, dtype=int)
         lq = p.mode == 'lq'
@@ -704,19 +715,37 @@ class ContactRows:
     known: np.ndarray
     radius: float
 
+    _motion_cache: Optional[tuple] = field(default=None, repr=False, compare=False)
+
+    def _motion(self, w_body) -> tuple:
+        """The parts of the rolling model that depend on w_b only, for one w_b at a time (one
+        tick evaluates them at the prior and the posterior body velocity with the same gyro):
+        (contact-point velocity (n, 3), g along the tangent (n,), centre velocity (n, 3),
+        carrier spin about the axle (n,))."""
+        w_b = np.asarray(w_body, dtype=float)
+        key = (float(w_b[0]), float(w_b[1]), float(w_b[2]))
+        cache = self._motion_cache
+        if cache is not None and cache[0] == key:
+            return cache[1]
+        c_dot = _cross_rows(w_b, self.point) + self.carried
+        g = np.einsum('ij,ij->i', c_dot, self.tangent)
+        o_dot = _cross_rows(w_b, self.centre) + self.centre_carried
+        spin = self.axle @ w_b + self.carrier_rate
+        value = (c_dot, g, o_dot, spin)
+        self._motion_cache = (key, value)
+        return value
+
     def carried_velocity(self, w_body) -> np.ndarray:
         """(n, 3) m/s: each contact point's velocity from w_b and the joint rates (no v_b)."""
-        return _cross_rows(np.asarray(w_body, dtype=float), self.point) + self.carried
+        return self._motion(w_body)[0].copy()
 
     def ground_speeds(self, v_body, w_body) -> np.ndarray:
         """(n,) m/s: t_i . (v_b + w_b x c_i + carried_i), each wheel's travelling speed."""
-        vel = (np.asarray(v_body, dtype=float)[None, :]
-               + _cross_rows(np.asarray(w_body, dtype=float), self.point) + self.carried)
-        return np.einsum('ij,ij->i', vel, self.tangent)
+        return self.tangent @ np.asarray(v_body, dtype=float) + self._motion(w_body)[1]
 
     def offsets(self, w_body) -> np.ndarray:
         """(n,) m/s: the part of ground_speeds that does not depend on v_b."""
-        return self.ground_speeds(np.zeros(3), w_body)
+        return self._motion(w_body)[1].copy()
 
     def rolling_model(self, v_ref, w_body, rim_speed, min_speed: float) -> tuple:
         """Each wheel's travelling speed as an affine function of v_b, ``h_i . v_b + g_i``.
@@ -736,24 +765,23 @@ class ContactRows:
         Returns (h (n, 3), g (n,), inferred (n,) bool).
         """
         v_ref = np.asarray(v_ref, dtype=float)
-        w_b = np.asarray(w_body, dtype=float)
-        h = self.tangent.copy()
-        g = np.einsum('ij,ij->i', self.carried_velocity(w_b), self.tangent)
-        carried_o = _cross_rows(w_b, self.centre) + self.centre_carried
+        _, g, carried_o, spin = self._motion(w_body)
+        h = self.tangent
+        inferred = np.zeros(len(g), dtype=bool)
+        if self.known.all():
+            return h.copy(), g.copy(), inferred
         o_dot = v_ref[None, :] + carried_o
         in_plane = o_dot - np.einsum('ij,ij->i', o_dot, self.axle)[:, None] * self.axle
-        speed = np.linalg.norm(in_plane, axis=1)
+        speed = _norm_rows(in_plane)
         inferred = ~self.known & (speed > min_speed)
-        if np.any(inferred):
-            along = np.einsum('ij,ij->i', in_plane, self.tangent)
-            sign = np.where(np.abs(along) > 0.3 * speed, np.sign(along),
-                            np.where(np.asarray(rim_speed) < 0.0, -1.0, 1.0))
-            t_inf = sign[:, None] * in_plane / np.maximum(speed, _EPS)[:, None]
-            spin = self.axle @ w_b + self.carrier_rate
-            g_inf = np.einsum('ij,ij->i', t_inf, carried_o) - self.radius * spin
-            h = np.where(inferred[:, None], t_inf, h)
-            g = np.where(inferred, g_inf, g)
-        return h, g, inferred
+        if not inferred.any():
+            return h.copy(), g.copy(), inferred
+        along = np.einsum('ij,ij->i', in_plane, self.tangent)
+        sign = np.where(np.abs(along) > 0.3 * speed, np.sign(along),
+                        np.where(np.asarray(rim_speed) < 0.0, -1.0, 1.0))
+        t_inf = sign[:, None] * in_plane / np.maximum(speed, _EPS)[:, None]
+        g_inf = np.einsum('ij,ij->i', t_inf, carried_o) - self.radius * spin
+        return (np.where(inferred[:, None], t_inf, h), np.where(inferred, g_inf, g), inferred)
 
     def travel_speeds(self, v_body, w_body, rim_speed, min_speed: float) -> tuple:
         """Ground speeds, with each unknown-angle wheel's tangent taken from its own motion
@@ -766,84 +794,165 @@ class WheelGeometry:
     """Contact frames, contact-point velocities and ground speeds of a RoverModel's wheels.
 
     The contact frames (seed 002 contact frame C_i: tangent, normal, axle, contact point, with
-    the ground taken parallel to the body where a contact angle is unknown) are
-    ``rover_control.kinematics.RoverKinematics.contact_geometry``'s, so there is one definition.
-    What this adds is each contact point's velocity carried by the suspension and steering
-    joints (every joint on the wheel's chain but its own axle), ``sum_j qdot_j k_j x (c_i - p_j)``,
-    as a 3-vector, which the velocity filter needs for its side-slip and normal rows. A wheel's
-    travelling speed is then ``t_i . (v_b + w_b x c_i + carried_i)``, the same number as
+    the ground taken parallel to the body where a contact angle is unknown) are those of
+    ``rover_control.kinematics.RoverKinematics.contact_geometry``, computed here for all wheels
+    at once (the 100 Hz path; the tests assert both give the same ground speeds). What this adds
+    is each contact point's velocity carried by the suspension and steering joints (every joint
+    on the wheel's chain but its own axle), ``sum_j qdot_j k_j x (c_i - p_j)``, as a 3-vector,
+    which the velocity filter needs for its side-slip and normal rows. A wheel's travelling
+    speed is then ``t_i . (v_b + w_b x c_i + carried_i)``, the same number as
     ``kinematics.wheel_ground_speeds`` (asserted in the tests): rolling without slip makes it
     ``r omega_i``, the ``v`` of seed 002's slip ratio.
+
+    Cost: the constant joint origins and axes and which joints carry which wheel are derived
+    once here; ``rows`` walks the tree once with 3x3 rotations in plain floats (a wheel's own
+    spin does not move its centre or axle, so wheel joints are not rotated) and does the rest
+    as (n, 3) array algebra.
     """
 
     def __init__(self, model: RoverModel):
         self.model = model
-        self.kinematics = RoverKinematics(model)
-        self._origins = {name: j.origin() for name, j in model.joints.items()}
-        self._chains = [tuple(j.name for j in model.chain(w.link)
-                              if j.kind != 'fixed' and j.name != w.joint)
-                        for w in model.wheels]
+        self.n = len(model.wheels)
+        self.radius = float(model.wheel_radius)
+        wheel_joints = {w.joint for w in model.wheels}
+        chains = [tuple(j.name for j in model.chain(w.link)
+                        if j.kind != 'fixed' and j.name != w.joint) for w in model.wheels]
+        self._tree = []
+        for name, joint in model.joints.items():
+            origin = joint.origin()
+            r0 = origin[:3, :3]
+            rotates = joint.kind != 'fixed' and name not in wheel_joints
+            self._tree.append((name, joint.parent, joint.child,
+                               None if np.array_equal(r0, np.eye(3)) else _m9(r0),
+                               tuple(float(c) for c in origin[:3, 3]),
+                               tuple(float(c) for c in joint.axis), rotates))
+        self._root = model.root
+        self._wheel_joints = tuple(w.joint for w in model.wheels)
+        self._carrier_joints = tuple(dict.fromkeys(j for chain in chains for j in chain))
+        self._on_chain = np.zeros((self.n, len(self._carrier_joints)))   # (n, joints): 0 / 1
+        for k, chain in enumerate(chains):
+            for j in chain:
+                self._on_chain[k, self._carrier_joints.index(j)] = 1.0
+        self._e_z = np.array([0.0, 0.0, 1.0])
+
+    def frames(self, q: Mapping[str, float]) -> dict:
+        """Per joint: (origin point, unit axis) as 3-tuples in base_link at joint angles q
+        (rad), as ``RoverModel.joint_frames`` (wheel joints' own angles do not matter). Plain
+        floats: on 3x3 matrices they are several times faster than numpy."""
+        rot = {self._root: _I9}
+        pos = {self._root: (0.0, 0.0, 0.0)}
+        out = {}
+        for name, parent, child, r0, p0, axis, rotates in self._tree:
+            r_p = rot[parent]
+            r_f = r_p if r0 is None else _mm9(r_p, r0)
+            d = _mv9(r_p, p0)
+            p_p = pos[parent]
+            p_f = (p_p[0] + d[0], p_p[1] + d[1], p_p[2] + d[2])
+            out[name] = (p_f, _mv9(r_f, axis))
+            if rotates:
+                angle = float(q.get(name, 0.0))
+                if angle != 0.0:
+                    r_f = _mm9(r_f, _rot9(axis, angle))
+            rot[child] = r_f
+            pos[child] = p_f
+        return out
 
     def rows(self, q: Mapping[str, float], qdot: Mapping[str, float], rotation: np.ndarray,
              contact_angles=None) -> ContactRows:
         """ContactRows at joint angles q (rad), joint rates qdot (rad/s), attitude ``rotation``
         (base_link -> world), contact angles (n,) rad with NaN for unknown (or None)."""
-        model = self.model
-        n = len(model.wheels)
+        n = self.n
         rho = None
         if contact_angles is not None:
             rho = np.asarray(contact_angles, dtype=float).reshape(-1)
             if rho.shape != (n,):
                 raise TractionError(f'contact_angles: need {n} values, got {rho.size}')
-        poses = {model.root: np.eye(4)}
-        frames = {}
-        for name, joint in model.joints.items():
-            frame = poses[joint.parent] @ self._origins[name]
-            frames[name] = (frame[:3, 3], frame[:3, :3] @ joint.axis)
-            angle = float(q.get(name, 0.0)) if joint.kind != 'fixed' else 0.0
-            if angle != 0.0:
-                child = frame.copy()
-                child[:3, :3] = frame[:3, :3] @ _axis_angle(joint.axis, angle)
-                poses[joint.child] = child
-            else:
-                poses[joint.child] = frame
-        geo = self.kinematics.contact_geometry(attitude=rotation, contact_angles=rho,
-                                               poses=poses)
-        carried = np.zeros((n, 3))
-        centre_carried = np.zeros((n, 3))
-        carrier_rate = np.zeros(n)
-        for k in range(n):
-            c, o, a = geo.point[k], geo.centre[k], geo.axle[k]
-            for name in self._chains[k]:
-                rate = float(qdot.get(name, 0.0))
-                if rate:
-                    origin, axis = frames[name]
-                    carried[k] += rate * _cross(axis, c - origin)
-                    centre_carried[k] += rate * _cross(axis, o - origin)
-                    carrier_rate[k] += rate * float(axis @ a)
+        frames = self.frames(q)
+        centre = np.array([frames[j][0] for j in self._wheel_joints])
+        axle = np.array([frames[j][1] for j in self._wheel_joints])
+        # the normal: ground parallel to the base x-y plane, or tilted by the contact angle
+        # about the axle from the world-level direction (kinematics.contact_geometry)
+        normal = self._e_z[None, :] - axle[:, 2:3] * axle
+        normal /= np.maximum(_norm_rows(normal), 1e-12)[:, None]
         known = np.zeros(n, dtype=bool) if rho is None else np.isfinite(rho)
-        return ContactRows(tangent=geo.tangent, normal=geo.normal, axle=geo.axle,
-                           point=geo.point, carried=carried, centre=geo.centre,
-                           centre_carried=centre_carried, carrier_rate=carrier_rate,
-                           known=known, radius=float(model.wheel_radius))
+        if known.any():
+            z_world = np.asarray(rotation, dtype=float)[2]     # world up in base_link
+            f = _cross_rr(axle, np.broadcast_to(z_world, (n, 3)))
+            f /= np.maximum(_norm_rows(f), 1e-12)[:, None]
+            u = _cross_rr(f, axle)
+            angle = np.where(known, rho, 0.0)
+            tilted = -np.sin(angle)[:, None] * f + np.cos(angle)[:, None] * u
+            normal = np.where(known[:, None], tilted, normal)
+        point = centre - self.radius * normal
+        tangent = _cross_rr(axle, normal)
+        tangent /= np.maximum(_norm_rows(tangent), 1e-12)[:, None]
+        # velocities carried by the joints on each wheel's chain (but its own axle): with
+        # Omega_i = sum_j qdot_j k_j and M_i = sum_j qdot_j k_j x p_j over the chain,
+        # sum_j qdot_j k_j x (c - p_j) = Omega_i x c - M_i for any point c of the wheel
+        joints = self._carrier_joints
+        rates = np.array([float(qdot.get(j, 0.0)) for j in joints])
+        spin = rates[:, None] * np.array([frames[j][1] for j in joints])      # qdot_j k_j
+        moment = _cross_rr(spin, np.array([frames[j][0] for j in joints]))   # qdot_j k_j x p_j
+        omega = self._on_chain @ spin
+        carried_m = self._on_chain @ moment
+        both = _cross_rr(np.concatenate([omega, omega]), np.concatenate([point, centre]))
+        carried = both[:n] - carried_m
+        centre_carried = both[n:] - carried_m
+        carrier_rate = np.einsum('ij,ij->i', omega, axle)
+        return ContactRows(tangent=tangent, normal=normal, axle=axle, point=point,
+                           carried=carried, centre=centre, centre_carried=centre_carried,
+                           carrier_rate=carrier_rate, known=known, radius=self.radius)
 
 
-def _cross(a, b) -> np.ndarray:
-    """a x b of two 3-vectors (np.cross is ~10x slower on single vectors)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+_I9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+
+
+def _m9(m) -> tuple:
+    """A 3x3 matrix as a row-major 9-tuple of floats."""
+    return tuple(float(c) for c in np.asarray(m, dtype=float).reshape(9))
+
+
+def _mm9(a: tuple, b: tuple) -> tuple:
+    """Product of two row-major 3x3 9-tuples."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = b
+    return (a0 * b0 + a1 * b3 + a2 * b6, a0 * b1 + a1 * b4 + a2 * b7, a0 * b2 + a1 * b5 + a2 * b8,
+            a3 * b0 + a4 * b3 + a5 * b6, a3 * b1 + a4 * b4 + a5 * b7, a3 * b2 + a4 * b5 + a5 * b8,
+            a6 * b0 + a7 * b3 + a8 * b6, a6 * b1 + a7 * b4 + a8 * b7, a6 * b2 + a7 * b5 + a8 * b8)
+
+
+def _mv9(a: tuple, v: tuple) -> tuple:
+    """A row-major 3x3 9-tuple times a 3-tuple."""
+    x, y, z = v
+    return (a[0] * x + a[1] * y + a[2] * z, a[3] * x + a[4] * y + a[5] * z,
+            a[6] * x + a[7] * y + a[8] * z)
+
+
+def _rot9(k: tuple, angle: float) -> tuple:
+    """Rotation by ``angle`` rad about the unit axis k (Rodrigues), as a 9-tuple."""
+    c, s = math.cos(angle), math.sin(angle)
+    v = 1.0 - c
+    x, y, z = k
+    return (c + x * x * v, x * y * v - z * s, x * z * v + y * s,
+            y * x * v + z * s, c + y * y * v, y * z * v - x * s,
+            z * x * v - y * s, z * y * v + x * s, c + z * z * v)
+
+
+def _norm_rows(a: np.ndarray) -> np.ndarray:
+    """(n,) Euclidean norms of the rows of an (n, 3) array."""
+    return np.sqrt(np.einsum('ij,ij->i', a, a))
+
+
+def _cross_rr(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a_k x b_k for the rows of two (n, 3) arrays (one einsum with the Levi-Civita symbol:
+    several times faster than np.cross on a few rows)."""
+    return np.einsum('ijk,nj,nk->ni', _LEVI_CIVITA, a, b)
 
 
 def _cross_rows(w, p: np.ndarray) -> np.ndarray:
-    """w x p_k for every row p_k of an (n, 3) array."""
-    return np.stack([w[1] * p[:, 2] - w[2] * p[:, 1], w[2] * p[:, 0] - w[0] * p[:, 2],
-                     w[0] * p[:, 1] - w[1] * p[:, 0]], axis=1)
-
-
-def _axis_angle(axis, angle: float) -> np.ndarray:
-    k = np.asarray(axis, dtype=float)
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
+    """w x p_k for every row p_k of an (n, 3) array: p @ [w]x'."""
+    w0, w1, w2 = float(w[0]), float(w[1]), float(w[2])
+    return p @ np.array([[0.0, w2, -w1], [-w2, 0.0, w0], [w1, -w0, 0.0]])
 
 
 # --------------------------------------------------------------------------------------------
@@ -881,6 +990,7 @@ class BodyVelocityEstimator:
         if velocity is not None:
             self.x[:3] = _vector('velocity', velocity, 3)
         self.P = np.diag([self.initial_speed_sigma ** 2] * 3 + [self.initial_bias_sigma ** 2] * 3)
+        self._F = np.eye(6)
 
     @property
     def velocity(self) -> np.ndarray:
@@ -895,22 +1005,28 @@ class BodyVelocityEstimator:
     @property
     def speed_sigma(self) -> float:
         """1-sigma of the velocity estimate (largest axis), m/s."""
-        return float(math.sqrt(max(np.max(np.diag(self.P)[:3]), 0.0)))
+        P = self.P
+        return math.sqrt(max(P[0, 0], P[1, 1], P[2, 2], 0.0))
 
     def predict(self, dt: float, rotation: np.ndarray, specific_force):
-        """Propagate by ``dt`` s with the IMU's specific force (body, m/s^2)."""
+        """Propagate by ``dt`` s with the IMU's specific force (body, m/s^2).
+
+        ``P <- F P F' + Qd`` with ``F = [[I, -R dt], [0, I]]`` (velocity driven by the bias).
+        """
         if dt <= 0.0:
             return
         f = _vector('specific_force', specific_force, 3)
         R = np.asarray(rotation, dtype=float)
-        acc = R @ (f - self.x[3:]) + np.array([0.0, 0.0, -GRAVITY])
+        acc = R @ (f - self.x[3:])
+        acc[2] -= GRAVITY
         self.x[:3] += acc * dt
-        F = np.eye(6)
-        F[:3, 3:] = -R * dt
-        Qd = np.zeros((6, 6))
-        Qd[:3, :3] = np.eye(3) * (self.accel_noise * dt) ** 2
-        Qd[3:, 3:] = np.eye(3) * self.bias_walk ** 2 * dt
-        self.P = F @ self.P @ F.T + Qd
+        F = self._F
+        F[:3, 3:] = R * -dt
+        P = F @ self.P @ F.T
+        P[_DIAG6, _DIAG6] += (self.accel_noise * dt) ** 2, (self.accel_noise * dt) ** 2, \
+            (self.accel_noise * dt) ** 2, self.bias_walk ** 2 * dt, self.bias_walk ** 2 * dt, \
+            self.bias_walk ** 2 * dt
+        self.P = P
 
     def update(self, H, y, var, gate: float = 9.0, sides=None) -> np.ndarray:
         """Sequential gated scalar updates ``H[k] . v = y[k]`` (variance var[k], m^2/s^2).
@@ -920,6 +1036,14 @@ class BodyVelocityEstimator:
         other sign is always taken (a wheel can only slip the way its torque pushes it, so an
         innovation the other way says the estimate, not the wheel, is off). Rows are taken
         most-consistent first. Returns the (m,) mask of rows accepted.
+
+        How it is computed. Every row observes the velocity only (``h = (h_v, 0)``), so after
+        any number of scalar updates the covariance is ``P = P0 - C A C'`` with ``C = P0[:, :3]``
+        (6x3, the prior's velocity columns) and ``A`` a symmetric 3x3; by induction, with
+        ``b = P0_vv h_v``, ``u = h_v - A b``: ``P h' = C u``, ``s = h P h' + var = b . u + var``,
+        ``x += C u nu / s`` and ``A += u u' / s``. So the sequential loop (gates included) runs
+        in three dimensions on plain floats, and the 6x6 covariance is formed once: exactly the
+        sequential Kalman update, without a 6x6 product per row.
         """
         H = np.atleast_2d(np.asarray(H, dtype=float))
         y = np.asarray(y, dtype=float).reshape(-1)
@@ -929,22 +1053,47 @@ class BodyVelocityEstimator:
         accepted = np.zeros(m, dtype=bool)
         if m == 0:
             return accepted
-        order = np.argsort(np.abs(y - H @ self.x[:3]))
+        P = self.P
+        (p00, p01, p02), (_, p11, p12), (_, _, p22) = P[:3, :3].tolist()
+        x0, x1, x2 = self.x[:3].tolist()
+        order = np.argsort(np.abs(y - H @ self.x[:3])).tolist()
+        rows, yl, varl, sidel = H.tolist(), y.tolist(), var.tolist(), sides.tolist()
+        a00 = a01 = a02 = a11 = a12 = a22 = 0.0     # A
+        w0 = w1 = w2 = 0.0                           # x - x0 = C w
         for k in order:
-            h = np.zeros(6)
-            h[:3] = H[k]
-            s = float(h @ self.P @ h) + var[k]
-            nu = float(y[k] - h @ self.x)
+            h0, h1, h2 = rows[k]
+            b0 = p00 * h0 + p01 * h1 + p02 * h2
+            b1 = p01 * h0 + p11 * h1 + p12 * h2
+            b2 = p02 * h0 + p12 * h1 + p22 * h2
+            u0 = h0 - (a00 * b0 + a01 * b1 + a02 * b2)
+            u1 = h1 - (a01 * b0 + a11 * b1 + a12 * b2)
+            u2 = h2 - (a02 * b0 + a12 * b1 + a22 * b2)
+            s = b0 * u0 + b1 * u1 + b2 * u2 + varl[k]
+            nu = yl[k] - (h0 * x0 + h1 * x1 + h2 * x2)
             if not (s > 0 and math.isfinite(nu)):
                 continue
-            if nu * nu > gate * s and sides[k] * nu >= 0.0:
+            if nu * nu > gate * s and sidel[k] * nu >= 0.0:
                 continue
-            gain = self.P @ h / s
-            self.x += gain * nu
-            ikh = np.eye(6) - np.outer(gain, h)
-            self.P = ikh @ self.P @ ikh.T + var[k] * np.outer(gain, gain)   # Joseph form
+            g = nu / s
+            x0 += (p00 * u0 + p01 * u1 + p02 * u2) * g
+            x1 += (p01 * u0 + p11 * u1 + p12 * u2) * g
+            x2 += (p02 * u0 + p12 * u1 + p22 * u2) * g
+            w0 += u0 * g
+            w1 += u1 * g
+            w2 += u2 * g
+            a00 += u0 * u0 / s
+            a01 += u0 * u1 / s
+            a02 += u0 * u2 / s
+            a11 += u1 * u1 / s
+            a12 += u1 * u2 / s
+            a22 += u2 * u2 / s
             accepted[k] = True
-        self.P = 0.5 * (self.P + self.P.T)
+        if accepted.any():
+            C = P[:, :3]
+            A = np.array([[a00, a01, a02], [a01, a11, a12], [a02, a12, a22]])
+            self.x += C @ np.array([w0, w1, w2])
+            P = P - C @ A @ C.T
+        self.P = 0.5 * (P + P.T)
         return accepted
 
 
@@ -1054,13 +1203,16 @@ class TractionController:
         n = self.n
         if not math.isfinite(t):
             raise TractionError(f't must be finite, got {t}')
-        missing = [j for j in self.wheel_joints if j not in velocity]
-        if missing:
-            raise TractionError(f'joint velocities lack wheel joints {missing}')
+        try:
+            omega = np.array([velocity[j] for j in self.wheel_joints], dtype=float)
+        except KeyError:
+            missing = [j for j in self.wheel_joints if j not in velocity]
+            raise TractionError(f'joint velocities lack wheel joints {missing}') from None
         for name, values in (('joint position', position), ('joint velocity', velocity)):
-            bad = [k for k, v in values.items() if not math.isfinite(v)]
-            if bad:
-                raise TractionError(f'{name} not finite for {bad}')
+            if not math.isfinite(sum(values.values())):   # one pass; the names only if not
+                bad = [k for k, v in values.items() if not math.isfinite(v)]
+                if bad:
+                    raise TractionError(f'{name} not finite for {bad}')
         w_sp = _vector('setpoints', setpoints, n)
         ff = None
         if feedforward is not None and self.params.use_feedforward:
@@ -1068,7 +1220,6 @@ class TractionController:
         rot = quaternion_matrix(imu.orientation)
         gyro = _vector('angular_velocity', imu.angular_velocity, 3)
         accel = _vector('linear_acceleration', imu.linear_acceleration, 3)
-        omega = np.array([float(velocity[j]) for j in self.wheel_joints])
 
         dt = 0.0 if self._t is None else t - self._t
         if dt < 0.0 or dt > self.MAX_GAP:
@@ -1079,15 +1230,15 @@ class TractionController:
         est = self.estimator
         est.predict(dt, rot, accel)
         r = self.wheel_model.radius
+        rim = r * omega
         if dt > 0.0:
-            trusted = self._correct(rows, rot, gyro, r * omega)
+            trusted = self._correct(rows, rot, gyro, rim)
         else:
             trusted = np.zeros(n, dtype=bool)
-        v_body = rot.T @ est.velocity
-        rim = r * omega
+        v_body = rot.T @ est.x[:3]
         sigma = est.speed_sigma
-        ground, _ = rows.travel_speeds(v_body, gyro, rim, self._motion_floor())
-        out = self.loop.step(dt, w_sp, omega, ground, ff, speed_uncertainty=sigma)
+        ground, _ = rows.travel_speeds(v_body, gyro, rim, self._motion_floor(sigma))
+        out = self.loop.step_checked(dt, w_sp, omega, ground, ff, sigma)
         # a wheel slips when its slip has the sign of its traction force (r F_t = tau - J
         # domega/dt, the loop's observer): "braking" slip of a wheel that pushes forward is a
         # wrong estimate, not slip
@@ -1096,12 +1247,12 @@ class TractionController:
         slipping = (np.abs(out.slip) > self.params.trust_slip) & ~contradicted
         self._last_slip_time[slipping] = t
         torque = out.torque
-        if not np.all(np.isfinite(torque)):   # cannot happen with finite inputs; never send NaN
+        if not np.isfinite(torque).all():   # cannot happen with finite inputs; never send NaN
             torque = np.zeros(n)
             self.loop.reset()
         return TractionOutput(torque=torque, slip=out.slip, ground_speed=ground, rim_speed=rim,
                               limited=out.limited, saturated=out.saturated, trusted=trusted,
-                              body_velocity=v_body, velocity_sigma=est.speed_sigma, dt=dt)
+                              body_velocity=v_body, velocity_sigma=sigma, dt=dt)
 
     def _correct(self, rows: ContactRows, rot: np.ndarray, gyro: np.ndarray,
                  rim: np.ndarray) -> np.ndarray:
@@ -1124,49 +1275,47 @@ class TractionController:
           contact-angle uncertainty times the speed (at least ``reference_speed``, so a wrong
           fallback normal cannot pin the velocity at low speed). Both hold however much a wheel
           slips along its track. Gated.
+
+        The rows go to the filter wheel by wheel (rolling, side, normal), the order in which
+        ties of consistency are broken.
         """
         p = self.params
         est = self.estimator
         n = self.n
-        v_prior = rot.T @ est.velocity
-        speed = float(np.linalg.norm(v_prior))
-        h_roll, g_roll, inferred = rows.rolling_model(v_prior, gyro, rim, self._motion_floor())
-        carried = rows.carried_velocity(gyro)
+        v_prior = rot.T @ est.x[:3]
+        speed = math.sqrt(float(v_prior @ v_prior))
+        h_roll, g_roll, inferred = rows.rolling_model(v_prior, gyro, rim,
+                                                      self._motion_floor(est.speed_sigma))
+        carried = rows._motion(gyro)[0]
         normal_sigma = np.where(rows.known, speed * KNOWN_ANGLE_SIGMA,
                                 max(speed, p.reference_speed) * UNKNOWN_ANGLE_SIGMA)
         noise2 = p.wheel_speed_noise ** 2
         use = self._t - self._last_slip_time > p.trust_holdoff
         traction = self.loop.traction_torque      # r F_t: its sign is the way a wheel slips
         side = np.where(np.abs(traction) > TORQUE_DEADBAND, np.sign(traction), 0.0)
-        h, y, var, sides, wheel = [], [], [], [], []
-        for k in range(n):
-            if use[k]:
-                h.append(h_roll[k])
-                y.append(rim[k] - g_roll[k])
-                var.append(noise2)
-                sides.append(side[k])
-                wheel.append(k)
-            h.append(rows.axle[k])
-            y.append(-rows.axle[k] @ carried[k])
-            var.append(noise2)
-            sides.append(0.0)
-            wheel.append(-1)
-            if not inferred[k]:
-                h.append(rows.normal[k])
-                y.append(-rows.normal[k] @ carried[k])
-                var.append(noise2 + normal_sigma[k] ** 2)
-                sides.append(0.0)
-                wheel.append(-1)
-        accepted = est.update(np.array(h) @ rot.T, y, var, p.slip_gate, sides)
-        trusted = np.zeros(n, dtype=bool)
-        for ok, k in zip(accepted, wheel):
-            if k >= 0:
-                trusted[k] = ok
-        return trusted
+        # candidate rows per wheel: (rolling, side slip, normal), kept by `take`
+        h = np.stack([h_roll, rows.axle, rows.normal], axis=1)              # (n, 3, 3)
+        y = np.stack([rim - g_roll, -np.einsum('ij,ij->i', rows.axle, carried),
+                      -np.einsum('ij,ij->i', rows.normal, carried)], axis=1)
+        var = np.empty((n, 3))
+        var[:, :2] = noise2
+        var[:, 2] = noise2 + normal_sigma ** 2
+        sides = np.zeros((n, 3))
+        sides[:, 0] = side
+        take = np.ones((n, 3), dtype=bool)
+        take[:, 0] = use
+        take[:, 2] = ~inferred
+        take = take.reshape(-1)
+        accepted = est.update(h.reshape(-1, 3)[take] @ rot.T, y.reshape(-1)[take],
+                              var.reshape(-1)[take], p.slip_gate, sides.reshape(-1)[take])
+        trusted = np.zeros(3 * n, dtype=bool)
+        trusted[np.flatnonzero(take)] = accepted
+        return trusted.reshape(n, 3)[:, 0] & use
 
-    def _motion_floor(self) -> float:
-        """m/s: slower than this a wheel's direction of motion is noise, not the ground."""
-        return max(0.5 * self.params.speed_floor, 3.0 * self.estimator.speed_sigma)
+    def _motion_floor(self, sigma: float) -> float:
+        """m/s: slower than this a wheel's direction of motion is noise, not the ground (sigma:
+        the velocity estimate's 1-sigma, m/s)."""
+        return max(0.5 * self.params.speed_floor, 3.0 * sigma)
 
 
 def straight_setpoints(model: RoverModel, speed: float) -> np.ndarray:

@@ -431,3 +431,55 @@ def test_configure_redesigns_the_gains_at_once(model):
     before = ctl.loop.schedule.gains(0.05)[0, 1]
     ctl.configure(TractionParams(q_integral=4 * TractionParams().q_integral))
     assert ctl.loop.schedule.gains(0.05)[0, 1] == pytest.approx(2.0 * before)
+
+
+def _reference_update(x, P, H, y, var, gate, sides):
+    """Sequential gated scalar Kalman updates on the full 6-state, Joseph form, as textbooks
+    write them (the estimator computes the same in the 3-d subspace its rows live in)."""
+    x, P = x.copy(), P.copy()
+    order = np.argsort(np.abs(y - H @ x[:3]))
+    accepted = np.zeros(len(y), dtype=bool)
+    for k in order:
+        h = np.concatenate([H[k], np.zeros(3)])
+        s = h @ P @ h + var[k]
+        nu = y[k] - h @ x
+        if nu * nu > gate * s and sides[k] * nu >= 0.0:
+            continue
+        gain = P @ h / s
+        x = x + gain * nu
+        ikh = np.eye(6) - np.outer(gain, h)
+        P = ikh @ P @ ikh.T + var[k] * np.outer(gain, gain)
+        accepted[k] = True
+    return x, P, accepted
+
+
+def test_estimator_update_equals_the_textbook_sequential_joseph_update():
+    rng = np.random.default_rng(11)
+    for trial in range(20):
+        est = BodyVelocityEstimator()
+        a = rng.normal(size=(6, 6))
+        est.P = a @ a.T * 1e-3 + np.eye(6) * 1e-5
+        est.x = rng.normal(size=6) * 0.05
+        m = 14
+        H = rng.normal(size=(m, 3))
+        y = H @ est.x[:3] + rng.normal(size=m) * 0.03
+        y[rng.integers(0, m, 3)] += 0.5                  # outliers the gate must refuse
+        var = rng.uniform(1e-6, 1e-3, m)
+        sides = rng.choice([-1.0, 0.0, 1.0], m)
+        x_ref, P_ref, acc_ref = _reference_update(est.x, est.P, H, y, var, 9.0, sides)
+        acc = est.update(H, y, var, 9.0, sides)
+        assert acc.tolist() == acc_ref.tolist()
+        assert 0 < acc.sum() < m
+        assert est.x == pytest.approx(x_ref, abs=1e-12)
+        assert np.allclose(est.P, P_ref, rtol=1e-9, atol=1e-15)
+
+
+def test_wheel_geometry_frames_are_the_models(model):
+    rng = np.random.default_rng(5)
+    geo = WheelGeometry(model)
+    for _ in range(5):
+        q = {j: rng.uniform(-0.5, 0.5) for j in model.movable_joints}
+        ours = geo.frames(q)
+        for name, (origin, axis) in model.joint_frames(q).items():
+            assert ours[name][0] == pytest.approx(origin, abs=1e-12)
+            assert ours[name][1] == pytest.approx(axis, abs=1e-12)
