@@ -164,22 +164,46 @@ def rotation_from_attitude(attitude) -> np.ndarray:
 
 def quaternion_from_rotation(r: np.ndarray) -> np.ndarray:
     """Unit quaternion (x, y, z, w) of a 3x3 rotation matrix (Shepperd's method)."""
-    m = np.asarray(r, dtype=float)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    return _quaternion9(np.asarray(r, dtype=float).reshape(9).tolist())
+
+
+def _quaternion9(m) -> np.ndarray:
+    """``quaternion_from_rotation`` of a row-major 9-sequence of floats."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
+    tr = m00 + m11 + m22
     if tr > 0.0:
         s = math.sqrt(tr + 1.0) * 2.0
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2.0
-        q = [s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2.0
-        q = [(m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
+        q = ((m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, s / 4)
+    elif m00 > m11 and m00 > m22:
+        s = math.sqrt(1.0 + m00 - m11 - m22) * 2.0
+        q = (s / 4, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s)
+    elif m11 > m22:
+        s = math.sqrt(1.0 + m11 - m00 - m22) * 2.0
+        q = ((m01 + m10) / s, s / 4, (m12 + m21) / s, (m02 - m20) / s)
     else:
-        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2.0
-        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4, (m[1, 0] - m[0, 1]) / s]
-    q = np.array(q)
-    return q / np.linalg.norm(q)
+        s = math.sqrt(1.0 + m22 - m00 - m11) * 2.0
+        q = ((m02 + m20) / s, (m12 + m21) / s, s / 4, (m10 - m01) / s)
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return np.array([q[0] / n, q[1] / n, q[2] / n, q[3] / n])
+
+
+def _rotation9(attitude) -> tuple:
+    """``rotation_from_attitude`` as a row-major 9-tuple (a quaternion in plain floats)."""
+    if attitude is None:
+        return _IDENTITY9
+    a = np.asarray(attitude, dtype=float)
+    if a.shape != (4,):
+        return _mat9(rotation_from_attitude(a))
+    x, y, z, w = a.tolist()
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(w)):
+        raise KinematicsError('attitude must be finite')
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if n < 1e-9:
+        raise KinematicsError('attitude quaternion has zero norm')
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return (1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+            2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+            2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y))
 
 
 def yaw_of(r: np.ndarray) -> float:
@@ -459,7 +483,8 @@ class _Geometry:
 
     links: {link: (rotation 9-tuple, origin)}; frames: {joint: (origin, unit axis)} (as
     ``RoverModel.joint_frames``); centre, axle: per wheel; chains: per wheel, the
-    (joint, origin, axis, is_axle) of the movable joints on its chain (FK-1); steer: per wheel
+    (origin, axis) of the movable joints on its chain (FK-1; their names and which is the axle:
+    ``RoverKinematics._chain_meta``); steer: per wheel
     None (unsteered) or (steering index, joint origin, joint axis, centre offset and axle at zero
     steering, ``_root_coefficients``); x_c: the turning-centre line, m.
     """
@@ -506,6 +531,11 @@ class RoverKinematics:
         self._unsteered = [k for k, w in enumerate(model.wheels) if not w.steering]
         self._wheel_axes = [_vec3(model.joints[w.joint].axis) for w in model.wheels]
         self._walk, self._key_joints = self._tree_walk(model)
+        self._chain_meta = [[(name, name == w.joint) for name in chain]
+                            for w, chain in zip(model.wheels, self._chains)]
+        # the steered wheels' steering angle: its index in the geometry key
+        self._steer_key = [self._key_joints.index(w.steering) if w.steering else None
+                           for w in model.wheels]
         self._geo_cache = None
 
     @staticmethod
@@ -534,7 +564,8 @@ class RoverKinematics:
                 key.append(name)
             axis = _vec3(j.axis)
             walk.append((name, j.parent, j.child, None if rot9 == _IDENTITY9 else rot9,
-                         _vec3(origin[:3, 3]), axis, _AXIS_CODES.get(axis), rotates))
+                         _vec3(origin[:3, 3]), axis, _AXIS_CODES.get(axis),
+                         len(key) - 1 if rotates else None))
         return walk, tuple(key)
 
     # -- geometry at q --------------------------------------------------------------------------
@@ -545,17 +576,16 @@ class RoverKinematics:
         origin @ Rot(axis, q)). Raises KinematicsError for a non-finite angle.
         """
         q = q or {}
-        key = tuple(float(q.get(name, 0.0)) for name in self._key_joints)
+        key = tuple([float(q.get(name, 0.0)) for name in self._key_joints])
         cache = self._geo_cache
         if cache is not None and cache[0] == key:
             return cache[1]
-        if not all(math.isfinite(a) for a in key):
+        if not math.isfinite(sum(key)):     # NaN / inf anywhere (or absurdly large angles)
             bad = [n for n, a in zip(self._key_joints, key) if not math.isfinite(a)]
-            raise KinematicsError(f'joint angles must be finite: {", ".join(bad)}')
-        angles = dict(zip(self._key_joints, key))
+            raise KinematicsError(f'joint angles must be finite: {", ".join(bad) or key}')
         links = {self.model.root: (_IDENTITY9, (0.0, 0.0, 0.0))}
         frames = {}
-        for name, parent, child, rot9, pos, axis, code, rotates in self._walk:
+        for name, parent, child, rot9, pos, axis, code, kidx in self._walk:
             rp, pp = links[parent]
             rf = rp if rot9 is None else _mm(rp, rot9)
             x, y, z = pos
@@ -567,7 +597,7 @@ class RoverKinematics:
             else:       # a coordinate axis (times +-1): a column of the frame's rotation
                 i, sign = code
                 frames[name] = (pf, (sign * rf[i], sign * rf[3 + i], sign * rf[6 + i]))
-            angle = angles.get(name, 0.0) if rotates else 0.0
+            angle = 0.0 if kidx is None else key[kidx]
             if angle == 0.0:
                 links[child] = (rf, pf)
             elif code is None:
@@ -579,8 +609,7 @@ class RoverKinematics:
         wheels = self.model.wheels
         geo.centre = [links[w.link][1] for w in wheels]
         geo.axle = [_mv(links[w.link][0], a) for w, a in zip(wheels, self._wheel_axes)]
-        geo.chains = [[(name, *frames[name], name == w.joint) for name in chain]
-                      for w, chain in zip(wheels, self._chains)]
+        geo.chains = [[frames[name] for name in chain] for chain in self._chains]
         steer = []
         for k, w in enumerate(wheels):
             if not w.steering:
@@ -588,7 +617,7 @@ class RoverKinematics:
                 continue
             origin, axis = frames[w.steering]
             # The poses hold the current steering angle; undo it to get the zero-steer pose.
-            a = -angles.get(w.steering, 0.0)
+            a = -key[self._steer_key[k]]
             c, s = math.cos(a), math.sin(a)
             centre = geo.centre[k]
             offset = (centre[0] - origin[0], centre[1] - origin[1], centre[2] - origin[2])
@@ -873,15 +902,15 @@ class RoverKinematics:
 
     # -- forward kinematics (seed 002 section 4) -----------------------------------------------
     @staticmethod
-    def _carried(chain, point, qdot) -> tuple:
+    def _carried(meta, chain, point, qdot) -> tuple:
         """The FK-1 columns at a contact point: (sum over the chain's joints of
         qdot_j k_j x (c - p_j) without the axle, the axle's column, and the sum of |column|^2
-        over the non-axle joints)."""
+        over the non-axle joints). meta: [(joint, is_axle)], chain: [(origin, axis)]."""
         cx, cy, cz = point
         vx = vy = vz = 0.0
         lever2 = 0.0
         axle_col = (0.0, 0.0, 0.0)
-        for name, origin, axis, is_axle in chain:
+        for (name, is_axle), (origin, axis) in zip(meta, chain):
             dx, dy, dz = cx - origin[0], cy - origin[1], cz - origin[2]
             kx, ky, kz = axis
             col = (ky * dz - kz * dy, kz * dx - kx * dz, kx * dy - ky * dx)
@@ -939,9 +968,10 @@ class RoverKinematics:
         wheel_var = noise.wheel_rate ** 2
         joint_var = noise.joint_rate ** 2
         points, rhs, carrier, rolling, base_w2 = [], [], [], [], []
+        meta = self._chain_meta
         for k, wheel in enumerate(model.wheels):
             c = contacts[k][0]
-            carried, axle_col, lever2 = self._carried(geo.chains[k], c, qdot)
+            carried, axle_col, lever2 = self._carried(meta[k], geo.chains[k], c, qdot)
             omega = float(qdot.get(wheel.joint, 0.0))
             var = joint_var * lever2 + wheel_var * (axle_col[0] * axle_col[0]
                                                     + axle_col[1] * axle_col[1]
@@ -1027,8 +1057,8 @@ class RoverKinematics:
         contacts = self._contacts(geo.centre, geo.axle, rho, _world_up(attitude))
         qdot = qdot or {}
         out = []
-        for (c, _, t), chain in zip(contacts, geo.chains):
-            car, _, _ = self._carried(chain, c, qdot)
+        for (c, _, t), meta, chain in zip(contacts, self._chain_meta, geo.chains):
+            car, _, _ = self._carried(meta, chain, c, qdot)
             mx = vx + wy * c[2] - wz * c[1] + car[0]
             my = vy + wz * c[0] - wx * c[2] + car[1]
             mz = vz + wx * c[1] - wy * c[0] + car[2]
@@ -1045,21 +1075,10 @@ def _root_coefficients(k: tuple, a0: tuple) -> tuple:
 
 
 def _world_up(attitude) -> tuple:
-    """World up in base_link coordinates: the bottom row of the rotation base_link -> world
-    (``rotation_from_attitude``; a quaternion is handled in plain floats, same checks)."""
+    """World up in base_link coordinates: the bottom row of the rotation base_link -> world."""
     if attitude is None:
         return (0.0, 0.0, 1.0)
-    a = np.asarray(attitude, dtype=float)
-    if a.shape != (4,):
-        return _vec3(rotation_from_attitude(a)[2])
-    x, y, z, w = a.tolist()
-    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(w)):
-        raise KinematicsError('attitude must be finite')
-    n2 = x * x + y * y + z * z + w * w
-    if n2 < 1e-18:
-        raise KinematicsError('attitude quaternion has zero norm')
-    return (2.0 * (x * z - y * w) / n2, 2.0 * (y * z + x * w) / n2,
-            1.0 - 2.0 * (x * x + y * y) / n2)
+    return _rotation9(attitude)[6:]
 
 
 def _contact_arrays(centres, axles, contacts) -> ContactGeometry:
@@ -1207,7 +1226,7 @@ class Odometry:
     _yaw0: float = 0.0
     _yaw: float = 0.0
     _cov: np.ndarray = field(default_factory=lambda: np.zeros((4, 4)), repr=False)
-    _v_odom: np.ndarray = field(default_factory=lambda: np.zeros(3), repr=False)
+    _v_odom: tuple = field(default=(0.0, 0.0, 0.0), repr=False)
     _wz: float = 0.0
     _anchored: bool = False
 
@@ -1230,19 +1249,20 @@ class Odometry:
         self._cov = np.zeros((4, 4))
         self._anchored = False
 
-    def _tilt_yaw(self, rot_wb: np.ndarray) -> tuple:
-        yaw = yaw_of(rot_wb)
-        return rot_z(-yaw) @ rot_wb, yaw
-
     def update(self, stamp: float, fk: FKResult, attitude=None) -> OdomState:
         """Integrate to ``stamp`` (s) with the FK result and the attitude (base_link -> world).
 
         A stamp that does not advance, or a gap longer than ``max_gap``, integrates nothing.
+        (Rotations and vectors in plain floats; the covariance products in numpy.)
         """
         stamp = _finite('stamp', stamp)
         have_attitude = attitude is not None
-        rot_wb = rotation_from_attitude(attitude)
-        tilt, yaw_imu = self._tilt_yaw(rot_wb)
+        r = _rotation9(attitude)
+        yaw_imu = math.atan2(r[3], r[0])
+        c, s = math.cos(yaw_imu), math.sin(yaw_imu)
+        tilt = (c * r[0] + s * r[3], c * r[1] + s * r[4], c * r[2] + s * r[5],     # Rz(-yaw) R
+                c * r[3] - s * r[0], c * r[4] - s * r[1], c * r[5] - s * r[2],
+                r[6], r[7], r[8])
         sigma_o2 = self.orientation_noise ** 2 if have_attitude else UNKNOWN_TILT ** 2
         first = self._state is None
         if first:
@@ -1250,17 +1270,18 @@ class Odometry:
         dt = 0.0 if first else stamp - self._state.stamp
         integrate = (not first) and 0.0 < dt <= self.max_gap
         if first:   # odom at the rover, facing its x
-            position, distance = np.zeros(3), 0.0
+            position, distance = [0.0, 0.0, 0.0], 0.0
             cov = np.diag([0.0, 0.0, 0.0, self.orientation_noise ** 2])
         else:       # (time going backwards integrates nothing and keeps the pose)
-            position = self._state.position.copy()
+            position = self._state.position.tolist()
             distance = self._state.distance
             cov = self._cov.copy()
         # The IMU's yaw is used relative to where it was when odometry first had it, so the
         # odom yaw stays continuous across a start without IMU or a dropout.
         twist = fk.twist
         sig = fk.covariance
-        wz_world_new = float((tilt @ twist[3:])[2])  # yaw rate: world z of the body rate
+        vx, vy, vz, wx, wy, wz = twist.tolist()
+        wz_world_new = tilt[6] * wx + tilt[7] * wy + tilt[8] * wz  # world z of the body rate
         yaw = self._yaw + (0.5 * (self._wz + wz_world_new) * dt if integrate else 0.0)
         imu_yaw = self.heading_source == 'imu' and have_attitude
         if imu_yaw:
@@ -1268,41 +1289,48 @@ class Odometry:
                 self._yaw0 = yaw_imu - yaw
             yaw = wrap_angle(yaw_imu - self._yaw0)
         self._anchored = imu_yaw
-        rot_ob = rot_z(yaw) @ tilt
-        v_odom = rot_ob @ twist[:3]
+        c, s = math.cos(yaw), math.sin(yaw)
+        rot_ob = (c * tilt[0] - s * tilt[3], c * tilt[1] - s * tilt[4], c * tilt[2] - s * tilt[5],
+                  s * tilt[0] + c * tilt[3], s * tilt[1] + c * tilt[4], s * tilt[2] + c * tilt[5],
+                  tilt[6], tilt[7], tilt[8])                                   # Rz(yaw) tilt
+        v_odom = _mv(rot_ob, (vx, vy, vz))
+        rot_ob_m = np.array(rot_ob).reshape(3, 3)
         if integrate:
-            dp = 0.5 * (self._v_odom + v_odom) * dt
-            position = position + dp
-            distance += float(np.linalg.norm(dp))
+            v0 = self._v_odom
+            dp = (0.5 * (v0[0] + v_odom[0]) * dt, 0.5 * (v0[1] + v_odom[1]) * dt,
+                  0.5 * (v0[2] + v_odom[2]) * dt)
+            position = [position[0] + dp[0], position[1] + dp[1], position[2] + dp[2]]
+            distance += math.sqrt(dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2])
             # G maps the body twist to (dp, dyaw) over this step.
             g = np.zeros((4, 6))
-            g[:3, :3] = rot_ob * dt
-            g[3, 3:] = tilt[2, :] * dt
+            g[:3, :3] = rot_ob_m * dt
+            g[3, 3:] = (tilt[6] * dt, tilt[7] * dt, tilt[8] * dt)
             f = np.eye(4)
-            f[:3, 3] = (-dp[1], dp[0], 0.0)   # e_z x dp
-            excess = sig - fk.noise_covariance
-            q = fk.noise_covariance + excess * (1.0 + 2.0 * self.correlation_time / dt)
+            f[0, 3], f[1, 3] = -dp[1], dp[0]   # e_z x dp
+            noise_cov = fk.noise_covariance
+            q = noise_cov + (sig - noise_cov) * (1.0 + 2.0 * self.correlation_time / dt)
             cov = f @ cov @ f.T + g @ q @ g.T
         if imu_yaw:
             cov[3, :3] = 0.0
             cov[:3, 3] = 0.0
             cov[3, 3] = sigma_o2
-        self._cov = 0.5 * (cov + cov.T)
+        self._cov = cov = 0.5 * (cov + cov.T)
         self._yaw = yaw
         self._wz = wz_world_new
         self._v_odom = v_odom
         pose_cov = np.zeros((6, 6))
-        pose_cov[:3, :3] = self._cov[:3, :3]
-        pose_cov[:3, 5] = self._cov[:3, 3]
-        pose_cov[5, :3] = self._cov[3, :3]
+        pose_cov[:3, :3] = cov[:3, :3]
+        pose_cov[:3, 5] = cov[:3, 3]
+        pose_cov[5, :3] = cov[3, :3]
         pose_cov[3, 3] = pose_cov[4, 4] = sigma_o2
-        pose_cov[5, 5] = self._cov[3, 3]
+        pose_cov[5, 5] = cov[3, 3]
         # An unmoved rover still has a floor on its position variance (never zeros).
-        floor = max(float(np.min(np.diag(sig[:3, :3]))), 1e-12) * 1e-4
+        floor = max(min(float(sig[0, 0]), float(sig[1, 1]), float(sig[2, 2])), 1e-12) * 1e-4
         for i in range(3):
-            pose_cov[i, i] = max(pose_cov[i, i], floor)
-        self._state = OdomState(position=position, orientation=quaternion_from_rotation(rot_ob),
-                                rotation=rot_ob, twist=twist.copy(), pose_covariance=pose_cov,
+            if pose_cov[i, i] < floor:
+                pose_cov[i, i] = floor
+        self._state = OdomState(position=np.array(position), orientation=_quaternion9(rot_ob),
+                                rotation=rot_ob_m, twist=twist.copy(), pose_covariance=pose_cov,
                                 twist_covariance=sig.copy(), distance=distance, stamp=stamp)
         return self._state
 
@@ -1384,8 +1412,7 @@ class CommandShaper:
         if reason:
             return reason
         lim = self.limits
-        self.target = (float(np.clip(float(v), -lim.max_linear, lim.max_linear)),
-                       float(np.clip(float(w), -lim.max_angular, lim.max_angular)))
+        self.target = (_clip(float(v), lim.max_linear), _clip(float(w), lim.max_angular))
         self.command_time = float(t)
         return None
 
@@ -1409,9 +1436,13 @@ class CommandShaper:
         v, w = _slew(self.output, target, (lim.max_linear_accel * dt,
                                            lim.max_angular_accel * dt))
         # Clip again: limits may have been lowered live.
-        self.output = (float(np.clip(v, -lim.max_linear, lim.max_linear)),
-                       float(np.clip(w, -lim.max_angular, lim.max_angular)))
+        self.output = (_clip(v, lim.max_linear), _clip(w, lim.max_angular))
         return self.output
+
+
+def _clip(x: float, limit: float) -> float:
+    """x clipped to [-limit, limit]."""
+    return -limit if x < -limit else (limit if x > limit else float(x))
 
 
 def _slew(current: tuple, target: tuple, max_step: tuple) -> tuple:
@@ -1430,11 +1461,12 @@ def _slew(current: tuple, target: tuple, max_step: tuple) -> tuple:
 def steering_settled(targets: Sequence[float], measured: Sequence[float],
                      threshold: float) -> tuple:
     """(settled, worst error rad): every steered wheel within ``threshold`` rad of its target."""
-    t = np.asarray(targets, dtype=float)
-    m = np.asarray(measured, dtype=float)
-    if t.shape != m.shape:
-        raise KinematicsError(f'{t.size} steering targets for {m.size} measured angles')
-    if t.size == 0:
+    t = np.asarray(targets, dtype=float).reshape(-1).tolist()
+    m = np.asarray(measured, dtype=float).reshape(-1).tolist()
+    if len(t) != len(m):
+        raise KinematicsError(f'{len(t)} steering targets for {len(m)} measured angles')
+    if not t:
         return True, 0.0
-    worst = float(np.max(np.abs(t - m)))
+    errors = [abs(a - b) for a, b in zip(t, m)]
+    worst = math.nan if any(e != e for e in errors) else max(errors)   # NaN: never settled
     return worst <= threshold, worst
