@@ -156,6 +156,9 @@ from scipy.stats import chi2
 from rover_control.geometry import axis_angle_matrix, homogeneous, RoverModel
 
 ESTIMATORS = ('filter', 'closed_form')
+_EYE3 = np.eye(3)
+_inverse = np.linalg.inv
+_DIAG3 = (np.arange(3), np.arange(3))
 
 
 class ContactAngleError(ValueError):
@@ -248,21 +251,6 @@ RANGES = {
 # Small helpers
 # --------------------------------------------------------------------------------------------
 
-def wrap(angle):
-    """Angle(s) wrapped to [-pi, pi)."""
-    return (np.asarray(angle, dtype=float) + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def unit(beta: float) -> np.ndarray:
-    """Planar unit vector (cos beta, sin beta) in body (x, z) coordinates."""
-    return np.array([math.cos(beta), math.sin(beta)])
-
-
-def perp(beta: float) -> np.ndarray:
-    """d unit(beta) / d beta = (-sin beta, cos beta)."""
-    return np.array([-math.sin(beta), math.cos(beta)])
-
-
 def quat_matrix(q) -> np.ndarray:
     """3x3 rotation body -> world of a quaternion (x, y, z, w); normalised first."""
     x, y, z, w = (float(v) for v in q)
@@ -281,15 +269,18 @@ def pitch_plane_pitch(orientation) -> float:
     docstring). Equals minus the REP 103 pitch without roll. Raises ValueError when the
     body's y axis is vertical (rolled 90 deg: no pitch plane).
     """
-    rot = quat_matrix(orientation)
-    x_b, y_b = rot[:, 0], rot[:, 1]
-    h = np.cross(y_b, [0.0, 0.0, 1.0])
-    norm = np.linalg.norm(h)
+    # plain floats: the columns x_b, y_b of quat_matrix, and the two cross products by hand
+    x, y, z, w = (float(v) for v in orientation)
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    xb0, xb1, xb2 = 1 - 2 * (y * y + z * z), 2 * (x * y + z * w), 2 * (x * z - y * w)
+    yb0, yb1, yb2 = 2 * (x * y - z * w), 1 - 2 * (x * x + z * z), 2 * (y * z + x * w)
+    norm = math.sqrt(yb1 * yb1 + yb0 * yb0)        # h = y_b x z = (yb1, -yb0, 0)
     if norm < 1e-6:
         raise ValueError('body y axis is vertical: no pitch plane')
-    h /= norm
-    u = np.cross(h, y_b)
-    return math.atan2(float(x_b @ u), float(x_b @ h))
+    h0, h1 = yb1 / norm, -yb0 / norm
+    u0, u1, u2 = h1 * yb2, -h0 * yb2, h0 * yb1 - h1 * yb0      # u = h x y_b
+    return math.atan2(xb0 * u0 + xb1 * u1 + xb2 * u2, xb0 * h0 + xb1 * h1)
 
 
 def paper_bogie_angles(a: float, b: float, mu_b: float) -> tuple:
@@ -402,10 +393,15 @@ class PlanarSide:
 class PlanarKinematics:
     """Turns joint angles/rates and the gyro into per-side planar quantities (PlanarSide).
 
-    Everything comes from the RoverModel tree: the joints' origins are cached once, and each
-    call does a single forward-kinematics pass giving every link pose and joint frame (the
-    same result as ``RoverModel.link_poses`` / ``joint_frames`` / ``point_jacobian``, which
-    the tests check). Works for any rover whose sides move in the body x-z plane.
+    Everything comes from the RoverModel tree. What depends only on the geometry is derived
+    once here: each joint's origin as a rotation and a translation (the rotation dropped when
+    it is the identity), its axis's cross-product matrix K and K^2 for Rodrigues' formula,
+    which links need their orientation at all, and per tracked point (every wheel centre and
+    every bogie pivot) the 0/1 mask of the movable joints carrying it. Each call then does one
+    forward-kinematics pass over 3x3 rotations and evaluates the points' Jacobians for all
+    wheels at once (the same result as ``RoverModel.link_poses`` / ``joint_frames`` /
+    ``point_jacobian``, which the tests check). Works for any rover whose sides move in the
+    body x-z plane.
     """
 
     def __init__(self, model: RoverModel, sides: Sequence[Side]):
@@ -415,16 +411,44 @@ class PlanarKinematics:
         self._col = {name: i for i, name in enumerate(self.joints)}
         self._tree = [(j.name, j.parent, j.child, j.origin(), j.axis, j.kind != 'fixed')
                       for j in model.joints.values()]
-
-        def chain_cols(link):
-            return np.array([self._col[j.name] for j in model.chain(link) if j.kind != 'fixed'],
-                            dtype=int)
-
-        self._wheel_chain = [chain_cols(w.link) for w in model.wheels]
-        self._wheel_joint_axis = [model.joints[w.joint].axis for w in model.wheels]
-        self._pivot_chain = {s.name: chain_cols(s.pivot_link) for s in self.sides
-                             if s.pivot_link}
         self.m = 3 + len(self.joints)
+        # -- fast path (evaluate): constant geometry, derived once ---------------------------
+        # A wheel link that is the child of its own axle joint and carries nothing needs no
+        # orientation: R(a, q) a = a, so its axle is the joint frame's axis.
+        parents = {j.parent for j in model.joints.values()}
+        self._axle_from_frame = [model.joints[w.joint].child == w.link and w.link not in parents
+                                 for w in model.wheels]
+        oriented = parents | {w.link for w, f in zip(model.wheels, self._axle_from_frame)
+                              if not f}
+        self._fast = []
+        for j in model.joints.values():
+            origin = j.origin()
+            rot = origin[:3, :3].copy()
+            axis = np.asarray(j.axis, dtype=float)
+            kx = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
+                           [-axis[1], axis[0], 0.0]])
+            self._fast.append((j.parent, j.child,
+                               None if np.array_equal(rot, np.eye(3)) else rot,
+                               origin[:3, 3].copy(), axis,
+                               self._col[j.name] if j.kind != 'fixed' else -1,
+                               j.child in oriented, kx, kx @ kx))
+        self._wheel_col = np.array([self._col[w.joint] for w in model.wheels], dtype=int)
+        self._wheel_joint_axis = [model.joints[w.joint].axis for w in model.wheels]
+        n_j = len(self.joints)
+
+        def chain_mask(link):
+            mask = np.zeros(n_j)
+            for j in model.chain(link):
+                if j.kind != 'fixed':
+                    mask[self._col[j.name]] = 1.0
+            return mask
+
+        self._pivot_sides = [i for i, s in enumerate(self.sides) if s.pivot_link]
+        self._point_links = ([w.link for w in model.wheels]
+                             + [self.sides[i].pivot_link for i in self._pivot_sides])
+        self._mask = np.array([chain_mask(link) for link in self._point_links])
+        self._n_wheels = len(model.wheels)
+        self._side_rows = [np.array(s.wheels, dtype=int) for s in self.sides]
 
     def forward(self, q: dict) -> tuple:
         """(link poses {link: 4x4}, joint origins (n_movable, 3), joint axes (n_movable, 3)),
@@ -444,60 +468,86 @@ class PlanarKinematics:
             poses[child] = frame
         return poses, origins, axes
 
-    def _point(self, p: np.ndarray, chain: np.ndarray, origins: np.ndarray, axes: np.ndarray,
-               qdot: np.ndarray, omega_y: float) -> tuple:
-        """Position (x, z), W (x-z) and its noise Jacobian (2, m) for a point p (base frame)
-        carried by the joints ``chain``."""
-        jac = np.zeros((3, len(self.joints)))
-        a, d = axes[chain], p - origins[chain]
-        jac[0, chain] = a[:, 1] * d[:, 2] - a[:, 2] * d[:, 1]     # columns a_j x (p - o_j)
-        jac[1, chain] = a[:, 2] * d[:, 0] - a[:, 0] * d[:, 2]
-        jac[2, chain] = a[:, 0] * d[:, 1] - a[:, 1] * d[:, 0]
-        w = omega_y * np.array([p[2], -p[0]]) + jac[[0, 2]] @ qdot
-        g = np.zeros((2, self.m))
-        g[:, 1] = [p[2], -p[0]]
-        g[:, 3:] = jac[[0, 2]]
-        return np.array([p[0], p[2]]), w, g
+    def _frames(self, q: Sequence[float]) -> tuple:
+        """Fast forward kinematics for joint angles ``q`` (rad, movable_joints order):
+        ({link: position (3,)}, {link: rotation (3, 3)} of the links that need one, joint
+        origins (n_movable, 3), joint axes (n_movable, 3)), base_link frame."""
+        root = self.model.root
+        pos = {root: np.zeros(3)}
+        rot = {root: np.eye(3)}
+        n_j = len(self.joints)
+        origins = np.empty((n_j, 3))
+        axes = np.empty((n_j, 3))
+        for parent, child, r_o, t_o, axis, col, oriented, kx, kx2 in self._fast:
+            r_p = rot[parent]
+            p = pos[parent] + r_p @ t_o
+            r = r_p if r_o is None else r_p @ r_o
+            if col >= 0:
+                origins[col] = p
+                axes[col] = r @ axis
+                angle = q[col]
+                if oriented and angle != 0.0:   # Rodrigues: I + sin(q) K + (1 - cos(q)) K^2
+                    r = r @ (_EYE3 + math.sin(angle) * kx + (1.0 - math.cos(angle)) * kx2)
+            pos[child] = p
+            if oriented:
+                rot[child] = r
+        return pos, rot, origins, axes
 
-    def evaluate(self, q: dict, qdot: np.ndarray, omega: np.ndarray) -> list:
-        """PlanarSide per side for joint angles ``q`` (name -> rad), rates ``qdot`` (rad/s,
-        movable_joints order) and body angular velocity ``omega`` (rad/s, body frame)."""
-        model = self.model
-        poses, origins, axes = self.forward(q)
-        r = model.wheel_radius
+    def evaluate(self, q, qdot: np.ndarray, omega: np.ndarray) -> list:
+        """PlanarSide per side for joint angles ``q`` (name -> rad, or an array in
+        movable_joints order), rates ``qdot`` (rad/s, movable_joints order) and body angular
+        velocity ``omega`` (rad/s, body frame)."""
+        if isinstance(q, dict):
+            q = [float(q.get(name, 0.0)) for name in self.joints]
+        else:
+            q = [float(a) for a in q]
+        qdot = np.asarray(qdot, dtype=float)
+        omega = np.asarray(omega, dtype=float)
+        pos, rot, origins, axes = self._frames(q)
         omega_y = float(omega[1])
+        # every tracked point at once: P (k, 3), Jacobian columns a_j x (p - o_j), x and z
+        p = np.array([pos[link] for link in self._point_links])
+        d = p[:, None, :] - origins[None, :, :]
+        jx = (axes[:, 1] * d[:, :, 2] - axes[:, 2] * d[:, :, 1]) * self._mask
+        jz = (axes[:, 0] * d[:, :, 1] - axes[:, 1] * d[:, :, 0]) * self._mask
+        w_all = np.empty((len(p), 2))
+        w_all[:, 0] = omega_y * p[:, 2] + jx @ qdot
+        w_all[:, 1] = -omega_y * p[:, 0] + jz @ qdot
+        g_all = np.zeros((len(p), 2, self.m))
+        g_all[:, 0, 1] = p[:, 2]
+        g_all[:, 1, 1] = -p[:, 0]
+        g_all[:, 0, 3:] = jx
+        g_all[:, 1, 3:] = jz
+        # rolling speeds r w (a . y_b), w the axle's absolute spin (module docstring)
+        nw = self._n_wheels
+        axle = np.empty((nw, 3))
+        for k, link in enumerate(self._point_links[:nw]):
+            if self._axle_from_frame[k]:
+                axle[k] = axes[self._wheel_col[k]]
+            else:
+                axle[k] = rot[link] @ self._wheel_joint_axis[k]
+        scale = self.model.wheel_radius * axle[:, 1]
+        coeff = (axle @ axes.T) * self._mask[:nw]     # spin of the chain's joints about a
+        v_all = scale * (axle @ omega + coeff @ qdot)
+        gv_all = np.empty((nw, self.m))
+        gv_all[:, :3] = scale[:, None] * axle
+        gv_all[:, 3:] = scale[:, None] * coeff
+        xz = p[:, [0, 2]]
         out = []
-        for side in self.sides:
-            n = len(side.wheels)
-            pos = np.zeros((n, 2))
-            w = np.zeros((n, 2))
-            gw = np.zeros((n, 2, self.m))
-            v = np.zeros(n)
-            gv = np.zeros((n, self.m))
-            for i, k in enumerate(side.wheels):
-                wheel = model.wheels[k]
-                chain = self._wheel_chain[k]
-                pose = poses[wheel.link]
-                pos[i], w[i], gw[i] = self._point(pose[:3, 3], chain, origins, axes, qdot,
-                                                  omega_y)
-                axle = pose[:3, :3] @ self._wheel_joint_axis[k]
-                scale = r * float(axle[1])            # r (a . y_b)
-                coeff = np.zeros(len(self.joints))
-                coeff[chain] = axes[chain] @ axle     # spin of the chain's joints about a
-                v[i] = scale * (float(axle @ omega) + float(coeff @ qdot))
-                gv[i, :3] = scale * axle
-                gv[i, 3:] = scale * coeff
-            chord = np.zeros(n)
+        for s, (side, rows) in enumerate(zip(self.sides, self._side_rows)):
+            n = len(rows)
+            pos_s = xz[rows]
+            chord = np.empty(n)
             for i in range(n):
                 ahead, behind = max(i - 1, 0), min(i + 1, n - 1)
-                d = pos[ahead] - pos[behind]
-                chord[i] = math.atan2(d[1], d[0])
-            ps = PlanarSide(pos=pos, w=w, v=v, gw=gw, gv=gv, chord=chord)
-            if side.pivot_link:
-                ps.pivot_pos, ps.pivot_w, ps.g_pivot = self._point(
-                    poses[side.pivot_link][:3, 3], self._pivot_chain[side.name], origins, axes,
-                    qdot, omega_y)
+                chord[i] = math.atan2(pos_s[ahead, 1] - pos_s[behind, 1],
+                                      pos_s[ahead, 0] - pos_s[behind, 0])
+            ps = PlanarSide(pos=pos_s, w=w_all[rows], v=v_all[rows], gw=g_all[rows],
+                            gv=gv_all[rows], chord=chord)
             out.append(ps)
+        for k, s in enumerate(self._pivot_sides):
+            i = nw + k
+            out[s].pivot_pos, out[s].pivot_w, out[s].g_pivot = xz[i], w_all[i], g_all[i]
         return out
 
 
@@ -523,11 +573,11 @@ class ClosedFormSide:
     velocity: Optional[np.ndarray] = None    # (3, 2) V1, V2, V3, body x-z, m/s
 
 
-def _signed_angle(vec: np.ndarray, speed: float) -> float:
-    """Body angle of the rolling direction of a centre moving with velocity ``vec`` at signed
+def _signed_angle(vx: float, vz: float, speed: float) -> float:
+    """Body angle of the rolling direction of a centre moving with velocity (vx, vz) at signed
     speed ``speed`` (reversing flips the direction by pi)."""
-    b = math.atan2(vec[1], vec[0])
-    return float(wrap(b + math.pi)) if speed < 0 else b
+    b = math.atan2(vz, vx)
+    return (b + math.pi + math.pi) % (2.0 * math.pi) - math.pi if speed < 0 else b
 
 
 def closed_form_side(v: np.ndarray, w: np.ndarray, pivot_w: np.ndarray, chord_b: float,
@@ -540,31 +590,45 @@ def closed_form_side(v: np.ndarray, w: np.ndarray, pivot_w: np.ndarray, chord_b:
         chord_b: body angle of the bogie chord (middle -> front centre), rad: picks the root.
         min_speed: speeds below this make the side singular (m/s).
     """
+    # plain floats throughout: three wheels, numpy's per-call cost would dominate
     v1, v2, v3 = (float(x) for x in v)
-    d = w[0] - w[1]                       # V1 - V2, measured
-    dn = float(np.hypot(d[0], d[1]))
-    e = unit(chord_b)
+    (w1x, w1z), (w2x, w2z), (w3x, w3z) = np.asarray(w, dtype=float).tolist()
+    pbx, pbz = (float(x) for x in pivot_w)
+    dx, dz = w1x - w2x, w1z - w2z             # D = V1 - V2, measured
+    dn = math.hypot(dx, dz)
     gap = max(abs(abs(v1) - abs(v2)) - dn, dn - abs(v1) - abs(v2), 0.0)
     if min(abs(v1), abs(v2)) < min_speed or dn < 1e-12:
         beta = np.full(3, chord_b)
         return ClosedFormSide(beta=beta, triangle_gap=gap, rear_residual=0.0, singular=True)
-    dh = d / dn
-    nh = np.array([-dh[1], dh[0]])
+    ex, ez = math.cos(chord_b), math.sin(chord_b)
+    dhx, dhz = dx / dn, dz / dn
     p = (v1 * v1 - v2 * v2 + dn * dn) / (2.0 * dn)   # component of V1 along D
     h = math.sqrt(max(v1 * v1 - p * p, 0.0))   # 0 when the triangle does not close
-    cands = [p * dh + h * nh, p * dh - h * nh]
+    # the two intersections p dh +- h n, n = dh rotated +90 deg
+    ax, az = p * dhx - h * dhz, p * dhz + h * dhx
+    bx, bz = p * dhx + h * dhz, p * dhz - h * dhx
     # Principal branch of eq. (3): both velocities along the chord in the rolling direction.
-    score = [math.copysign(1.0, v1) * (c @ e) + math.copysign(1.0, v2) * ((c - d) @ e)
-             for c in cands]
-    vel1 = cands[int(np.argmax(score))]
-    vel2 = vel1 - d
-    vel_b = vel1 + (pivot_w - w[0])        # bogie-pivot velocity (rigid-body transfer)
-    vel3 = vel_b + (w[2] - pivot_w)        # through the rocker
-    beta = np.array([_signed_angle(vel1, v1), _signed_angle(vel2, v2),
-                     _signed_angle(vel3, v3)])
-    residual = float(np.hypot(vel3[0], vel3[1])) - abs(v3)
+    s1, s2 = math.copysign(1.0, v1), math.copysign(1.0, v2)
+    score_a = s1 * (ax * ex + az * ez) + s2 * ((ax - dx) * ex + (az - dz) * ez)
+    score_b = s1 * (bx * ex + bz * ez) + s2 * ((bx - dx) * ex + (bz - dz) * ez)
+    v1x, v1z = (ax, az) if score_a >= score_b else (bx, bz)
+    v2x, v2z = v1x - dx, v1z - dz
+    vbx, vbz = v1x + (pbx - w1x), v1z + (pbz - w1z)   # bogie pivot (rigid-body transfer)
+    v3x, v3z = vbx + (w3x - pbx), vbz + (w3z - pbz)   # through the rocker
+    beta = np.array([_signed_angle(v1x, v1z, v1), _signed_angle(v2x, v2z, v2),
+                     _signed_angle(v3x, v3z, v3)])
+    residual = math.hypot(v3x, v3z) - abs(v3)
     return ClosedFormSide(beta=beta, triangle_gap=gap, rear_residual=residual, singular=False,
-                          velocity=np.array([vel1, vel2, vel3]))
+                          velocity=np.array([[v1x, v1z], [v2x, v2z], [v3x, v3z]]))
+
+
+# dD / dx and the w part of dV3 / dx, x = (v1, v2, v3, w1x, w1z, w2x, w2z, w3x, w3z)
+_D_D = np.zeros((2, 9))
+_D_D[:, 3:5] = np.eye(2)
+_D_D[:, 5:7] = -np.eye(2)
+_D_W3 = np.zeros((2, 9))
+_D_W3[:, 7:9] = np.eye(2)
+_D_W3[:, 3:5] = -np.eye(2)
 
 
 def closed_form_sensitivity(res: ClosedFormSide, v: np.ndarray) -> Optional[np.ndarray]:
@@ -580,35 +644,27 @@ def closed_form_sensitivity(res: ClosedFormSide, v: np.ndarray) -> Optional[np.n
     """
     if res.singular or res.velocity is None:
         return None
-    vel = res.velocity
-    speed = np.hypot(vel[:, 0], vel[:, 1])
-    if np.any(speed < 1e-12):
+    (a1, b1), (a2, b2), (a3, b3) = res.velocity.tolist()
+    sp1, sp2, sp3 = math.hypot(a1, b1), math.hypot(a2, b2), math.hypot(a3, b3)
+    if min(sp1, sp2, sp3) < 1e-12:
         return None
-    u = vel / speed[:, None]
-    a = np.array([u[0], u[1]])
-    det = float(np.linalg.det(a))
+    u1x, u1z, u2x, u2z, u3x, u3z = a1 / sp1, b1 / sp1, a2 / sp2, b2 / sp2, a3 / sp3, b3 / sp3
+    det = u1x * u2z - u1z * u2x
     if abs(det) < 1e-9:
         return None
-    a_inv = np.linalg.inv(a)
-    sgn = np.sign(v)
-    # dD / dx and dV1 / dx, x = (v1, v2, v3, w1x, w1z, w2x, w2z, w3x, w3z)
-    d_d = np.zeros((2, 9))
-    d_d[:, 3:5] = np.eye(2)
-    d_d[:, 5:7] = -np.eye(2)
+    sgn = [(x > 0.0) - (x < 0.0) for x in (float(x) for x in v)]
+    # dV1 = A^-1 rhs, rhs = (s1 dv1, s2 dv2 + u2 . dD)
     rhs = np.zeros((2, 9))
     rhs[0, 0] = sgn[0]
     rhs[1, 1] = sgn[1]
-    rhs[1] += u[1] @ d_d
-    d_v1 = a_inv @ rhs
-    d_v2 = d_v1 - d_d
-    d_v3 = d_v1.copy()
-    d_v3[:, 7:9] += np.eye(2)
-    d_v3[:, 3:5] -= np.eye(2)
-    out = np.zeros((4, 9))
-    for i, dv in enumerate((d_v1, d_v2, d_v3)):
-        n_i = np.array([-u[i, 1], u[i, 0]])
-        out[i] = n_i @ dv / speed[i]
-    out[3] = u[2] @ d_v3
+    rhs[1, 3:7] = (u2x, u2z, -u2x, -u2z)
+    d_v1 = np.array([[u2z, -u1z], [-u2x, u1x]]) @ rhs / det
+    d_v3 = d_v1 + _D_W3
+    out = np.empty((4, 9))
+    out[0] = (u1x * d_v1[1] - u1z * d_v1[0]) / sp1
+    out[1] = (u2x * (d_v1[1] - _D_D[1]) - u2z * (d_v1[0] - _D_D[0])) / sp2
+    out[2] = (u3x * d_v3[1] - u3z * d_v3[0]) / sp3
+    out[3] = u3x * d_v3[0] + u3z * d_v3[1]
     out[3, 2] -= sgn[2]
     return out
 
@@ -621,6 +677,11 @@ def source_covariance(cfg: EstimatorConfig, n_joints: int) -> np.ndarray:
     """Diagonal covariance of eps = (omega (3), joint rates (n_joints))."""
     return np.diag(np.r_[np.full(3, cfg.gyro_noise ** 2),
                          np.full(n_joints, cfg.joint_velocity_noise ** 2)])
+
+
+def propagate(g: np.ndarray, eps_var: np.ndarray) -> np.ndarray:
+    """g diag(eps_var) g^T: the covariance of g eps for independent sources eps."""
+    return (g * eps_var) @ g.T
 
 
 def speed_model_variance(cfg: EstimatorConfig, v: np.ndarray) -> np.ndarray:
@@ -674,6 +735,21 @@ class _SideFilter:
         self.rejections = 0
         self.mean_speed = np.zeros(n)    # recent mean |v| of each wheel, m/s
         self.chord_misfit = None          # running mean square chord inconsistency, rad^2
+        # constant index sets and matrices of the updates (they depend only on n)
+        self.eye = np.eye(2 * n)
+        self.diag = (np.arange(2 * n), np.arange(2 * n))
+        m_w = 2 * (n - 1)                 # rows of the W equations: (wheel k >= 1, x | z)
+        self.w_rows = np.arange(m_w)
+        self.w_cols = np.repeat(np.arange(1, n), 2)
+        self.v_rows = m_w + np.arange(n)  # rows of the speed readings
+        self.v_cols = n + np.arange(n)
+        self.v_diag = (self.v_rows, self.v_rows)
+        self.diag_m = (np.arange(m_w + n), np.arange(m_w + n))
+        self.chord_jac = np.zeros((max(n - 1, 0), 2 * n))
+        for k in range(n - 1):
+            self.chord_jac[k, k] = self.chord_jac[k, k + 1] = 0.5
+        self.chord_jac_t = self.chord_jac.T.copy()
+        self.chord_diag = (np.arange(n - 1), np.arange(n - 1))
 
     @property
     def rho(self) -> np.ndarray:
@@ -693,8 +769,18 @@ class ContactAngleEstimator:
         self.model = model
         self.sides = rover_sides(model)
         self.kin = PlanarKinematics(model, self.sides)
+        # per rocker-bogie side: positions in the side of (front, middle, rear), those wheels,
+        # and the permutation back to the side's order
+        self._cf_layout = {}
+        for s in self.sides:
+            if s.rocker_bogie:
+                wheels = (*s.bogie_wheels, s.rear)
+                order = [s.wheels.index(k) for k in wheels]
+                self._cf_layout[s.name] = (order, wheels,
+                                           [order.index(s.wheels.index(k)) for k in s.wheels])
         self.n = len(model.wheels)
         self.config = config.validated()
+        self._eps_var = source_covariance(self.config, len(self.kin.joints)).diagonal().copy()
         self.check_estimator(self.config)
         self.reset()
 
@@ -709,6 +795,7 @@ class ContactAngleEstimator:
         cfg = config.validated()
         self.check_estimator(cfg)
         self.config = cfg
+        self._eps_var = source_covariance(cfg, len(self.kin.joints)).diagonal().copy()
         self._gate = {}
 
     def reset(self):
@@ -716,12 +803,13 @@ class ContactAngleEstimator:
         n = self.n
         self.t = None
         self._filters = [_SideFilter(len(s.wheels)) for s in self.sides]
-        self._cf_last = np.zeros(n)
-        self._cf_last_valid = np.zeros(n, dtype=bool)
-        self._cf_since = np.full(n, math.inf)      # m rolled since the last observed value
-        self._cf_candidate = np.full(n, math.nan)  # last well-conditioned consistent solution
-        self._cf_candidate_sigma = np.zeros(n)
-        self._cf_prev_speed = np.zeros(n)
+        # closed-form state per wheel (plain lists: read and written one wheel at a time)
+        self._cf_last = [0.0] * n
+        self._cf_last_valid = [False] * n
+        self._cf_since = [math.inf] * n      # m rolled since the last observed value
+        self._cf_candidate = [math.nan] * n  # last well-conditioned consistent solution
+        self._cf_candidate_sigma = [0.0] * n
+        self._cf_prev_speed = [0.0] * n
         self._gate = {}
         self.counters = {'samples': 0, 'bad_input': 0, 'rejected_updates': 0, 'resets': 0}
         self._last = None
@@ -777,14 +865,14 @@ class ContactAngleEstimator:
                              f'and {len(velocity)} velocities')
         sel = [index[j] for j in joints]
         q_arr, qdot = position[sel], velocity[sel]
-        bad = [j for j, a, b in zip(joints, q_arr, qdot)
-               if not (math.isfinite(a) and math.isfinite(b))]
-        if bad:
+        if not (np.isfinite(q_arr).all() and np.isfinite(qdot).all()):
+            bad = [j for j, a, b in zip(joints, q_arr, qdot)
+                   if not (math.isfinite(a) and math.isfinite(b))]
             return self._bad(f'joint_states not finite for {bad}')
-        if quat.shape != (4,) or omega.shape != (3,) or not (np.all(np.isfinite(quat))
-                                                             and np.all(np.isfinite(omega))):
+        if quat.shape != (4,) or omega.shape != (3,) or not (np.isfinite(quat).all()
+                                                             and np.isfinite(omega).all()):
             return self._bad('imu orientation/angular_velocity missing or not finite')
-        qn = float(np.linalg.norm(quat))
+        qn = math.sqrt(float(quat @ quat))
         if not 0.5 < qn < 1.5:
             return self._bad(f'imu orientation is not a unit quaternion (norm {qn:.3g})')
         if not math.isfinite(t):
@@ -805,8 +893,7 @@ class ContactAngleEstimator:
             return self._bad(str(exc))
         dt = 0.0 if self.t is None else t - self.t
         self.t = t
-        q = dict(zip(joints, q_arr))
-        planar = self.kin.evaluate(q, qdot, omega)
+        planar = self.kin.evaluate(q_arr, qdot, omega)
         est = self._estimate(planar, theta, dt)
         self.counters['samples'] += 1
         self._last = est
@@ -825,7 +912,6 @@ class ContactAngleEstimator:
         cf_slip_all = np.zeros(n, dtype=bool)
         f_slip_all = np.zeros(n, dtype=bool)
         moving = False
-        sigma_eps = source_covariance(cfg, len(self.kin.joints))
         for side, ps, filt in zip(self.sides, planar, self._filters):
             idx = list(side.wheels)
             fast = np.abs(ps.v) >= cfg.min_speed
@@ -833,14 +919,14 @@ class ContactAngleEstimator:
             # closed form
             cf_slip = False
             if side.rocker_bogie:
-                a, s, sl, init = self._closed_form(side, ps, theta, sigma_eps, dt)
+                a, s, sl, init = self._closed_form(side, ps, theta, self._eps_var, dt)
                 cf[idx], cf_obs[idx], cf_sig[idx] = a, s, sl
                 cf_slip = init
             else:
                 cf[idx] = theta + ps.chord
             # filter
-            rho, obs, sig, f_slip = self._filter_step(side, ps, filt, theta, sigma_eps, dt,
-                                                      cf[idx], cf_obs[idx])
+            rho, obs, sig, f_slip = self._filter_step(side, ps, filt, theta, dt, cf[idx],
+                                                      cf_obs[idx])
             fa[idx], fo[idx], fs[idx] = rho, obs, sig
             cf_slip_all[idx], f_slip_all[idx] = cf_slip, f_slip
         slip = cf_slip_all | f_slip_all
@@ -860,124 +946,131 @@ class ContactAngleEstimator:
                         body_pitch=theta, status=status, message=message,
                         stats=dict(self.counters))
 
-    def _closed_form(self, side: Side, ps: PlanarSide, theta: float, sigma_eps: np.ndarray,
+    def _closed_form(self, side: Side, ps: PlanarSide, theta: float, eps_var: np.ndarray,
                      dt: float) -> tuple:
         """Closed-form angles, observed flags, sigmas and slip flag for one side."""
         cfg = self.config
-        order = [side.wheels.index(k) for k in (*side.bogie_wheels, side.rear)]
+        order, wheels, back = self._cf_layout[side.name]
         v = ps.v[order]
         w = ps.w[order]
-        d = ps.pos[order[0]] - ps.pos[order[1]]
-        chord_b = math.atan2(d[1], d[0])
+        (f_x, f_z), (m_x, m_z) = ps.pos[order[:2]].tolist()
+        chord_b = math.atan2(f_z - m_z, f_x - m_x)
         res = closed_form_side(v, w, ps.pivot_w, chord_b, cfg.min_speed)
         # Noise of x = (v, w) from the raw sources, then first order through the closed form.
-        g = np.vstack([ps.gv[order], ps.gw[order].reshape(-1, ps.gw.shape[-1])])
-        cov_x = g @ sigma_eps @ g.T
-        cov_x[:3, :3] += np.diag(speed_model_variance(cfg, v))
+        g = np.concatenate((ps.gv[order], ps.gw[order].reshape(-1, ps.gw.shape[-1])))
+        cov_x = propagate(g, eps_var)
+        cov_x[_DIAG3] += speed_model_variance(cfg, v)
         sens = closed_form_sensitivity(res, v)
         singular = sens is None
+        att2 = cfg.attitude_noise ** 2
         if singular:
-            cov = np.diag([math.inf] * 3 + [0.0])
+            var = [math.inf] * 3
+            rear_var = 0.0
         else:
-            cov = sens @ cov_x @ sens.T
-        var = np.diag(cov)[:3] + cfg.attitude_noise ** 2
-        sigma = np.sqrt(np.maximum(var, 0.0))
+            # only the diagonal of sens cov_x sens^T is used
+            var = ((sens @ cov_x) * sens).sum(axis=1).tolist()
+            rear_var = var[3]
+        sigma = [math.sqrt(max(x + att2, 0.0)) for x in var[:3]]
         # Consistency: the bogie triangle and the rear residual against their noise.
         gate = self._gate_threshold(1)
-        d = w[0] - w[1]
-        dh = d / max(float(np.hypot(d[0], d[1])), 1e-12)
-        cov_d = cov_x[3:5, 3:5] + cov_x[5:7, 5:7] - cov_x[3:5, 5:7] - cov_x[5:7, 3:5]
-        gap_var = float(cov_x[0, 0] + cov_x[1, 1] + dh @ cov_d @ dh) + 1e-12
+        (w1x, w1z), (w2x, w2z) = w[:2].tolist()
+        dx, dz = w1x - w2x, w1z - w2z
+        dn = max(math.hypot(dx, dz), 1e-12)
+        dx, dz = dx / dn, dz / dn
+        c = cov_x[:7, :7].tolist()
+        cov_d = [[c[3 + a][3 + b] + c[5 + a][5 + b] - c[3 + a][5 + b] - c[5 + a][3 + b]
+                  for b in range(2)] for a in range(2)]
+        gap_var = (c[0][0] + c[1][1] + dx * (cov_d[0][0] * dx + cov_d[0][1] * dz)
+                   + dz * (cov_d[1][0] * dx + cov_d[1][1] * dz)) + 1e-12
         tri_ok = res.triangle_gap ** 2 <= gate * gap_var
-        rear_ok = singular or res.rear_residual ** 2 <= gate * (float(cov[3, 3]) + 1e-12)
+        rear_ok = singular or res.rear_residual ** 2 <= gate * (rear_var + 1e-12)
         consistent = tri_ok and rear_ok
-        fast = np.abs(v) >= cfg.min_speed
-        candidate = (~np.full(3, singular) & fast & (sigma <= cfg.observed_sigma)
-                     & consistent)
-        angle = wrap(theta + res.beta)
+        speeds = [abs(x) for x in v.tolist()]
+        fast = [s >= cfg.min_speed for s in speeds]
+        two_pi = 2.0 * math.pi
+        angle = [(theta + b + math.pi) % two_pi - math.pi for b in res.beta.tolist()]
         # Confirmation: one sample's kinematics cannot tell an impact (a wheel hitting a facet
         # edge, a bounce) from a terrain feature; two consecutive candidates that agree can.
         # They agree within the gate plus the fastest physical change over the distance
         # rolled: ds / r, a wheel pivoting about a sharp edge. So a wheel is observed when
         # this and the previous sample agree.
-        observed = np.zeros(3, dtype=bool)
-        for i, k in enumerate((*side.bogie_wheels, side.rear)):
-            prev, prev_sig = self._cf_candidate[k], self._cf_candidate_sigma[k]
-            speed = max(abs(float(v[i])), self._cf_prev_speed[k])
-            self._cf_prev_speed[k] = abs(float(v[i]))
-            if candidate[i]:
+        observed = [False] * 3
+        cand, cand_sig, prev_speed = self._cf_candidate, self._cf_candidate_sigma, \
+            self._cf_prev_speed
+        for i, k in enumerate(wheels):
+            prev, prev_sig = cand[k], cand_sig[k]
+            speed = max(speeds[i], prev_speed[k])
+            prev_speed[k] = speeds[i]
+            if (not singular and fast[i] and sigma[i] <= cfg.observed_sigma and consistent):
                 change = speed * dt / self.model.wheel_radius
-                agree = (math.isfinite(prev) and abs(angle[i] - prev)
-                         <= math.sqrt(gate * (sigma[i] ** 2 + prev_sig ** 2)) + change)
-                observed[i] = agree
-                self._cf_candidate[k], self._cf_candidate_sigma[k] = angle[i], sigma[i]
+                observed[i] = (math.isfinite(prev) and abs(angle[i] - prev)
+                               <= math.sqrt(gate * (sigma[i] ** 2 + prev_sig ** 2)) + change)
+                cand[k], cand_sig[k] = angle[i], sigma[i]
             else:
-                self._cf_candidate[k] = math.nan
+                cand[k] = math.nan
         # Fallback: the last observed value within fallback_hold_distance, else the chord.
-        out_angle = np.zeros(3)
-        out_sigma = np.zeros(3)
-        chord = theta + ps.chord[order]
-        for i, k in enumerate((*side.bogie_wheels, side.rear)):
-            rolled = abs(float(v[i])) * dt
+        out_angle = [0.0] * 3
+        out_sigma = [0.0] * 3
+        chord = ps.chord[order].tolist()
+        lim = cfg.angle_limit
+        for i, k in enumerate(wheels):
             if observed[i]:
                 self._cf_last[k], self._cf_last_valid[k], self._cf_since[k] = angle[i], True, 0.0
                 out_angle[i], out_sigma[i] = angle[i], sigma[i]
-                continue
-            self._cf_since[k] += rolled
-            if self._cf_last_valid[k] and self._cf_since[k] <= cfg.fallback_hold_distance:
-                out_angle[i] = self._cf_last[k]
             else:
-                out_angle[i] = chord[i]
-            out_sigma[i] = cfg.terrain_slope_sigma
-        out_angle = np.clip(out_angle, -cfg.angle_limit, cfg.angle_limit)
-        back = [order.index(side.wheels.index(k)) for k in side.wheels]
-        slip = not consistent and bool(fast[:2].all())
-        return out_angle[back], observed[back], out_sigma[back], slip
+                self._cf_since[k] += speeds[i] * dt
+                if self._cf_last_valid[k] and self._cf_since[k] <= cfg.fallback_hold_distance:
+                    out_angle[i] = self._cf_last[k]
+                else:
+                    out_angle[i] = theta + chord[i]
+                out_sigma[i] = cfg.terrain_slope_sigma
+            out_angle[i] = min(max(out_angle[i], -lim), lim)
+        slip = not consistent and fast[0] and fast[1]
+        return ([out_angle[i] for i in back], [observed[i] for i in back],
+                [out_sigma[i] for i in back], slip)
 
     def _filter_init(self, filt: _SideFilter, ps: PlanarSide, rho: np.ndarray):
         """(Re)start a side: angles ``rho`` with the prior spread, speeds as measured."""
         cfg = self.config
         n = filt.n
-        filt.x = np.r_[rho, ps.v]
-        var_v = np.diag(ps.gv @ source_covariance(cfg, len(self.kin.joints)) @ ps.gv.T)
-        filt.cov = np.diag(np.r_[np.full(n, cfg.terrain_slope_sigma ** 2),
-                                 var_v + speed_model_variance(cfg, ps.v) + 1e-12])
+        filt.x = np.concatenate((rho, ps.v))
+        var_v = propagate(ps.gv, self._eps_var).diagonal()
+        filt.cov = np.diag(np.concatenate((np.full(n, cfg.terrain_slope_sigma ** 2),
+                                           var_v + speed_model_variance(cfg, ps.v) + 1e-12)))
         filt.initialised = True
         filt.rejections = 0
 
     def _filter_step(self, side: Side, ps: PlanarSide, filt: _SideFilter, theta: float,
-                     sigma_eps: np.ndarray, dt: float, cf_angle: np.ndarray,
-                     cf_observed: np.ndarray) -> tuple:
+                     dt: float, cf_angle: np.ndarray, cf_observed: np.ndarray) -> tuple:
         """Predict and update one side's EKF; returns (rho, observed, sigma, slip)."""
         cfg = self.config
         n = filt.n
-        restart = np.where(cf_observed, cf_angle, theta + ps.chord)
+        diag = filt.diag
         # A wheel is rolling when it is faster than min_speed and has not lost more than
         # (1 - stall_speed_fraction) of its recent mean speed: a sudden drop means it ran into
         # something (a concave corner, an edge) and its contact changed without rolling.
         speed = np.abs(ps.v)
-        rolling = ((speed >= cfg.min_speed)
-                   & (speed >= cfg.stall_speed_fraction * filt.mean_speed))
-        stalled = ~rolling
+        fast = speed >= cfg.min_speed
+        rolling = fast & (speed >= cfg.stall_speed_fraction * filt.mean_speed)
         alpha = min(dt / cfg.speed_average_time, 1.0) if filt.initialised else 1.0
         filt.mean_speed = filt.mean_speed + alpha * (speed - filt.mean_speed)
         if not filt.initialised:
-            self._filter_init(filt, ps, restart)
+            self._filter_init(filt, ps, np.where(cf_observed, cf_angle, theta + ps.chord))
         else:
             # angles: random walk in the distance rolled, plus, for a wheel standing still, in
             # time (a driven wheel that stops is pressed into something: its contact can move
             # without rolling); speeds: random walk in time
-            ds = np.abs(ps.v) * dt
             # (the stall growth stops at +-angle_limit: knowing nothing, not infinitely less)
-            stalled &= np.diag(filt.cov)[:n] < cfg.angle_limit ** 2
-            q_angle = cfg.terrain_slope_rate ** 2 * ds + stalled * cfg.stall_angle_rate ** 2 * dt
-            filt.cov = filt.cov + np.diag(np.r_[q_angle,
-                                                np.full(n, cfg.speed_process_noise ** 2 * dt)])
-        fast = speed >= cfg.min_speed
+            stalled = ~rolling & (filt.cov.diagonal()[:n] < cfg.angle_limit ** 2)
+            q = np.empty(2 * n)
+            q[:n] = cfg.terrain_slope_rate ** 2 * (speed * dt) \
+                + stalled * cfg.stall_angle_rate ** 2 * dt
+            q[n:] = cfg.speed_process_noise ** 2 * dt
+            filt.cov[diag] += q
         accepted, slip = False, False
         if fast.any():
             self._chord_update(ps, filt, theta, dt)
-            accepted, slip = self._filter_update(ps, filt, theta, sigma_eps, cfg.iterations)
+            accepted, slip = self._filter_update(ps, filt, theta, cfg.iterations)
             if slip:
                 filt.rejections += 1
                 self.counters['rejected_updates'] += 1
@@ -986,28 +1079,31 @@ class ContactAngleEstimator:
                     # lost. Restart from the closed form where it is observed (else the chord)
                     # with the prior spread, and try once more, still gated: persistent slip
                     # keeps being rejected instead of being forced in.
-                    self._filter_init(filt, ps, restart)
+                    self._filter_init(filt, ps, np.where(cf_observed, cf_angle,
+                                                         theta + ps.chord))
                     self.counters['resets'] += 1
-                    accepted, slip = self._filter_update(ps, filt, theta, sigma_eps,
+                    accepted, slip = self._filter_update(ps, filt, theta,
                                                          max(cfg.iterations, 3))
             else:
                 filt.rejections = 0
         else:
-            self._speed_update(ps, filt, sigma_eps)
-        filt.x[:n] = np.clip(filt.x[:n], -cfg.angle_limit, cfg.angle_limit)
+            self._speed_update(ps, filt)
+        rho = np.clip(filt.x[:n], -cfg.angle_limit, cfg.angle_limit)
+        filt.x[:n] = rho
         filt.cov = 0.5 * (filt.cov + filt.cov.T)
-        sigma = np.sqrt(np.clip(np.diag(filt.cov)[:n], 0.0, None))
+        sigma = np.sqrt(np.maximum(filt.cov.diagonal()[:n], 0.0))
         observed = rolling & (sigma <= cfg.observed_sigma) & accepted
-        return filt.x[:n].copy(), observed, sigma, slip
+        return rho, observed, sigma, slip
 
-    def _speed_update(self, ps: PlanarSide, filt: _SideFilter, sigma_eps: np.ndarray):
+    def _speed_update(self, ps: PlanarSide, filt: _SideFilter):
         """At standstill: only the speed states see their measurement. The angles are held
         exactly (a Schmidt update: their gain rows are zero, the Joseph form keeps the
         covariance consistent), since a stop carries no information about the ground."""
         n = filt.n
         jac = np.zeros((n, 2 * n))
         jac[:, n:] = np.eye(n)
-        r_cov = ps.gv @ sigma_eps @ ps.gv.T + np.diag(speed_model_variance(self.config, ps.v))
+        r_cov = propagate(ps.gv, self._eps_var) \
+            + np.diag(speed_model_variance(self.config, ps.v))
         s_cov = jac @ filt.cov @ jac.T + r_cov + np.eye(n) * 1e-14
         gain = filt.cov @ jac.T @ np.linalg.inv(s_cov)
         gain[:n] = 0.0
@@ -1037,19 +1133,18 @@ class ContactAngleEstimator:
         """
         cfg = self.config
         n = filt.n
-        ds = float(np.mean(np.abs(ps.v))) * dt
+        speeds = np.abs(ps.v).tolist()
+        ds = sum(speeds) / n * dt
         if n < 2 or ds <= 0.0:
             return
-        jac = np.zeros((n - 1, 2 * n))
-        y = np.zeros(n - 1)
-        for k in range(n - 1):
-            d = ps.pos[k] - ps.pos[k + 1]
-            y[k] = theta + math.atan2(d[1], d[0])
-            jac[k, k] = jac[k, k + 1] = 0.5
-        rho = filt.x[:n]
+        jac, jac_t = filt.chord_jac, filt.chord_jac_t      # (rho_k + rho_k+1) / 2, constant
+        pos = ps.pos.tolist()
+        y = [theta + math.atan2(pos[k][1] - pos[k + 1][1], pos[k][0] - pos[k + 1][0])
+             for k in range(n - 1)]
         if n >= 3:
-            misfit = 0.5 * float(np.mean([((y[k] - y[k + 1]) - (rho[k] - rho[k + 2]) / 2.0) ** 2
-                                          for k in range(n - 2)]))
+            rho = filt.x[:n].tolist()
+            misfit = 0.5 * (sum(((y[k] - y[k + 1]) - (rho[k] - rho[k + 2]) / 2.0) ** 2
+                                for k in range(n - 2)) / (n - 2))
             if filt.chord_misfit is None:
                 filt.chord_misfit = max(misfit, cfg.chord_sigma ** 2)
             else:
@@ -1059,44 +1154,49 @@ class ContactAngleEstimator:
         else:
             sigma2 = cfg.chord_sigma ** 2
         r_var = sigma2 * max(cfg.chord_length / ds, 1.0) + cfg.attitude_noise ** 2
-        s_cov = jac @ filt.cov @ jac.T + np.eye(n - 1) * r_var
-        e = y - jac @ filt.x
-        gain = filt.cov @ jac.T @ np.linalg.inv(s_cov)
+        pht = filt.cov @ jac_t
+        s_cov = jac @ pht
+        s_cov[filt.chord_diag] += r_var
+        e = np.array(y) - jac @ filt.x
+        gain = pht @ _inverse(s_cov)
         filt.x = filt.x + gain @ e
-        ikh = np.eye(2 * n) - gain @ jac
+        ikh = filt.eye - gain @ jac
         filt.cov = ikh @ filt.cov @ ikh.T + r_var * gain @ gain.T
 
     def _filter_update(self, ps: PlanarSide, filt: _SideFilter, theta: float,
-                       sigma_eps: np.ndarray, iterations: int, gate: bool = True) -> tuple:
+                       iterations: int, gate: bool = True) -> tuple:
         """(Iterated) EKF update with the rigid-body velocity equations of all the side's
         wheels and their measured speeds. Returns (accepted, rejected_by_gate).
 
         A wheel standing still still constrains the others (its row says V_ref = W_ref - W_k),
         it just carries no information about its own angle (its column is proportional to its
-        speed)."""
-        idx = np.arange(filt.n)
-        ref, others = idx[0], idx[1:]
-        y = np.r_[np.concatenate([ps.w[k] - ps.w[ref] for k in others]), ps.v[idx]]
-        x0, cov0 = filt.x.copy(), filt.cov
-        x = x0.copy()
+        speed). One inverse of the innovation covariance S serves the gate, the state update
+        and the gain."""
+        n = filt.n
+        m_w = 2 * (n - 1)
+        y = np.empty(m_w + n)
+        y[:m_w] = (ps.w[1:] - ps.w[0]).ravel()
+        y[m_w:] = ps.v
+        x0, cov0 = filt.x, filt.cov
+        x = x0
         for it in range(iterations):
-            hx, jac, r_cov = self._measurement(ps, x, theta, idx, sigma_eps)
-            s_cov = jac @ cov0 @ jac.T + r_cov
-            if it == 0 and gate:
-                e = y - hx
-                try:
-                    nis = float(e @ np.linalg.solve(s_cov, e))
-                except np.linalg.LinAlgError:
-                    return False, False
-                if nis > self._gate_threshold(len(y)):
-                    return False, True
-            innov = y - hx - jac @ (x0 - x)
+            hx, jac, r_cov = self._measurement(ps, filt, x, theta)
+            pht = cov0 @ jac.T
+            s_cov = jac @ pht + r_cov
             try:
-                x = x0 + cov0 @ jac.T @ np.linalg.solve(s_cov, innov)
+                s_inv = _inverse(s_cov)
             except np.linalg.LinAlgError:
                 return False, False
-        gain = cov0 @ jac.T @ np.linalg.inv(s_cov)
-        ikh = np.eye(len(x)) - gain @ jac
+            innov = y - hx
+            if it == 0 and gate:
+                nis = float(innov @ s_inv @ innov)
+                if not nis <= self._gate_threshold(len(y)):
+                    return False, not math.isnan(nis)
+            if it > 0:
+                innov = innov - jac @ (x0 - x)
+            x = x0 + pht @ (s_inv @ innov)
+        gain = pht @ s_inv
+        ikh = filt.eye - gain @ jac
         filt.cov = ikh @ cov0 @ ikh.T + gain @ r_cov @ gain.T     # Joseph form
         filt.x = x
         return True, False
@@ -1112,50 +1212,53 @@ class ContactAngleEstimator:
         rigid-body speed differences on curved ground) are much larger than the noise and are
         kept: the weight is d^2 / (d^2 + sigma^2) for a difference d, sigma the speed noise.
         """
-        mean = float(np.mean(spd))
+        mean = float(spd.sum()) / len(spd)
         sigma2 = (self.config.joint_velocity_noise * self.model.wheel_radius) ** 2 + \
             (self.config.speed_noise_fraction * mean) ** 2 + 1e-18
         d = spd - mean
         return mean + d * d * d / (d * d + sigma2)
 
-    def _measurement(self, ps: PlanarSide, x: np.ndarray, theta: float, idx: np.ndarray,
-                     sigma_eps: np.ndarray) -> tuple:
-        """h(x), dh/dx and the noise covariance R of y = (W_k - W_ref (k in idx[1:]), v_idx).
+    def _measurement(self, ps: PlanarSide, filt: _SideFilter, x: np.ndarray,
+                     theta: float) -> tuple:
+        """h(x), dh/dx and the noise covariance R of y = (W_k - W_0 (k = 1..n-1), v), for the
+        state x of ``filt``'s side (wheel 0, the front one, is the reference).
 
-        h = (s_k u(beta_k) - s_ref u(beta_ref), s_idx) with beta = rho - theta. The noise of
+        h = (s_k u(beta_k) - s_0 u(beta_0), s) with beta = rho - theta. The noise of
         y is driven by the gyro and encoder-rate noise through the Jacobians gw, gv (shared
         sources correlate the W's and the speeds), plus the unmodelled speed error on v and
         the attitude noise through dh/dtheta.
         """
         cfg = self.config
-        n = len(ps.v)
-        ref, others = idx[0], idx[1:]
+        n = filt.n
+        m_w = 2 * (n - 1)
         rho, spd = x[:n], x[n:]
         beta = rho - theta
-        u = np.c_[np.cos(beta), np.sin(beta)]      # unit(beta_k)
-        du = np.c_[-u[:, 1], u[:, 0]]              # perp(beta_k)
-        m_w = 2 * len(others)
-        m = m_w + len(idx)
-        k_rows = np.repeat(others, 2)
-        comp = np.tile([0, 1], len(others))
-        rows = np.arange(m_w)
-        hx = np.zeros(m)
-        hx[:m_w] = spd[k_rows] * u[k_rows, comp] - spd[ref] * u[ref, comp]
-        hx[m_w:] = spd[idx]
-        jac = np.zeros((m, 2 * n))
+        cb, sb = np.cos(beta), np.sin(beta)
+        # u(beta_k) and perp(beta_k) for the rows (k, component) of the W equations
+        u_k = np.empty((n - 1, 2))
+        u_k[:, 0], u_k[:, 1] = cb[1:], sb[1:]
+        du_k = np.empty((n - 1, 2))
+        du_k[:, 0], du_k[:, 1] = -sb[1:], cb[1:]
+        u_0 = np.array((cb[0], sb[0]) * (n - 1))
+        du_0 = np.array((-sb[0], cb[0]) * (n - 1))
+        hx = np.empty(m_w + n)
+        hx[:m_w] = (spd[1:, None] * u_k).ravel() - spd[0] * u_0
+        hx[m_w:] = spd
+        jac = np.zeros((m_w + n, 2 * n))
         # Observability-constrained Jacobian: see _shrunk_speeds.
         s_hat = self._shrunk_speeds(spd)
-        jac[rows, k_rows] = s_hat[k_rows] * du[k_rows, comp]
-        jac[:m_w, ref] = -s_hat[ref] * du[ref, comp]
-        jac[rows, n + k_rows] = u[k_rows, comp]
-        jac[:m_w, n + ref] = -u[ref, comp]
-        jac[m_w + np.arange(len(idx)), n + idx] = 1.0
-        g = np.zeros((m, sigma_eps.shape[0]))
-        g[:m_w] = np.vstack([ps.gw[k] - ps.gw[ref] for k in others])
-        g[m_w:] = ps.gv[idx]
-        c_th = np.zeros(m)
-        c_th[:m_w] = jac[rows, k_rows] + jac[:m_w, ref]
-        r_cov = g @ sigma_eps @ g.T + np.outer(c_th, c_th) * cfg.attitude_noise ** 2
-        r_cov[m_w:, m_w:] += np.diag(speed_model_variance(cfg, ps.v[idx]))
-        r_cov += np.eye(m) * 1e-14
+        rows, k_rows = filt.w_rows, filt.w_cols
+        jac[rows, k_rows] = (s_hat[1:, None] * du_k).ravel()
+        jac[:m_w, 0] = -s_hat[0] * du_0
+        jac[rows, n + k_rows] = u_k.ravel()
+        jac[:m_w, n] = -u_0
+        jac[filt.v_rows, filt.v_cols] = 1.0
+        g = np.empty((m_w + n, ps.gv.shape[1]))
+        g[:m_w] = (ps.gw[1:] - ps.gw[0]).reshape(m_w, -1)
+        g[m_w:] = ps.gv
+        c_th = jac[rows, k_rows] + jac[:m_w, 0]
+        r_cov = propagate(g, self._eps_var)
+        r_cov[:m_w, :m_w] += np.outer(c_th, c_th) * cfg.attitude_noise ** 2
+        r_cov[filt.v_diag] += speed_model_variance(cfg, ps.v)
+        r_cov[filt.diag_m] += 1e-14
         return hx, jac, r_cov
