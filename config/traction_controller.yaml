@@ -5,10 +5,11 @@
 # (ros2 param set); a change takes effect on the next tick and re-designs the LQ gains.
 traction_controller:
   ros__parameters:
-    use_sim_time: true             # stamps and ages follow the plant's /clock
+    use_sim_time: false            # every age is on message stamps: no /clock subscription
     rover_config: rover_6w.yaml    # read-only
     mode: lq                       # speed_pi (per-wheel speed PI, the baseline) | lq
     use_feedforward: false         # add wheel_torque_feedforward to the speed loop
+    compare_odom: false            # read-only: subscribe to odom for a diagnostics comparison
     slip_setpoint: 0.2             # S*, driving slip a slipping wheel is held at
     brake_slip_setpoint: 0.2       # braking slip magnitude allowed
     q_slip: 0.008                  # LQ Q11 on (S - S*)^2 at reference_speed

@@ -19,10 +19,11 @@ Inputs:
   the ground parallel to the body at standstill).
 * ``wheel_torque_feedforward`` (effort = torque N m): optional; added to the speed loop when
   ``use_feedforward`` is true and it is fresh, otherwise ignored (diagnostics say so).
-* ``odom`` (nav_msgs/Odometry): the kinematics node's odometry, which trusts every wheel. Not
-  used for control (its twist cannot reject a single slipping wheel, and it is built from the
-  same encoders); its forward speed is compared with the filter's in the diagnostics
-  (``odom_speed_minus_estimate``), which is the slip-induced odometry error.
+* ``odom`` (nav_msgs/Odometry), only with ``compare_odom`` (default off: every subscription
+  costs the executor about 0.35 ms of CPU per message): the kinematics node's odometry, which
+  trusts every wheel. Not used for control (its twist cannot reject a single slipping wheel,
+  and it is built from the same encoders); its forward speed is compared with the filter's in
+  the diagnostics (``odom_speed_minus_estimate``), which is the slip-induced odometry error.
 
 Outputs, at the joint_states rate:
 
@@ -31,7 +32,15 @@ Outputs, at the joint_states rate:
 * ``slip`` (JointState, wheel names): position = slip ratio S, velocity = the wheel's estimated
   ground speed m/s, effort = r * omega m/s.
 * ``diagnostics``: mode, which wheels the slip limiters hold, saturation, the velocity estimate
-  and its sigma, the wheels trusted by the filter, input states, cycle time.
+  and its sigma, the wheels trusted by the filter, input states, cycle time. The key/values
+  are refreshed every ``DIAG_EVERY`` ticks (the status is published at 1 Hz) and at once when
+  the level changes.
+
+Time. Every age is measured on message stamps (data time: the latest ``joint_states`` stamp is
+the node's "now") or, for joint_states themselves stopping, on the steady clock (a watchdog at
+``WATCHDOG_PERIOD``), never on the ROS clock: the node behaves the same with ``use_sim_time``
+true or false, and its config sets it false so the node does not subscribe to ``/clock`` (one
+more message per period).
 
 Stale or missing input. When ``wheel_setpoints`` or ``imu`` is older than ``input_timeout``
 (data time), or joint_states stop arriving for ``input_timeout`` (steady clock, so it works when
@@ -69,6 +78,11 @@ from rover_control.wheel_msgs import (read_joint_state, read_wheel_array, wheel_
 
 _D = TractionParams()
 IMU_WAIT_WINDOW = 0.1   # s: an imu this far behind a joint_states is waited for (same period)
+IMU_WAIT_LIMIT = 0.03   # s (steady clock): longest wait for it once no joint_states follows
+# s: steady-clock checks; they only catch joint_states stopping and a lost imu, and a 100 Hz
+# timer would cost one more executor callback per control period
+WATCHDOG_PERIOD = 0.05
+DIAG_EVERY = 10         # ticks between refreshes of the diagnostics key/values
 _UNITS = {
     'slip_setpoint': '', 'brake_slip_setpoint': '', 'q_slip': '', 'q_integral': '1/s^2',
     'r_torque': '1/(N m)^2', 'friction_slope': '', 'reference_speed': 'm/s',
@@ -108,9 +122,12 @@ PARAMS = [
           choices=MODES),
     Param('use_feedforward', _D.use_feedforward,
           'add wheel_torque_feedforward (torque optimiser) to the speed loop when fresh'),
+    Param('compare_odom', False, 'subscribe to odom and report its forward speed minus the '
+          "filter's in diagnostics (read at start)", read_only=True),
 ] + [Param(name, float(getattr(_D, name)), _TEXT[name], _UNITS[name], lo, hi)
      for name, (lo, hi) in PARAM_RANGES.items()]
 _FIELDS = tuple(f.name for f in fields(TractionParams))
+_FLOAT_FIELDS = ('position', 'velocity', 'effort')
 
 
 def params_from(v) -> TractionParams:
@@ -134,7 +151,9 @@ class TractionNode(Node):
         self.ctl = TractionController(self.model, params_from(v))
         self._params_seen = self.params.version
         self.wheel_names = self.model.wheel_names
+        self._names = list(self.wheel_names)
         self.joints = self.model.movable_joints
+        self._joint_list = list(self.joints)
 
         self.pub_cmd = self.create_publisher(JointState, 'wheel_torque_cmd', 10)
         self.pub_slip = self.create_publisher(JointState, 'slip', 10)
@@ -145,10 +164,11 @@ class TractionNode(Node):
         self.create_subscription(JointState, 'contact_angles', self._on_contact_angles, 10)
         self.create_subscription(JointState, 'wheel_torque_feedforward', self._on_feedforward,
                                  10)
-        self.create_subscription(Odometry, 'odom', self._on_odom, 10)
+        if v.compare_odom:
+            self.create_subscription(Odometry, 'odom', self._on_odom, 10)
         # joint_states stopping also stops /clock when the plant dies: watch on a steady clock
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(0.01, self._watchdog, clock=self._steady)
+        self.create_timer(WATCHDOG_PERIOD, self._watchdog,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
         self._data_time = None     # latest joint_states stamp, s: the node's "now"
         self._js_wall = None       # steady time of the latest joint_states, s
@@ -182,9 +202,35 @@ class TractionNode(Node):
     def _now(self) -> float:
         return self._data_time if self._data_time is not None else -math.inf
 
+    def _wheel_values(self, msg: JointState, fields_: tuple) -> dict:
+        """``read_wheel_array`` with a fast path for the usual message: exactly the wheel
+        names in the config order, finite values (anything else goes the checked way, which
+        names the fault). Raises WheelArrayError."""
+        if msg.name == self._names:
+            out = {}
+            for f in fields_:
+                values = np.array(getattr(msg, f), dtype=float)
+                if values.shape != (len(self._names),) or not math.isfinite(values.sum()):
+                    break
+                out[f] = values
+            else:
+                return out
+        return read_wheel_array(msg, self.wheel_names, fields_)
+
+    def _joint_values(self, msg: JointState) -> dict:
+        """``read_joint_state`` (position, velocity of the movable joints) with a fast path for
+        a message holding exactly those joints in the model's order. Raises WheelArrayError."""
+        if msg.name == self._joint_list:
+            pos, vel = msg.position, msg.velocity
+            n = len(self._joint_list)
+            if len(pos) == n and len(vel) == n and math.isfinite(sum(pos) + sum(vel)):
+                return {'position': dict(zip(self._joint_list, pos)),
+                        'velocity': dict(zip(self._joint_list, vel))}
+        return read_joint_state(msg, self.joints, ('position', 'velocity'))
+
     def _on_setpoints(self, msg: JointState):
         try:
-            arr = read_wheel_array(msg, self.wheel_names, ('velocity',))
+            arr = self._wheel_values(msg, ('velocity',))
         except WheelArrayError as exc:
             self.diag.reject('wheel_setpoints', str(exc))
             return
@@ -192,23 +238,23 @@ class TractionNode(Node):
 
     def _on_imu(self, msg: Imu):
         o, w, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
-        quat = np.array([o.x, o.y, o.z, o.w], dtype=float)
-        gyro = np.array([w.x, w.y, w.z], dtype=float)
-        force = np.array([a.x, a.y, a.z], dtype=float)
-        if not all(np.all(np.isfinite(x)) for x in (quat, gyro, force)):
+        values = (o.x, o.y, o.z, o.w, w.x, w.y, w.z, a.x, a.y, a.z)
+        if not math.isfinite(sum(values)):
             self.diag.reject('imu', 'non-finite orientation, angular velocity or acceleration')
             return
-        if msg.orientation_covariance[0] == -1.0 or np.linalg.norm(quat) < 0.5:
+        if (msg.orientation_covariance[0] == -1.0
+                or o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w < 0.25):
             self.diag.reject('imu', 'no orientation estimate (REP 145)')
             return
-        self._imu = (self._now(), ImuReading(quat, gyro, force))
+        arr = np.array(values)
+        self._imu = (self._now(), ImuReading(arr[:4], arr[4:7], arr[7:]))
         self._imu_stamp = stamp_seconds(msg.header.stamp)
         if self._pending is not None and self._imu_stamp >= self._pending_t - 1e-9:
             self._flush_pending()
 
     def _on_contact_angles(self, msg: JointState):
         try:
-            arr = read_wheel_array(msg, self.wheel_names, ('position', 'velocity'))
+            arr = self._wheel_values(msg, ('position', 'velocity'))
         except WheelArrayError as exc:
             self.diag.reject('contact_angles', str(exc))
             return
@@ -216,7 +262,7 @@ class TractionNode(Node):
 
     def _on_feedforward(self, msg: JointState):
         try:
-            arr = read_wheel_array(msg, self.wheel_names, ('effort',))
+            arr = self._wheel_values(msg, ('effort',))
         except WheelArrayError as exc:
             self.diag.reject('wheel_torque_feedforward', str(exc))
             return
@@ -241,15 +287,16 @@ class TractionNode(Node):
         The plant publishes joint_states and imu for each period with the same stamp, but they
         may be delivered in either order; integrating the previous period's acceleration would
         put the velocity filter one period behind at every impact. So a joint_states waits
-        (at most until the next joint_states, or 30 ms) for the imu stamped at its time when the
-        latest imu is just behind it; otherwise it runs at once.
+        (at most until the next joint_states, or IMU_WAIT_LIMIT as the watchdog sees it: within
+        IMU_WAIT_LIMIT + WATCHDOG_PERIOD) for the imu stamped at its time when the latest imu
+        is just behind it; otherwise it runs at once.
         """
         if self._pending is not None:
             self._flush_pending()
         t = stamp_seconds(msg.header.stamp)
         if self._imu_stamp is not None and t - IMU_WAIT_WINDOW < self._imu_stamp < t - 1e-9:
             self._pending, self._pending_t = msg, t
-            self._pending_wall = self._steady.now().nanoseconds * 1e-9
+            self._pending_wall = time.monotonic()
             return
         self._tick(msg)
 
@@ -266,13 +313,13 @@ class TractionNode(Node):
             self.ctl.reset()
             self._setpoints = self._imu = self._contact = self._ff = self._odom = None
         self._data_time = t
-        self._js_wall = self._steady.now().nanoseconds * 1e-9
+        self._js_wall = time.monotonic()
         v = self.params.values
         if self.params.version != self._params_seen:
             self._params_seen = self.params.version
             self.ctl.configure(params_from(v))
         try:
-            js = read_joint_state(msg, self.joints, ('position', 'velocity'))
+            js = self._joint_values(msg)
         except WheelArrayError as exc:
             self.diag.reject('joint_states', str(exc))
             self._stop(msg.header.stamp, f'bad joint_states: {exc}')
@@ -293,15 +340,24 @@ class TractionNode(Node):
             self.diag.reject('tick', str(exc))
             self._stop(msg.header.stamp, f'no output: {exc}')
             return
-        self.pub_cmd.publish(wheel_array(self.wheel_names, msg.header.stamp,
-                                         effort=out.torque))
-        self.pub_slip.publish(wheel_array(self.wheel_names, msg.header.stamp,
-                                          position=out.slip, velocity=out.ground_speed,
-                                          effort=out.rim_speed))
+        cmd = JointState()
+        cmd.header.stamp = msg.header.stamp
+        cmd.name = list(self._names)
+        cmd.effort = out.torque.tolist()
+        self.pub_cmd.publish(cmd)
+        slip = JointState()
+        slip.header.stamp = msg.header.stamp
+        slip.name = list(self._names)
+        slip.position = out.slip.tolist()
+        slip.velocity = out.ground_speed.tolist()
+        slip.effort = out.rim_speed.tolist()
+        self.pub_slip.publish(slip)
         self._commanding = True
         self._stale_reason = ''
         self._ticks += 1
-        self._report(v, out, contact, ff, time.perf_counter() - t0)
+        level = WARN if v.use_feedforward and ff is None else OK
+        if level != self.diag.level or self._ticks % DIAG_EVERY == 1:
+            self._report(v, out, contact, ff, time.perf_counter() - t0, level)
 
     def _stop(self, stamp, reason: str):
         """Stop commanding: one zero-torque command, then silence (the plant brakes)."""
@@ -318,8 +374,8 @@ class TractionNode(Node):
 
     def _watchdog(self):
         """joint_states silent for input_timeout (steady clock): stop commanding."""
-        now = self._steady.now().nanoseconds * 1e-9
-        if self._pending is not None and now - self._pending_wall > 0.03:
+        now = time.monotonic()
+        if self._pending is not None and now - self._pending_wall > IMU_WAIT_LIMIT:
             self._flush_pending()       # its imu is not coming: run with the latest
         if self._js_wall is None:
             return
@@ -327,14 +383,12 @@ class TractionNode(Node):
         if age > self.params.values.input_timeout and self._commanding:
             self._stop(_stamp_of(self._data_time), f'no joint_states for {age:.2f} s')
 
-    def _report(self, v, out, contact, ff, cycle_time):
+    def _report(self, v, out, contact, ff, cycle_time, level):
         notes = []
-        level = OK
         if contact is None:
             notes.append("no contact_angles (tangents from the wheels' motion)")
         if v.use_feedforward and ff is None:
             notes.append('use_feedforward but no fresh wheel_torque_feedforward')
-            level = WARN
         limited = [n for n, k in zip(self.wheel_names, out.limited) if k]
         saturated = [n for n, s in zip(self.wheel_names, out.saturated) if s]
         message = f'{v.mode}: ' + (f'slip-limited {", ".join(limited)}' if limited

@@ -91,6 +91,16 @@ def test_torques_stamps_stale_inputs_and_parameters(processes, ros, config_dir):
     slip = ros.record('slip', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)
     assert ros.wait_for_node('traction_controller', 30.0), processes.logs()
+    # it subscribes to what it uses and nothing else (each subscription costs CPU per message):
+    # no odom (compare_odom is off by default), no /clock (use_sim_time false in its config)
+    inputs = {'/joint_states', '/wheel_setpoints', '/imu', '/contact_angles',
+              '/wheel_torque_feedforward'}
+
+    def subscribed():
+        return {t for t, _ in ros.node.get_subscriber_names_and_types_by_node(
+            'traction_controller', '/')}
+    assert ros.wait_for(lambda: inputs <= subscribed(), 10.0), subscribed()
+    assert subscribed() == inputs
     feed = Feeder(ros)
     for _ in range(150):
         feed.step()
