@@ -450,6 +450,7 @@ class GainSchedule:
         self.speeds = np.geomspace(p.speed_floor, p.max_schedule_speed, points)
         design = lq_gains if solver == 'care' else lq_gains_closed_form
         self.table = np.array([self._design(v, design) for v in self.speeds])  # k1 k2 k1b k2b
+        self._columns = tuple(self.table[:, c].copy() for c in range(4))
         if solver == 'closed_form':
             check = self._design(p.reference_speed, lq_gains)
             ours = self._design(p.reference_speed, lq_gains_closed_form)
@@ -468,10 +469,14 @@ class GainSchedule:
 
     def gains(self, speed) -> np.ndarray:
         """(n, 4) gains (k1, k2, k1b, k2b) at ground speeds ``speed`` (m/s, any sign)."""
-        v = np.clip(np.abs(np.atleast_1d(np.asarray(speed, dtype=float))), self.speeds[0],
-                    self.speeds[-1])
-        return np.stack([np.interp(v, self.speeds, self.table[:, c]) for c in range(4)],
+        return np.stack(self.gain_columns(np.atleast_1d(np.asarray(speed, dtype=float))),
                         axis=-1)
+
+    def gain_columns(self, speed: np.ndarray) -> tuple:
+        """(k1, k2, k1b, k2b), each (n,), at ground speeds ``speed`` (m/s array, any sign);
+        np.interp holds the end values beyond the grid (the clamp)."""
+        v = np.abs(speed)
+        return tuple(np.interp(v, self.speeds, col) for col in self._columns)
 
     def closed_loop_matrix(self, speed: float, braking: bool = False) -> np.ndarray:
         """A - B K (2x2) of the linearised slip loop at ``speed`` for the assumed law."""
@@ -621,8 +626,7 @@ class WheelLoop:
         limited = np.zeros(n, dtype=int)
         lq = p.mode == 'lq'
         if lq:
-            g = self.schedule.gains(np.maximum(np.abs(v), p.speed_floor))
-            k1, k2, k1b, k2b = g[:, 0], g[:, 1], g[:, 2], g[:, 3]
+            k1, k2, k1b, k2b = self.schedule.gain_columns(np.maximum(np.abs(v), p.speed_floor))
             # tau*: the observed traction torque, once the observer has settled (until then
             # the torque applied the tick before, which makes engaging bumpless)
             ready = self._observed >= OBSERVER_WARMUP
@@ -670,7 +674,8 @@ def _vector(name: str, values, n: int) -> np.ndarray:
     arr = np.asarray(values, dtype=float).reshape(-1)
     if arr.shape != (n,):
         raise TractionError(f'{name}: need {n} values, got {arr.size}')
-    if not np.all(np.isfinite(arr)):
+    # one reduction in the usual case; a non-finite sum may still be an overflow of finite values
+    if not math.isfinite(arr.sum()) and not np.isfinite(arr).all():
         raise TractionError(f'{name}: values must be finite, got {arr}')
     return arr
 
