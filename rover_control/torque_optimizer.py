@@ -112,6 +112,13 @@ _INFEASIBLE = (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
                osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
 _INF = 1e30            # OSQP's infinity is 1e30
 _N_FLOOR = 1e-3        # forces below 0.1% of W are noise at the solver's tolerance
+# Smallest Dinkelbach weight w_i (units of W; a wheel's fair share is 1/n). The weights come
+# from the previous iterate, or from the previous cycle at a cycle's first LP: a wheel that
+# carried almost nothing there but must carry load now would get almost no slack, so the LP
+# piles its tangential force on it and the next s is absurd (tens), and P(s) at such an s is
+# so badly scaled that ADMM stalls. Any positive weights have the same fixed point s*.
+_W_FLOOR = 0.05
+_S_START_MAX = 2.0     # a cycle's first P(s) never starts above this friction
 _MARGIN = 1e-4         # relative friction margin above s* for the follow-up programme
 _W_RESIDUAL = 20.0     # relaxed LP: cost of an equilibrium residual (per unit of W)
 _W_TORQUE = 5.0        # relaxed LP: cost of exceeding a motor limit (per unit of W)
@@ -301,6 +308,12 @@ class _Program:
         if np.any(p < 0):
             raise AssertionError(f'{self.name}: entry outside the sparsity pattern')
         return p
+
+    def reset(self):
+        """Forget the warm start and the adapted step size (after a failed solve: its iterate
+        and rho would only slow the next problem down)."""
+        self.solver.warm_start(np.zeros(self.n_var), np.zeros(self.lower.size))
+        self.solver.update_rho(self.settings.rho)
 
     def update_settings(self, **changes):
         """Change OSQP settings (tolerances, max_iter) without a new setup."""
@@ -698,8 +711,20 @@ class TorqueOptimizer:
     def _required_friction(self, a, b, weight, contact, log, torques=None, prog=None,
                            warm=True):
         """s* and the distribution achieving it, by the Dinkelbach-type iteration on P(s);
-        None if P(s) is infeasible (no distribution within the limits at any friction)."""
+        None if P(s) is infeasible (no distribution within the limits at any friction).
+
+        The iteration keeps a bracket: ``best`` is the least-friction distribution found (its
+        friction s_best >= s* is achieved), and every P(s_k) with z > 0 proves s* > s_k (a
+        distribution needing s* <= s_k would give z <= 0). From above (z < 0) the next s is
+        s_best, the classic step. From below (a cycle's first LP starts at the last cycle's
+        s*, which may now be too little) the solution's largest ratio can be absurd (a
+        wheel barely loaded but pushed), so the next s is ``s_k + 1.5 z`` (z is in friction
+        units: the weights are the normal forces of the last iterate), capped by s_best.
+        It stops when P(s_k) has value 0 within ratio_tolerance, when the bracket closes, or
+        when s stops improving.
+        """
         s = self.settings
+        tol = s.ratio_tolerance
         prog, lay = prog if prog is not None else (self._ratio, self._ratio_layout)
         n = self.n
         self._load(prog, lay, a, b, weight, contact, 1.0, torques=torques)
@@ -708,14 +733,16 @@ class TorqueOptimizer:
             prog._zpos = prog.positions(lay['r_f'], np.full(lay['r_f'].size, lay['z']))
             zpos = prog._zpos
         if warm and self._s_prev is not None and self._n_prev is not None:
-            s_k, n_prev = self._s_prev, self._n_prev
+            s_k, n_prev = min(self._s_prev, _S_START_MAX), self._n_prev
         else:
             s_k, n_prev = 1.0, np.full(n, 1.0 / max(int(contact.sum()), 1))
         best = None
+        lower = 0.0                 # s* > lower
+        converged = False
         refined = False
         for k in range(s.max_ratio_iterations):
             # a wheel off the ground gets no slack: its tangential force must be zero
-            w = np.where(contact, np.maximum(n_prev, _N_FLOOR), 0.0)[lay['wheel']]
+            w = np.where(contact, np.maximum(n_prev, _W_FLOOR), 0.0)[lay['wheel']]
             prog.data[prog._fricpos] = -s_k
             prog.data[zpos] = -w
             prog.push(bounds=k == 0)            # later iterations change only s and w
@@ -723,13 +750,10 @@ class TorqueOptimizer:
             if status in _INFEASIBLE:
                 return None
             if status not in _OK or x is None:
+                prog.reset()                    # do not warm-start the next cycle from this
                 break
             s_new, z = self._ratio_of(x, contact, lay)
-            if best is None or s_new < best[0]:
-                best = (s_new, x)
-            log.ratio_iterations = k + 1
-            stop = ((z >= -s.ratio_tolerance and (k > 0 or z <= s.ratio_tolerance))
-                    or (k > 0 and s_k - s_new <= s.ratio_tolerance * max(1.0, s_new)))
+            stop = self._ratio_stop(s_k, s_new, z, lower, best)
             if stop and not polished and not refined:
                 # About to stop on an eps-accurate iterate: s* and the stopping test are only
                 # as good as z. Continue this LP once with ten times tighter tolerances.
@@ -740,19 +764,34 @@ class TorqueOptimizer:
                 if status in _OK and x2 is not None:
                     x = x2
                     s_new, z = self._ratio_of(x, contact, lay)
-                    if s_new < best[0]:
-                        best = (s_new, x)
-                    stop = z >= -s.ratio_tolerance or s_k - s_new <= (
-                        s.ratio_tolerance * max(1.0, s_new))
+                    stop = self._ratio_stop(s_k, s_new, z, lower, best)
+            if best is None or s_new < best[0]:
+                best = (s_new, x)
+            log.ratio_iterations = k + 1
+            if z > tol:
+                lower = max(lower, s_k)
             if stop:
+                converged = True
                 break
-            s_k, n_prev = s_new, np.maximum(x[:n], 0.0)
+            s_best = best[0]
+            s_k = s_best if z < 0.0 else min(s_best, s_k + 1.5 * z)
+            n_prev = np.maximum(x[:n], 0.0)
         if best is None:
             return None
-        if warm:
-            self._s_prev = best[0]
-            self._n_prev = np.maximum(best[1][:n], 0.0)
+        if warm:                  # the next cycle starts here, unless this did not converge
+            self._s_prev = best[0] if converged else None
+            self._n_prev = np.maximum(best[1][:n], 0.0) if converged else None
         return best
+
+    def _ratio_stop(self, s_k, s_new, z, lower, best) -> bool:
+        """P(s_k) has value 0 (s_k = s*), or the bracket (lower, best] has closed, or s stopped
+        improving from above."""
+        tol = self.settings.ratio_tolerance
+        s_best = min(s_new, best[0]) if best is not None else s_new
+        if z > tol:
+            lower = max(lower, s_k)
+        return (abs(z) <= tol or s_best - lower <= tol * max(1.0, s_best)
+                or (z < 0.0 and s_k - s_new <= tol * max(1.0, s_new)))
 
     def _ratio_of(self, x, contact, lay):
         """(largest friction used, z) of a P(s) solution."""

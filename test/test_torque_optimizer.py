@@ -392,6 +392,31 @@ def test_step_configurations_match_highs(qs, case):
     assert lp.residual < 1e-3 * w
 
 
+def test_a_jump_between_configurations_does_not_derail_the_warm_start(qs):
+    """Warm-started from a level configuration, a steep, rolled one (s* ~ 0.58) used to make
+    the first Dinkelbach LP pile force on a barely loaded wheel: the next s was ~84, P(84)
+    stalled ADMM, and s* = 84 was published (and poisoned the following cycles). Now every
+    s* of a jumping sequence agrees with HiGHS and with a fresh optimiser."""
+    def config(rocker, bogie_l, bogie_r, rho_deg, up):
+        q = {'left_rocker_joint': rocker, 'right_rocker_joint': -rocker,
+             'left_bogie_joint': bogie_l, 'right_bogie_joint': bogie_r}
+        return qs.equilibrium(q, np.radians(rho_deg), up)
+    level = config(0.1157, -0.0121, -0.2251, [-14.6, -5.4, 8.0, 23.7, 17.2, -19.5],
+                   [-0.0013, -0.0113, 0.9999])
+    steep = config(0.0369, -0.2414, 0.1016, [51.4, 46.1, 41.4, 5.4, 50.8, 6.8],
+                   [0.4041, 0.1678, 0.8992])
+    reference = {id(level): highs_required_friction(level),
+                 id(steep): highs_required_friction(steep)}
+    assert reference[id(steep)] == pytest.approx(0.5813, abs=1e-3)
+    opt = TorqueOptimizer(qs, OptimizerSettings(friction=2.0))
+    for eq in (level, steep, level, steep, steep):
+        sol = opt.solve(eq)
+        fresh = TorqueOptimizer(qs, OptimizerSettings(friction=2.0)).solve(eq)
+        assert sol.status == 'optimal' and 'maximum' not in sol.solver_status
+        assert sol.required_friction == pytest.approx(reference[id(eq)], abs=1e-3)
+        assert sol.required_friction == pytest.approx(fresh.required_friction, abs=1e-3)
+
+
 # --------------------------------------------------------------------------------------------
 # Infeasible problems, settings, solver use
 # --------------------------------------------------------------------------------------------
