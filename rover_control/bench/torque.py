@@ -7,8 +7,8 @@ angles and IMU as the node gets them, the plant's contact angles). On that seque
 and warm-started as the node runs:
 
 * every objective through the OSQP path: the wall time of each OSQP solve call (and OSQP's own
-  solve + polish time), and of each complete optimisation (model rows excluded; their build
-  time is reported apart);
+  solve + polish time), and of each complete optimisation, wall and thread CPU time (model rows
+  excluded; their build time is reported apart);
 * scipy's ``linprog(method='highs')`` on the same programmes: the min_traction_sum LP (without
   the regulariser: the exact LP) one call per configuration, and the least required friction by
   the same Dinkelbach iteration with HiGHS LPs (same stopping rule); their call times and the
@@ -20,11 +20,14 @@ and warm-started as the node runs:
 Goals (issue 6): median <= 200 us per OSQP solve, <= 2 ms per complete optimisation whatever the
 objective, >= 10x faster than HiGHS on the same problems, optima agreeing within 1e-3. Timings
 depend on the machine's load: the HiGHS baseline runs side by side in the same process, so the
-ratios are the comparable figures.
+ratios are the comparable figures; thread CPU times (``time.thread_time``) are reported beside
+the wall times because they do not count the time other processes hold the core.
+``--facets 4`` measures the coarser friction polygon (the ``friction_facets`` parameter).
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 import time
 
@@ -55,6 +58,8 @@ def add_arguments(parser):
     parser.add_argument('--seed', type=int, default=0, help='terrain and noise seed')
     parser.add_argument('--bisect-every', type=int, default=10,
                         help='also check s* by HiGHS bisection on every n-th sample (0: never)')
+    parser.add_argument('--facets', type=int, default=OptimizerSettings().friction_facets,
+                        help='sides of the friction polygon (friction_facets, a multiple of 4)')
 
 
 # --------------------------------------------------------------------------------------------
@@ -198,21 +203,6 @@ def _pct(values, q):
     return float(np.percentile(values, q)) if len(values) else math.nan
 
 
-def _timed_solves(opt):
-    """Wrap every programme's OSQP call to record its wall time."""
-    walls = []
-    for prog in (opt._lp, opt._qp, opt._ratio, opt._relaxed):
-        raw = prog.solver.solve
-
-        def timed(*a, _raw=raw, **kw):
-            t0 = time.perf_counter()
-            out = _raw(*a, **kw)
-            walls.append(time.perf_counter() - t0)
-            return out
-        prog.solver.solve = timed
-    return walls
-
-
 def run(args):
     model = load_rover('rover_6w.yaml')
     qs = QuasiStaticModel(model)
@@ -221,26 +211,29 @@ def run(args):
                                               args.friction, args.seed)
     drive_time = time.perf_counter() - t0
 
-    eqs, model_times = [], []
+    eqs, model_times, model_cpu = [], [], []
     for smp in samples:
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.thread_time()
         up = up_from_quaternion(smp['quat'])
         eqs.append(qs.equilibrium(smp['q'], smp['angle'], up,
                                   load_per_unit_mass(up, smp['force'])))
         model_times.append(time.perf_counter() - t1)
+        model_cpu.append(time.thread_time() - c1)
 
+    settings = OptimizerSettings(friction=args.friction, friction_facets=args.facets)
     per_objective = {}
     solutions = {}
     for objective in OBJECTIVES:
-        opt = TorqueOptimizer(qs, OptimizerSettings(objective=objective,
-                                                    friction=args.friction))
-        walls = _timed_solves(opt)
-        complete, internal, statuses = [], [], {}
+        opt = TorqueOptimizer(qs, replace(settings, objective=objective))
+        walls, complete, cpu, internal, statuses = [], [], [], [], {}
         sols = []
         for eq in eqs:
+            c1 = time.thread_time()
             sol = opt.solve(eq)
+            cpu.append(time.thread_time() - c1)
             sols.append(sol)
             complete.append(sol.wall_time)
+            walls.extend(sol.solve_walls)
             internal.extend(sol.solve_times)
             statuses[sol.status] = statuses.get(sol.status, 0) + 1
         solutions[objective] = sols
@@ -249,12 +242,16 @@ def run(args):
             osqp_internal_median_us=1e6 * _pct(internal, 50),
             complete_median_ms=1e3 * _pct(complete, 50),
             complete_p99_ms=1e3 * _pct(complete, 99),
-            solves_per_optimisation=len(walls) / len(eqs), statuses=statuses)
+            complete_cpu_median_ms=1e3 * _pct(cpu, 50),
+            solves_per_optimisation=len(walls) / len(eqs),
+            osqp_iterations_per_optimisation=float(np.mean([x.iterations for x in sols])),
+            statuses=statuses)
 
     # HiGHS on the same programmes, side by side.
-    opt = TorqueOptimizer(qs, OptimizerSettings(friction=args.friction))
+    opt = TorqueOptimizer(qs, settings)
     progs = HighsProgrammes(opt)
     lp_times, lp_err, ratio_times, ratio_complete, ratio_err, bisect_err = [], [], [], [], [], []
+    lp_cpu = []
     lp_sols = solutions['min_traction_sum']
     ratio_sols = solutions['min_friction_ratio']
     s_prev, n_prev = 1.0, np.full(opt.n, 1.0 / opt.n)
@@ -264,9 +261,10 @@ def run(args):
         sol = lp_sols[k]
         if sol.status == 'optimal':
             prog = progs.traction_sum(eq, args.friction)
-            t1 = time.perf_counter()
+            t1, c1 = time.perf_counter(), time.thread_time()
             res = linprog(**prog)
             lp_times.append(time.perf_counter() - t1)
+            lp_cpu.append(time.thread_time() - c1)
             if res.status == 0:
                 mine = (np.abs(sol.traction).sum()
                         + s.lateral_weight * np.abs(sol.lateral).sum()) / w
@@ -308,9 +306,12 @@ def run(args):
         'samples': len(eqs), 'course': course, 'distance_m': round(distance, 3),
         'interval_s': args.interval, 'drive_wall_s': round(drive_time, 2),
         'model_rows_median_us': round(1e6 * _pct(model_times, 50), 1),
+        'model_rows_cpu_median_us': round(1e6 * _pct(model_cpu, 50), 1),
+        'friction_facets': args.facets,
         'objectives': {k: {kk: (round(vv, 3) if isinstance(vv, float) else vv)
                            for kk, vv in v.items()} for k, v in per_objective.items()},
         'highs_lp_median_us': round(1e6 * lp_median, 1),
+        'highs_lp_cpu_median_us': round(1e6 * _pct(lp_cpu, 50), 1),
         'highs_lp_p99_us': round(1e6 * _pct(lp_times, 99), 1),
         'highs_ratio_lp_median_us': round(1e6 * ratio_call_median, 1),
         'highs_ratio_complete_median_ms': round(1e3 * _pct(ratio_complete, 50), 3),
@@ -336,6 +337,8 @@ def run(args):
     figures['goal_10x_faster_than_highs'] = bool(
         min(figures['speedup_lp_per_solve'], figures['speedup_ratio_per_solve'])
         >= GOAL_SPEEDUP)
+    figures['goal_10x_faster_than_highs_complete'] = bool(
+        figures['speedup_ratio_complete'] >= GOAL_SPEEDUP)
     figures['goal_agreement_1e-3'] = bool(agreement <= GOAL_AGREEMENT)
     return _table(figures), figures
 
@@ -343,20 +346,24 @@ def run(args):
 def _table(f) -> str:
     lines = [f'{f["samples"]} configurations of {f["course"]!r} over {f["distance_m"]} m, '
              f'every {f["interval_s"]} s (drive {f["drive_wall_s"]} s wall); model rows '
-             f'{f["model_rows_median_us"]} us median',
+             f'{f["model_rows_median_us"]} us median ({f["model_rows_cpu_median_us"]} us CPU); '
+             f'friction polygon of {f["friction_facets"]} facets',
              '',
              f'{"objective":20s} {"solve med us":>12s} {"p99 us":>9s} {"osqp us":>8s} '
-             f'{"complete ms":>11s} {"p99 ms":>7s} {"solves":>6s}  statuses']
+             f'{"complete ms":>11s} {"CPU ms":>7s} {"p99 ms":>7s} {"solves":>6s} {"iter":>5s}'
+             '  statuses']
     for name, v in f['objectives'].items():
         lines.append(f'{name:20s} {v["solve_median_us"]:12.1f} {v["solve_p99_us"]:9.1f} '
                      f'{v["osqp_internal_median_us"]:8.1f} {v["complete_median_ms"]:11.3f} '
-                     f'{v["complete_p99_ms"]:7.3f} {v["solves_per_optimisation"]:6.2f}  '
-                     f'{v["statuses"]}')
+                     f'{v["complete_cpu_median_ms"]:7.3f} {v["complete_p99_ms"]:7.3f} '
+                     f'{v["solves_per_optimisation"]:6.2f} '
+                     f'{v["osqp_iterations_per_optimisation"]:5.0f}  {v["statuses"]}')
     lines += [
         '',
         f'HiGHS (scipy linprog), same programmes: traction LP {f["highs_lp_median_us"]} us '
-        f'median (p99 {f["highs_lp_p99_us"]}), ratio LP {f["highs_ratio_lp_median_us"]} us, '
-        f'complete ratio {f["highs_ratio_complete_median_ms"]} ms',
+        f'median ({f["highs_lp_cpu_median_us"]} us CPU, p99 {f["highs_lp_p99_us"]}), ratio LP '
+        f'{f["highs_ratio_lp_median_us"]} us, complete ratio '
+        f'{f["highs_ratio_complete_median_ms"]} ms',
         f'speed-up per solve: traction LP x{f["speedup_lp_per_solve"]}, ratio LP '
         f'x{f["speedup_ratio_per_solve"]}; complete ratio x{f["speedup_ratio_complete"]}',
         f'agreement: LP value / W max {f["agreement_lp_max"]} (median '
@@ -370,7 +377,8 @@ def _table(f) -> str:
         '',
         f'goals: solve median <= {GOAL_SOLVE_US:g} us: {f["goal_solve_median_200us"]}; '
         f'complete <= {GOAL_COMPLETE_MS:g} ms: {f["goal_complete_median_2ms"]}; '
-        f'>= {GOAL_SPEEDUP:g}x HiGHS: {f["goal_10x_faster_than_highs"]}; agreement <= '
+        f'>= {GOAL_SPEEDUP:g}x HiGHS per solve: {f["goal_10x_faster_than_highs"]}, per complete '
+        f'ratio optimisation: {f["goal_10x_faster_than_highs_complete"]}; agreement <= '
         f'{GOAL_AGREEMENT:g}: {f["goal_agreement_1e-3"]}',
     ]
     return '\n'.join(lines)
