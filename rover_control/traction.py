@@ -173,6 +173,48 @@ so no integrator runs away while its loop is not the one acting (its output stay
 of the applied torque), and torque returns at once when the demand falls back inside the limit.
 ``T_t = tracking_time``, never below the control period.
 
+Integral action in the space that moves the rover
+---------------------------------------------------
+A rigid rover whose wheels neither slip nor side-slip has one free motion at a time: the one its
+steering is set for (every wheel's axle through one instantaneous centre of rotation; with the
+steering straight, straight ahead). Along it the wheels turn at rates ``omega = g s`` (``s`` its
+speed, ``g`` the wheel rates per unit speed: exactly the direction of the kinematics node's
+set-point vector ``omega_sp``, which is computed for that motion). By virtual work the wheel
+torques drive it only through ``f = g' tau`` (``f s = tau . omega``); the other ``n - 1``
+directions of torque move nothing the rover is free to do: they push the wheels against each
+other through the chassis, against the ground's side and rolling constraints (yaw with the
+steering straight is such a direction too: the side friction of the front and rear wheels holds
+it). Six independent integrators ``dI_i/dt = ki e_i`` see speed errors ``e = g s_e`` that are
+equal on every wheel once the rover rolls rigidly again, so whatever their differences wound up
+to in a transient (a wheel climbing a step, a slope, a slipping wheel) they keep for ever: after
+a 5 cm step on flat ground the plant showed front -0.25 N m, middle +0.14, rear +0.12 on each
+side at constant speed (the integrator fight), energy spent on nothing.
+
+So the speed PI's integral is split into a common part, the body demand along the motion, and a
+per-wheel part::
+
+    W = diag(w_i)   load shares: the torque optimiser's predicted normal forces with the
+                    feedforward, else equal
+    D = W g (g' W g)^-1     a demand f along the motion -> torques, g' D f = f, with the least
+                            sum tau_i^2 / w_i (torque in proportion to load: equal friction use)
+    Pi = D g'               projection: the same drive along the motion, shared by load
+    u  = dt (ki e + (tau_a - tau_spd) / T_t)             the old per-wheel integrator's increment
+    I_c <- Pi (I_c + u)                                   common part: drives the rover
+    I_d <- (I_d + I_c_old + u - I_c) exp(-dt / T_leak)    per-wheel part, g' I_d = 0: leaks
+    tau_spd = tau_ff + kp e + I_c + I_d
+
+``g = omega_sp`` (``body_map``); with the set-points at zero, the contact tangents' forward
+components (straight ahead). ``I_c + I_d`` evolves exactly as the old per-wheel integral but for
+the leak, and the leak acts only on torque that does not drive the motion (``g' (I - Pi) = 0``),
+so it changes neither the drive nor the speed: the body demand keeps full integral action (zero
+steady speed error, the same anti-windup), while the push-pull part decays with
+``T_leak = integral_leak_time``. In a transient the per-wheel part is still an integrator on the
+time scale of ``T_leak`` (it shifts torque to a wheel that needs more than its load share, e.g.
+at a step face); in a steady state it holds only what a persistent wheel-specific speed error
+sustains. ``I_c`` is re-projected each tick, so it follows the loads and the motion direction,
+and what a new projection leaves out goes to ``I_d`` (the total is kept). With one wheel, or
+speed errors along the motion, this is the old per-wheel PI.
+
 Feedforward (the torque optimiser's ``wheel_torque_feedforward``, with ``use_feedforward``) is
 added to the speed PI: it is the optimiser's prediction of the torque each wheel needs, so the
 speed PI's integrator only supplies its error. The slip limiters' operating point stays the
@@ -197,6 +239,7 @@ UNKNOWN_ANGLE_SIGMA = 0.5    # rad, of the ground-parallel-to-the-body fallback
 TORQUE_DEADBAND = 0.02       # N m: below this a wheel's traction says nothing about its slip
 RELEASE_FRACTION = 0.5   # a slip limiter lets go when |S| falls below this share of its set-point
 OBSERVER_WARMUP = 3      # ticks before the traction-torque observer is used
+MOTION_RATE = 1e-3       # rad/s: rms wheel set-point below which the motion is taken straight
 _EPS = 1e-12
 _DIAG6 = np.arange(6)
 _LEVI_CIVITA = np.zeros((3, 3, 3))
@@ -231,6 +274,7 @@ class TractionParams:
     reference_speed: float = 0.055    # m/s, speed at which Q is given (Q(v) = Q (v/v_ref)^2)
     speed_kp: float = 0.2             # N m s/rad, speed PI proportional gain
     speed_ki: float = 1.0             # N m/rad, speed PI integral gain
+    integral_leak_time: float = 1.0   # s, decay of the speed integral's push-pull part
     torque_limit: float = 3.0         # N m, motor torque limit (clamp)
     tracking_time: float = 0.05       # s, anti-windup back-calculation time constant
     observer_time: float = 0.02       # s, low-pass of the traction-torque observer
@@ -268,6 +312,7 @@ PARAM_RANGES = {
     'reference_speed': (0.005, 2.0),
     'speed_kp': (0.0, 1.0),
     'speed_ki': (0.0, 20.0),
+    'integral_leak_time': (0.01, 1e6),
     'torque_limit': (0.0, 100.0),
     'tracking_time': (1e-3, 10.0),
     'observer_time': (0.0, 1.0),
@@ -553,7 +598,8 @@ class WheelLoop:
     def reset(self):
         """Zero every integrator and release the limiters."""
         n = self.n
-        self.integral = np.zeros(n)       # speed PI integrator, N m
+        self._i_common = np.zeros(n)      # speed PI integral, body-space part, N m
+        self._i_wheel = np.zeros(n)       # speed PI integral, push-pull part (leaks), N m
         self._z_hi = np.zeros(n)          # driving limiter slip-error integral, s
         self._z_lo = np.zeros(n)          # braking limiter slip-error integral, s
         self._active_hi = np.zeros(n, dtype=bool)
@@ -569,6 +615,16 @@ class WheelLoop:
         """The torque applied on the last tick, N m."""
         return self._applied.copy()
 
+    @property
+    def integral(self) -> np.ndarray:
+        """(n,) the speed PI's integral per wheel, N m: common (body-space) + per-wheel part."""
+        return self._i_common + self._i_wheel
+
+    @property
+    def integral_parts(self) -> tuple:
+        """(common, per-wheel) parts of the speed integral, (n,) N m each (module docstring)."""
+        return self._i_common.copy(), self._i_wheel.copy()
+
     def _observe(self, dt: float, omega: np.ndarray):
         """Traction-torque observer: over the last period the applied torque tau minus the
         torque that changed the wheel's spin, r F_t = tau - J domega/dt, low-passed."""
@@ -579,8 +635,8 @@ class WheelLoop:
             self._observed += 1
         self._omega = omega.copy()
 
-    def step(self, dt: float, omega_sp, omega, ground_speed,
-             feedforward=None, speed_uncertainty: float = 0.0) -> WheelLoopOutput:
+    def step(self, dt: float, omega_sp, omega, ground_speed, feedforward=None,
+             speed_uncertainty: float = 0.0, body_map=None, load=None) -> WheelLoopOutput:
         """One control tick.
 
         Args:
@@ -592,6 +648,9 @@ class WheelLoop:
             speed_uncertainty: 1-sigma of the ground speeds, m/s: the slip ratio's floor is
                 ``speed_floor + 2 sigma``, so an uncertain standstill reads as small slip
                 rather than as braking or spinning.
+            body_map: (n, k) G, wheel rates per unit motion (module docstring, "Integral
+                action"; k = 1: g); None: (n, 1) ones, the wheels' common mode.
+            load: (n,) load shares w_i >= 0 (e.g. predicted normal forces, N); None: equal.
         Returns:
             WheelLoopOutput.
         """
@@ -602,10 +661,18 @@ class WheelLoop:
         ff = None if feedforward is None else _vector('feedforward', feedforward, n)
         if not (math.isfinite(dt) and dt >= 0.0):
             raise TractionError(f'dt must be finite and >= 0, got {dt}')
-        return self.step_checked(dt, w_sp, w, v, ff, float(speed_uncertainty))
+        if body_map is not None:
+            body_map = np.asarray(body_map, dtype=float).reshape(n, -1)
+            if not np.isfinite(body_map).all():
+                raise TractionError('body_map must be finite')
+        if load is not None:
+            load = _vector('load', load, n)
+        return self.step_checked(dt, w_sp, w, v, ff, float(speed_uncertainty), body_map, load)
 
     def step_checked(self, dt: float, w_sp: np.ndarray, w: np.ndarray, v: np.ndarray,
-                     ff: Optional[np.ndarray], speed_uncertainty: float) -> WheelLoopOutput:
+                     ff: Optional[np.ndarray], speed_uncertainty: float,
+                     body_map: Optional[np.ndarray] = None,
+                     load: Optional[np.ndarray] = None) -> WheelLoopOutput:
         """``step`` on inputs already validated ((n,) finite float arrays, dt >= 0)."""
         p = self.params
         n = self.n
@@ -619,7 +686,7 @@ class WheelLoop:
         self._direction = d
 
         e_w = w_sp - w
-        tau_spd = p.speed_kp * e_w + self.integral
+        tau_spd = p.speed_kp * e_w + self._i_common + self._i_wheel
         if ff is not None:
             tau_spd += ff
         tau_d = d * tau_spd
@@ -659,7 +726,8 @@ class WheelLoop:
 
         if dt > 0.0:
             tt = max(p.tracking_time, dt)
-            self.integral += dt * (p.speed_ki * e_w + (applied - tau_spd) / tt)
+            self._integrate(dt, dt * (p.speed_ki * e_w + (applied - tau_spd) / tt), body_map,
+                            load)
             if lq:
                 a_d = d * applied
                 hi, lo = self._active_hi, self._active_lo
@@ -668,6 +736,56 @@ class WheelLoop:
         self._applied = applied
         return WheelLoopOutput(torque=applied.copy(), request=request, slip=slip,
                                limited=limited, saturated=saturated, direction=d.copy())
+
+    def _integrate(self, dt: float, u: np.ndarray, body_map, load):
+        """Add the speed integral's increment u (N m per wheel): body-space part by the
+        load-weighted projection, the rest to the per-wheel part, which leaks (module
+        docstring, "Integral action")."""
+        total = self._i_common + u
+        common = body_projection(body_map, load, total) if self.n > 1 else total
+        self._i_wheel = (self._i_wheel + total - common) * math.exp(
+            -dt / self.params.integral_leak_time)
+        self._i_common = common
+
+
+def body_projection(body_map: Optional[np.ndarray], load: Optional[np.ndarray],
+                    torque: np.ndarray) -> np.ndarray:
+    """``Pi tau = W G (G' W G)^+ G' tau``: the load-proportional torques (W = diag(load)) that
+    drive the motions G as ``tau`` does (``G' Pi tau = G' tau``); see the module docstring.
+
+    Args:
+        body_map: (n, k) G (g, k = 1, in the controller), or None for (n, 1) ones.
+        load: (n,) w_i >= 0 or None (equal); negative entries count as 0, all zero as equal.
+        torque: (n,) N m.
+    Returns:
+        (n,) N m. Rank-deficient ``G' W G`` (e.g. every loaded wheel on one line) uses the
+        pseudo-inverse: the directions the loaded wheels cannot act in are left out.
+    """
+    n = len(torque)
+    w = np.ones(n) if load is None else np.maximum(load, 0.0)
+    total = float(w.sum())
+    if not total > 0.0:
+        w = np.ones(n)
+        total = float(n)
+    w = w / total
+    if body_map is None:
+        return w * float(torque.sum())
+    G = body_map
+    wg = w[:, None] * G
+    M = G.T @ wg
+    return wg @ (_psd_pinv(M) @ (G.T @ torque))
+
+
+def _psd_pinv(M: np.ndarray, rcond: float = 1e-9) -> np.ndarray:
+    """Pseudo-inverse of a small symmetric positive semi-definite matrix (eigenvalues below
+    rcond times the largest are treated as zero)."""
+    if M.shape == (1, 1):
+        m = float(M[0, 0])
+        return np.array([[1.0 / m if m > 0.0 else 0.0]])
+    vals, vecs = np.linalg.eigh(M)
+    keep = vals > rcond * max(float(vals[-1]), 0.0)
+    inv = np.where(keep, 1.0 / np.where(keep, vals, 1.0), 0.0)
+    return (vecs * inv) @ vecs.T
 
 
 def _vector(name: str, values, n: int) -> np.ndarray:
@@ -1191,8 +1309,8 @@ class TractionController:
         self._last_slip_time[:] = -math.inf
 
     def step(self, t: float, position: Mapping[str, float], velocity: Mapping[str, float],
-             imu: ImuReading, setpoints, feedforward=None, contact_angles=None
-             ) -> TractionOutput:
+             imu: ImuReading, setpoints, feedforward=None, contact_angles=None,
+             normal_forces=None) -> TractionOutput:
         """One control tick at time ``t`` (s).
 
         Args:
@@ -1202,6 +1320,9 @@ class TractionController:
             setpoints: (n,) wheel rolling-rate set-points, rad/s.
             feedforward: (n,) N m or None; used only when params.use_feedforward.
             contact_angles: (n,) rad, NaN = unknown, or None (ground parallel to the body).
+            normal_forces: (n,) N, the torque optimiser's predicted normal forces, or None;
+                used only with the feedforward, as the load shares the speed integral's body
+                demand is distributed by (else equal shares).
         Raises:
             TractionError for missing or non-finite inputs (nothing is changed then).
         """
@@ -1219,9 +1340,11 @@ class TractionController:
                 if bad:
                     raise TractionError(f'{name} not finite for {bad}')
         w_sp = _vector('setpoints', setpoints, n)
-        ff = None
+        ff = load = None
         if feedforward is not None and self.params.use_feedforward:
             ff = _vector('feedforward', feedforward, n)
+            if normal_forces is not None:
+                load = _vector('normal_forces', normal_forces, n)
         rot = quaternion_matrix(imu.orientation)
         gyro = _vector('angular_velocity', imu.angular_velocity, 3)
         accel = _vector('linear_acceleration', imu.linear_acceleration, 3)
@@ -1243,7 +1366,13 @@ class TractionController:
         v_body = rot.T @ est.x[:3]
         sigma = est.speed_sigma
         ground, _ = rows.travel_speeds(v_body, gyro, rim, self._motion_floor(sigma))
-        out = self.loop.step_checked(dt, w_sp, omega, ground, ff, sigma)
+        # g: the wheel rates along the rover's free motion (module docstring, "Integral
+        # action"): the set-points' direction, straight ahead when they are zero
+        if float(w_sp @ w_sp) > n * MOTION_RATE ** 2:
+            body_map = w_sp[:, None]
+        else:
+            body_map = rows.tangent[:, :1]
+        out = self.loop.step_checked(dt, w_sp, omega, ground, ff, sigma, body_map, load)
         # a wheel slips when its slip has the sign of its traction force (r F_t = tau - J
         # domega/dt, the loop's observer): "braking" slip of a wheel that pushes forward is a
         # wrong estimate, not slip

@@ -17,8 +17,10 @@ Inputs:
 * ``contact_angles`` (JointState, position = angle, velocity = 1 observed / 0 not): optional;
   unobserved wheels, or all when absent or stale, take their tangent from their own motion (or
   the ground parallel to the body at standstill).
-* ``wheel_torque_feedforward`` (effort = torque N m): optional; added to the speed loop when
-  ``use_feedforward`` is true and it is fresh, otherwise ignored (diagnostics say so).
+* ``wheel_torque_feedforward`` (effort = torque N m, position = predicted normal force N):
+  optional; with ``use_feedforward`` and fresh, the torques are added to the speed loop and the
+  normal forces are the load shares its integral's body demand is distributed by; otherwise
+  ignored (diagnostics say so).
 * ``odom`` (nav_msgs/Odometry), only with ``compare_odom`` (default off: every subscription
   costs the executor about 0.35 ms of CPU per message): the kinematics node's odometry, which
   trusts every wheel. Not used for control (its twist cannot reject a single slipping wheel,
@@ -86,7 +88,8 @@ DIAG_EVERY = 10         # ticks between refreshes of the diagnostics key/values
 _UNITS = {
     'slip_setpoint': '', 'brake_slip_setpoint': '', 'q_slip': '', 'q_integral': '1/s^2',
     'r_torque': '1/(N m)^2', 'friction_slope': '', 'reference_speed': 'm/s',
-    'speed_kp': 'N m s/rad', 'speed_ki': 'N m/rad', 'torque_limit': 'N m',
+    'speed_kp': 'N m s/rad', 'speed_ki': 'N m/rad', 'integral_leak_time': 's',
+    'torque_limit': 'N m',
     'tracking_time': 's', 'observer_time': 's', 'speed_floor': 'm/s',
     'max_schedule_speed': 'm/s', 'accel_noise': 'm/s^2', 'accel_bias_walk': 'm/s^2/sqrt(s)',
     'wheel_speed_noise': 'm/s', 'slip_gate': '', 'trust_slip': '', 'trust_holdoff': 's',
@@ -102,6 +105,8 @@ _TEXT = {
     'reference_speed': 'speed at which the Q weights apply (Q scales with (v/v_ref)^2)',
     'speed_kp': 'wheel speed PI proportional gain',
     'speed_ki': 'wheel speed PI integral gain',
+    'integral_leak_time': "decay time of the speed integral's push-pull part (torque that "
+                          'moves nothing); the body-space part keeps full integral action',
     'torque_limit': 'motor torque clamp (at most the rover config limit)',
     'tracking_time': 'anti-windup back-calculation time constant',
     'observer_time': 'low-pass of the traction-torque observer',
@@ -175,7 +180,7 @@ class TractionNode(Node):
         self._setpoints = None     # (data time, (n,) rad/s)
         self._imu = None           # (data time, ImuReading)
         self._contact = None       # (data time, (n,) rad with NaN where unobserved)
-        self._ff = None            # (data time, (n,) N m)
+        self._ff = None            # (data time, ((n,) N m, (n,) N predicted normal forces))
         self._odom = None          # (data time, forward speed m/s)
         self._imu_stamp = None     # stamp of the latest imu, s
         self._pending = None       # a joint_states waiting for the imu of its own period
@@ -262,11 +267,11 @@ class TractionNode(Node):
 
     def _on_feedforward(self, msg: JointState):
         try:
-            arr = self._wheel_values(msg, ('effort',))
+            arr = self._wheel_values(msg, ('effort', 'position'))
         except WheelArrayError as exc:
             self.diag.reject('wheel_torque_feedforward', str(exc))
             return
-        self._ff = (self._now(), arr['effort'])
+        self._ff = (self._now(), (arr['effort'], arr['position']))
 
     def _on_odom(self, msg: Odometry):
         speed = float(msg.twist.twist.linear.x)
@@ -333,9 +338,10 @@ class TractionNode(Node):
             return
         contact = self._fresh(self._contact, v.input_timeout)
         ff = self._fresh(self._ff, v.input_timeout) if v.use_feedforward else None
+        ff, normal = (None, None) if ff is None else ff
         try:
             out = self.ctl.step(t, js['position'], js['velocity'], imu, setpoints,
-                                feedforward=ff, contact_angles=contact)
+                                feedforward=ff, contact_angles=contact, normal_forces=normal)
         except TractionError as exc:
             self.diag.reject('tick', str(exc))
             self._stop(msg.header.stamp, f'no output: {exc}')

@@ -1,5 +1,6 @@
 """Traction control, pure parts: slip ratio, LQ design, wheel loop, velocity estimate."""
 
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -7,11 +8,11 @@ import pytest
 
 from rover_control.geometry import load_rover
 from rover_control.kinematics import RoverKinematics
-from rover_control.traction import (augmented_system, BodyVelocityEstimator, GainSchedule,
-                                    ImuReading, lq_gains, lq_gains_closed_form,
+from rover_control.traction import (augmented_system, body_projection, BodyVelocityEstimator,
+                                    GainSchedule, ImuReading, lq_gains, lq_gains_closed_form,
                                     quaternion_matrix, slip_linearisation, slip_ratio,
-                                    TractionController, TractionError, TractionParams,
-                                    WheelGeometry, WheelLoop, WheelSlipModel)
+                                    straight_setpoints, TractionController, TractionError,
+                                    TractionParams, WheelGeometry, WheelLoop, WheelSlipModel)
 
 DT = 0.01   # s, the plant's control period
 
@@ -483,3 +484,123 @@ def test_wheel_geometry_frames_are_the_models(model):
         for name, (origin, axis) in model.joint_frames(q).items():
             assert ours[name][0] == pytest.approx(origin, abs=1e-12)
             assert ours[name][1] == pytest.approx(axis, abs=1e-12)
+
+
+# -- integral action in body space (no integrator fight) -----------------------------------------
+
+def _body_map(model):
+    """G = (forward, yaw) of the level rover with the steering straight, wheel rates per unit
+    body speed and yaw rate (r times): (t_x, t_y c_x - t_x c_y) per wheel."""
+    rows = WheelGeometry(model).rows({}, {}, np.eye(3))
+    t, c = rows.tangent, rows.point
+    return np.stack([t[:, 0], t[:, 1] * c[:, 0] - t[:, 0] * c[:, 1]], axis=1)
+
+
+def test_body_projection_keeps_the_body_wrench_and_shares_it_by_load(model):
+    G = _body_map(model)                     # two motions: the projection is general in k
+    rng = np.random.default_rng(2)
+    load = rng.uniform(10.0, 30.0, 6)
+    for _ in range(5):
+        tau = rng.normal(size=6)
+        out = body_projection(G, load, tau)
+        assert G.T @ out == pytest.approx(G.T @ tau, abs=1e-12)          # same f = G' tau
+        assert body_projection(G, load, out) == pytest.approx(out, abs=1e-12)   # a projection
+        # the least sum tau_i^2 / w_i with that wrench: tau = W G lambda
+        lam, *_ = np.linalg.lstsq(load[:, None] * G, out, rcond=None)
+        assert out == pytest.approx((load[:, None] * G) @ lam, abs=1e-12)
+    # along one motion (straight ahead, what the controller uses) a drive is shared in
+    # proportion to load, whatever the torques that made it
+    g = G[:, :1]
+    out = body_projection(g, load, rng.normal(size=6) + 0.5)
+    assert out / load == pytest.approx(np.full(6, out[0] / load[0]), rel=1e-9)
+    assert body_projection(g, load, np.full(6, 0.5)) == pytest.approx(3.0 * load / load.sum())
+    # push-pull between the front and rear wheels, or left against right with the steering
+    # straight (yaw, held by the side friction), drives nothing: it is projected out
+    fight = np.array([-0.3, 0.1, 0.2, -0.3, 0.1, 0.2])
+    assert G.T @ fight == pytest.approx([0.0, 0.0], abs=1e-12)
+    assert body_projection(G, None, fight) == pytest.approx(np.zeros(6), abs=1e-12)
+    yaw = np.array([-0.1, -0.1, -0.1, 0.1, 0.1, 0.1])
+    assert body_projection(g, None, yaw + fight) == pytest.approx(np.zeros(6), abs=1e-12)
+    # every loaded wheel on one side: yaw and force cannot be told apart, pseudo-inverse
+    one_side = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+    out = body_projection(G, one_side, np.full(6, 0.5))
+    assert out[3:] == pytest.approx(np.zeros(3)) and np.all(np.isfinite(out))
+
+
+def test_push_pull_integral_leaks_while_the_body_demand_keeps_its_integral(model, wheel):
+    """Six rigidly coupled wheels at their set-point (no speed error): a wound-up push-pull
+    integral decays as exp(-t / integral_leak_time) and the body demand (here 0.2 N m on every
+    wheel, e.g. rolling resistance) stays; a common speed error still integrates without
+    decay."""
+    params = TractionParams(mode='speed_pi', integral_leak_time=0.5)
+    loop = WheelLoop(6, params, wheel)
+    G = _body_map(model)[:, :1]
+    fight = np.array([-0.3, 0.1, 0.2, -0.3, 0.1, 0.2])
+    loop._i_common[:] = 0.2
+    loop._i_wheel[:] = fight
+    w = np.full(6, 1.0)
+    for _ in range(100):                                  # 1 s, no speed error
+        out = loop.step(DT, w, w, np.full(6, 0.06), body_map=G)
+    common, push_pull = loop.integral_parts
+    assert common == pytest.approx(np.full(6, 0.2), abs=1e-12)
+    assert push_pull == pytest.approx(fight * math.exp(-1.0 / 0.5), rel=1e-9)
+    assert out.torque == pytest.approx(0.2 + fight * math.exp(-0.99 / 0.5), rel=1e-9)
+    for _ in range(100):                                  # 1 s, every wheel 0.1 rad/s slow
+        loop.step(DT, w, w - 0.1, np.full(6, 0.06), body_map=G)
+    common, _ = loop.integral_parts
+    assert common == pytest.approx(np.full(6, 0.2 + 0.1 * params.speed_ki * 1.0), abs=1e-9)
+
+
+@pytest.mark.parametrize('mode, leak', [('speed_pi', None), ('lq', None), ('speed_pi', 1e6)])
+def test_no_integrator_fight_after_a_step_in_the_plant(model, mode, leak):
+    """The rover drives over a 5 cm step onto flat ground at a constant 0.15 m/s. With the
+    push-pull part of the speed integral leaking (default integral_leak_time), 3 to 4 s after
+    the rear wheels' climb the wheels' mean torques agree to 0.05 N m, the speed is held and
+    almost no power goes into the wheels. Without the leak (1e6 s: the old six independent
+    integrators, same increments) the wheels keep pushing against each other (front about
+    -0.25 N m, middle and rear +0.13 N m on each side) at constant speed."""
+    from rover_sim.plant import PlantConfig, RoverPlant
+    from rover_sim.terrain import Terrain
+    speed = 0.15
+    plant = RoverPlant(model, Terrain('flat:1,step:0.05,flat:3'),
+                       PlantConfig(friction=0.8, seed=4, start_x=0.62))
+    params = TractionParams(mode=mode)
+    if leak is not None:
+        params = replace(params, integral_leak_time=leak)
+    ctl = TractionController(model, params)
+    setpoints = straight_setpoints(model, speed)
+    climbed = None
+    late = []
+    try:
+        while plant.time < 12.0 and len(late) < 100:
+            js = plant.joint_state()
+            imu = plant.imu()
+            out = ctl.step(plant.time, dict(zip(js.names, js.position)),
+                           dict(zip(js.names, js.velocity)),
+                           ImuReading(imu.orientation, imu.angular_velocity,
+                                      imu.linear_acceleration), setpoints)
+            plant.command_torques(out.torque)
+            plant.advance(DT)
+            if climbed is None and np.all(plant.contacts().point[[2, 5], 2] > 0.045):
+                climbed = plant.time                          # both rear wheels on top
+            if climbed is not None and plant.time > climbed + 3.0:
+                truth = plant.joint_state(noisy=False)
+                omega = truth.velocity[[truth.names.index(j) for j in ctl.wheel_joints]]
+                late.append((out.torque, plant.base_state().linear_velocity[0],
+                             float(np.abs(out.torque) @ np.abs(omega))))
+    finally:
+        plant.close()
+    assert climbed is not None and len(late) == 100, 'the rover did not climb the step'
+    mean = np.mean([x[0] for x in late], axis=0)
+    spread = float(np.ptp(mean))
+    power = float(np.mean([x[2] for x in late]))
+    print(f'{mode}, leak {leak or params.integral_leak_time} s: rear wheels up at {climbed:.2f} '
+          f's; 3-4 s later mean torques {np.round(mean, 3)} N m (spread {spread:.3f}), '
+          f'sum |tau omega| {power:.3f} W')
+    assert np.mean([x[1] for x in late]) == pytest.approx(speed, abs=0.01)
+    if leak is None:
+        assert spread < 0.05
+        assert power < 0.2
+    else:
+        assert spread > 0.2
+        assert power > 0.5

@@ -145,12 +145,13 @@ def _drive(model, plant, scenario, params, max_time, contact_angles, feedforward
         imu = plant.imu()
         angles = plant.contacts().angle if contact_angles == 'truth' else None
         position = dict(zip(js.names, js.position))
-        ff = feedforward(position, imu) if feedforward is not None else None
+        ff, normal = feedforward(position, imu) if feedforward is not None else (None, None)
         out = ctl.step(plant.time, position,
                        dict(zip(js.names, js.velocity)),
                        ImuReading(imu.orientation, imu.angular_velocity,
                                   imu.linear_acceleration),
-                       setpoints, feedforward=ff, contact_angles=angles)
+                       setpoints, feedforward=ff, contact_angles=angles,
+                       normal_forces=normal)
         plant.command_torques(out.torque)
         plant.advance(CONTROL_DT)
         state = plant.base_state()
@@ -246,6 +247,8 @@ class Feedforward:
     ground taken parallel to the body, the quasi-static load of gravity alone, the objective
     min_friction_ratio, the friction estimate set to the plant's true coefficient, re-solved at
     50 Hz (the node's default rate) and held in between. A failed solve gives no feedforward.
+    A call returns (torques N m, predicted normal forces N), each (n,) or None: what the node
+    publishes as wheel_torque_feedforward effort and position.
     """
 
     PERIOD = 2   # control ticks per solve
@@ -256,13 +259,13 @@ class Feedforward:
         self.qs = QuasiStaticModel(model)
         self.opt = TorqueOptimizer(self.qs, OptimizerSettings(friction=max(friction, 0.001)))
         self._tick = 0
-        self._last = None
+        self._last = (None, None)
 
-    def __call__(self, position: dict, imu) -> object:
+    def __call__(self, position: dict, imu) -> tuple:
         from rover_control.quasi_static import QuasiStaticError, up_from_quaternion
         from rover_control.torque_optimizer import OptimizerError
         self._tick += 1
-        if self._last is not None and self._tick % self.PERIOD:
+        if self._last[0] is not None and self._tick % self.PERIOD:
             return self._last
         try:
             up = up_from_quaternion(imu.orientation)
@@ -271,9 +274,10 @@ class Feedforward:
             sol = self.opt.solve(eq)
         except (QuasiStaticError, OptimizerError):
             return self._last
-        if sol.status == 'failed' or not np.all(np.isfinite(sol.torques)):
+        if (sol.status == 'failed' or not np.all(np.isfinite(sol.torques))
+                or not np.all(np.isfinite(sol.normal))):
             return self._last
-        self._last = np.asarray(sol.torques, dtype=float)
+        self._last = (np.asarray(sol.torques, dtype=float), np.asarray(sol.normal, dtype=float))
         return self._last
 
 
