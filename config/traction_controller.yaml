@@ -19,6 +19,7 @@ traction_controller:
     reference_speed: 0.055         # m/s where Q applies; Q(v) = Q (v / v_ref)^2
     speed_kp: 0.2                  # N m s/rad, wheel speed PI
     speed_ki: 1.0                  # N m/rad
+    integral_leak_time: 1.0        # s, decay of the speed integral's push-pull part
     torque_limit: 3.0              # N m, at most the rover config's motor limit
     tracking_time: 0.05            # s, anti-windup back-calculation
     observer_time: 0.02            # s, low-pass of the traction-torque observer
