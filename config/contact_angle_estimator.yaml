@@ -5,7 +5,9 @@
 # (ros2 param set); a change applies on the next joint_states, the filter state is kept.
 contact_angle_estimator:
   ros__parameters:
-    use_sim_time: true              # stamps and ages follow the plant's /clock
+    use_sim_time: false             # all timing is on message stamps (data time) or the
+                                    # steady clock: same output with true, minus a /clock
+                                    # callback per period
     rover_config: rover_6w.yaml     # read-only
     estimator: filter               # filter (per-side EKF) | closed_form (seed 002 eqs. 1-5)
     imu_timeout: 0.2                # s, an imu further from the joint_states stamp is stale

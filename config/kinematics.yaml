@@ -4,7 +4,7 @@
 # (ros2 param describe /kinematics <name>). "live": settable with ros2 param set.
 kinematics:
   ros__parameters:
-    use_sim_time: true               # stamps and ages follow the plant's /clock
+    use_sim_time: false              # all timing is on the joint_states stamps: no /clock needed
     rover_config: rover_6w.yaml
     use_stamped_cmd_vel: true        # cmd_vel is TwistStamped; false: plain Twist
     max_linear_speed: 0.5            # m/s (live); the wheels top out at 15 rad/s = 0.9 m/s

@@ -4,7 +4,10 @@
 # (ros2 param describe /torque_optimizer <name>). "live": settable with ros2 param set.
 torque_optimizer:
   ros__parameters:
-    use_sim_time: true               # stamps and ages follow the plant's /clock
+    # Every time the node uses is a message stamp (joint_states / imu / contact_angles data
+    # time), so it behaves the same with sim time; false spares the /clock subscription (one
+    # callback per control period).
+    use_sim_time: false
     rover_config: rover_6w.yaml
     objective: min_friction_ratio    # min_traction_sum | min_friction_ratio | min_power (live)
     friction: 0.8                    # wheel-ground friction estimate mu (live)

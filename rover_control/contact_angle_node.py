@@ -39,10 +39,10 @@ Parameters: ``estimator`` (filter | closed_form) and every EstimatorConfig numbe
 from __future__ import annotations
 
 from dataclasses import fields
+import gc
 import math
 import time
 
-import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
@@ -122,15 +122,23 @@ class ContactAngleNode(Node):
         self.diag = Diagnostics(self)
         self.create_subscription(JointState, 'joint_states', self._on_joints, 10)
         self.create_subscription(Imu, 'imu', self._on_imu, 10)
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(0.01, self._watchdog, clock=self._steady)
+        # One-shot (steady clock): armed while a joint_states waits for its imu, so nothing
+        # runs in the common case where the imu comes within the period.
+        self._wait_timer = self.create_timer(IMU_WAIT_WALL, self._imu_wait_over,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._wait_timer.cancel()
         self._imu = None            # (stamp s, quaternion (4,), angular velocity (3,))
         self._pending = None        # a joint_states waiting for the imu of its period
         self._pending_t = 0.0
-        self._pending_wall = 0.0
         self._samples = 0
         self.get_logger().info(f'contact_angle_estimator: {self.model.name}, estimator '
                                f'{v.estimator}, wheels {", ".join(self.wheel_names)}')
+        # Everything alive now (imported modules, the model, rclpy) lives as long as the
+        # process. Collect the start-up garbage here, then freeze the survivors: otherwise the
+        # first full collection after start-up walks all of them inside a callback (55 ms
+        # measured: five periods at 100 Hz) and later ones keep walking them.
+        gc.collect()
+        gc.freeze()
 
     def _validate(self, v):
         try:
@@ -144,12 +152,13 @@ class ContactAngleNode(Node):
     # -- inputs ---------------------------------------------------------------------------------
     def _on_imu(self, msg: Imu):
         o, w = msg.orientation, msg.angular_velocity
-        quat = np.array([o.x, o.y, o.z, o.w], dtype=float)
-        gyro = np.array([w.x, w.y, w.z], dtype=float)
-        if not (np.all(np.isfinite(quat)) and np.all(np.isfinite(gyro))):
+        quat = (o.x, o.y, o.z, o.w)
+        gyro = (w.x, w.y, w.z)
+        if not all(map(math.isfinite, quat + gyro)):
             self.diag.reject('imu', 'non-finite orientation or angular velocity')
             return
-        if msg.orientation_covariance[0] == -1.0 or np.linalg.norm(quat) < 0.5:
+        if (msg.orientation_covariance[0] == -1.0
+                or math.sqrt(sum(c * c for c in quat)) < 0.5):
             self.diag.reject('imu', 'no orientation estimate (REP 145)')
             return
         self._imu = (stamp_seconds(msg.header.stamp), quat, gyro)
@@ -162,17 +171,18 @@ class ContactAngleNode(Node):
         t = stamp_seconds(msg.header.stamp)
         if self._imu is None or t - IMU_WAIT_WINDOW < self._imu[0] < t - 1e-9:
             self._pending, self._pending_t = msg, t
-            self._pending_wall = self._steady.now().nanoseconds * 1e-9
+            self._wait_timer.reset()
             return
         self._step(msg)
 
     def _flush_pending(self):
+        self._wait_timer.cancel()
         msg, self._pending = self._pending, None
         self._step(msg)
 
-    def _watchdog(self):
-        if self._pending is not None and (self._steady.now().nanoseconds * 1e-9
-                                          - self._pending_wall > IMU_WAIT_WALL):
+    def _imu_wait_over(self):
+        self._wait_timer.cancel()
+        if self._pending is not None:
             self._flush_pending()      # its imu is not coming: run with the latest
 
     # -- one sample -----------------------------------------------------------------------------
@@ -217,7 +227,7 @@ class ContactAngleNode(Node):
                          observed=','.join(observed) or 'none',
                          slipping=','.join(slipping) or 'none',
                          body_pitch_deg=math.degrees(est.body_pitch),
-                         max_sigma_deg=float(np.degrees(np.max(est.sigma))),
+                         max_sigma_deg=math.degrees(max(est.sigma)),
                          rejected_updates=stats['rejected_updates'], restarts=stats['resets'],
                          samples=self._samples, cycle_time_ms=1e3 * cycle_time)
 

@@ -157,7 +157,6 @@ from rover_control.geometry import axis_angle_matrix, homogeneous, RoverModel
 
 ESTIMATORS = ('filter', 'closed_form')
 _EYE3 = np.eye(3)
-_inverse = np.linalg.inv
 _DIAG3 = (np.arange(3), np.arange(3))
 
 
@@ -376,7 +375,9 @@ class PlanarSide:
     gw (n, 2, m), gv (n, m): d w / d eps and d v / d eps for the raw noise sources
     eps = (omega_x, omega_y, omega_z, joint rates in model.movable_joints order).
     pivot_pos, pivot_w (2,), g_pivot (2, m): the bogie pivot, for the closed form.
-    chord (n,): body angle of each wheel's chord (line through its neighbours' centres).
+    chord (n floats): body angle of each wheel's chord (line through its neighbours' centres).
+    speed (n floats): |v|. centres (n [x, z] lists): pos. (Plain lists: the per-wheel
+    bookkeeping is cheaper in floats.)
     """
 
     pos: np.ndarray
@@ -384,7 +385,9 @@ class PlanarSide:
     v: np.ndarray
     gw: np.ndarray
     gv: np.ndarray
-    chord: np.ndarray
+    chord: list
+    speed: list = field(default_factory=list)
+    centres: list = field(default_factory=list)
     pivot_pos: Optional[np.ndarray] = None
     pivot_w: Optional[np.ndarray] = None
     g_pivot: Optional[np.ndarray] = None
@@ -448,7 +451,11 @@ class PlanarKinematics:
                              + [self.sides[i].pivot_link for i in self._pivot_sides])
         self._mask = np.array([chain_mask(link) for link in self._point_links])
         self._n_wheels = len(model.wheels)
-        self._side_rows = [np.array(s.wheels, dtype=int) for s in self.sides]
+        # each side's rows of the all-wheel arrays: a slice (a view) when contiguous
+        self._side_rows = [slice(s.wheels[0], s.wheels[-1] + 1)
+                           if list(s.wheels) == list(range(s.wheels[0], s.wheels[-1] + 1))
+                           else np.array(s.wheels, dtype=int) for s in self.sides]
+        self._all_axles_from_frames = all(self._axle_from_frame)
 
     def forward(self, q: dict) -> tuple:
         """(link poses {link: 4x4}, joint origins (n_movable, 3), joint axes (n_movable, 3)),
@@ -500,7 +507,7 @@ class PlanarKinematics:
         if isinstance(q, dict):
             q = [float(q.get(name, 0.0)) for name in self.joints]
         else:
-            q = [float(a) for a in q]
+            q = np.asarray(q, dtype=float).tolist()
         qdot = np.asarray(qdot, dtype=float)
         omega = np.asarray(omega, dtype=float)
         pos, rot, origins, axes = self._frames(q)
@@ -520,12 +527,11 @@ class PlanarKinematics:
         g_all[:, 1, 3:] = jz
         # rolling speeds r w (a . y_b), w the axle's absolute spin (module docstring)
         nw = self._n_wheels
-        axle = np.empty((nw, 3))
-        for k, link in enumerate(self._point_links[:nw]):
-            if self._axle_from_frame[k]:
-                axle[k] = axes[self._wheel_col[k]]
-            else:
-                axle[k] = rot[link] @ self._wheel_joint_axis[k]
+        axle = axes[self._wheel_col]
+        if not self._all_axles_from_frames:
+            for k, link in enumerate(self._point_links[:nw]):
+                if not self._axle_from_frame[k]:
+                    axle[k] = rot[link] @ self._wheel_joint_axis[k]
         scale = self.model.wheel_radius * axle[:, 1]
         coeff = (axle @ axes.T) * self._mask[:nw]     # spin of the chain's joints about a
         v_all = scale * (axle @ omega + coeff @ qdot)
@@ -533,18 +539,19 @@ class PlanarKinematics:
         gv_all[:, :3] = scale[:, None] * axle
         gv_all[:, 3:] = scale[:, None] * coeff
         xz = p[:, [0, 2]]
+        xz_list = xz.tolist()
+        speed_list = np.abs(v_all).tolist()
         out = []
-        for s, (side, rows) in enumerate(zip(self.sides, self._side_rows)):
-            n = len(rows)
-            pos_s = xz[rows]
-            chord = np.empty(n)
+        for side, rows in zip(self.sides, self._side_rows):
+            n = len(side.wheels)
+            pos_s = [xz_list[k] for k in side.wheels]
+            chord = []
             for i in range(n):
-                ahead, behind = max(i - 1, 0), min(i + 1, n - 1)
-                chord[i] = math.atan2(pos_s[ahead, 1] - pos_s[behind, 1],
-                                      pos_s[ahead, 0] - pos_s[behind, 0])
-            ps = PlanarSide(pos=pos_s, w=w_all[rows], v=v_all[rows], gw=g_all[rows],
-                            gv=gv_all[rows], chord=chord)
-            out.append(ps)
+                (ax, az), (bx, bz) = pos_s[max(i - 1, 0)], pos_s[min(i + 1, n - 1)]
+                chord.append(math.atan2(az - bz, ax - bx))
+            out.append(PlanarSide(pos=xz[rows], w=w_all[rows], v=v_all[rows], gw=g_all[rows],
+                                  gv=gv_all[rows], chord=chord,
+                                  speed=[speed_list[k] for k in side.wheels], centres=pos_s))
         for k, s in enumerate(self._pivot_sides):
             i = nw + k
             out[s].pivot_pos, out[s].pivot_w, out[s].g_pivot = xz[i], w_all[i], g_all[i]
@@ -622,15 +629,6 @@ def closed_form_side(v: np.ndarray, w: np.ndarray, pivot_w: np.ndarray, chord_b:
                           velocity=np.array([[v1x, v1z], [v2x, v2z], [v3x, v3z]]))
 
 
-# dD / dx and the w part of dV3 / dx, x = (v1, v2, v3, w1x, w1z, w2x, w2z, w3x, w3z)
-_D_D = np.zeros((2, 9))
-_D_D[:, 3:5] = np.eye(2)
-_D_D[:, 5:7] = -np.eye(2)
-_D_W3 = np.zeros((2, 9))
-_D_W3[:, 7:9] = np.eye(2)
-_D_W3[:, 3:5] = -np.eye(2)
-
-
 def closed_form_sensitivity(res: ClosedFormSide, v: np.ndarray) -> Optional[np.ndarray]:
     """(4, 9) first-order sensitivity of (beta1, beta2, beta3, r3) to x = (v (3), w (3, 2)
     flattened), or None where the closed form is singular.
@@ -653,20 +651,27 @@ def closed_form_sensitivity(res: ClosedFormSide, v: np.ndarray) -> Optional[np.n
     if abs(det) < 1e-9:
         return None
     sgn = [(x > 0.0) - (x < 0.0) for x in (float(x) for x in v)]
-    # dV1 = A^-1 rhs, rhs = (s1 dv1, s2 dv2 + u2 . dD)
-    rhs = np.zeros((2, 9))
-    rhs[0, 0] = sgn[0]
-    rhs[1, 1] = sgn[1]
-    rhs[1, 3:7] = (u2x, u2z, -u2x, -u2z)
-    d_v1 = np.array([[u2z, -u1z], [-u2x, u1x]]) @ rhs / det
-    d_v3 = d_v1 + _D_W3
-    out = np.empty((4, 9))
-    out[0] = (u1x * d_v1[1] - u1z * d_v1[0]) / sp1
-    out[1] = (u2x * (d_v1[1] - _D_D[1]) - u2z * (d_v1[0] - _D_D[0])) / sp2
-    out[2] = (u3x * d_v3[1] - u3z * d_v3[0]) / sp3
-    out[3] = u3x * d_v3[0] + u3z * d_v3[1]
-    out[3, 2] -= sgn[2]
-    return out
+    # dV1 = A^-1 rhs, rhs = (s1 dv1, s2 dv2 + u2 . dD): A^-1 = adj(A) / det; per column of x
+    rhs1 = (0.0, sgn[1], 0.0, u2x, u2z, -u2x, -u2z, 0.0, 0.0)
+    d_v1x = [(u2z * sgn[0]) / det] + [(-u1z * c) / det for c in rhs1[1:]]
+    d_v1z = [(-u2x * sgn[0]) / det] + [(u1x * c) / det for c in rhs1[1:]]
+    # dV2 = dV1 - dD, dV3 = dV1 + dw3 - dw1 (the pivot cancels); floats: a 4 x 9 result
+    d_v2x, d_v2z = list(d_v1x), list(d_v1z)
+    d_v2x[3] -= 1.0
+    d_v2z[4] -= 1.0
+    d_v2x[5] += 1.0
+    d_v2z[6] += 1.0
+    d_v3x, d_v3z = list(d_v1x), list(d_v1z)
+    d_v3x[7] += 1.0
+    d_v3z[8] += 1.0
+    d_v3x[3] -= 1.0
+    d_v3z[4] -= 1.0
+    rear = [u3x * a + u3z * b for a, b in zip(d_v3x, d_v3z)]
+    rear[2] -= sgn[2]
+    return np.array([[(u1x * b - u1z * a) / sp1 for a, b in zip(d_v1x, d_v1z)],
+                     [(u2x * b - u2z * a) / sp2 for a, b in zip(d_v2x, d_v2z)],
+                     [(u3x * b - u3z * a) / sp3 for a, b in zip(d_v3x, d_v3z)],
+                     rear])
 
 
 # --------------------------------------------------------------------------------------------
@@ -677,6 +682,22 @@ def source_covariance(cfg: EstimatorConfig, n_joints: int) -> np.ndarray:
     """Diagonal covariance of eps = (omega (3), joint rates (n_joints))."""
     return np.diag(np.r_[np.full(3, cfg.gyro_noise ** 2),
                          np.full(n_joints, cfg.joint_velocity_noise ** 2)])
+
+
+def _inverse(a: np.ndarray) -> np.ndarray:
+    """Inverse of a square matrix; the 1x1 and 2x2 cases (the chord updates) in closed form.
+    Raises numpy.linalg.LinAlgError when singular."""
+    if len(a) == 2:
+        (p, q), (r, s) = a.tolist()
+        det = p * s - q * r
+        if det == 0.0:
+            raise np.linalg.LinAlgError('singular 2x2 matrix')
+        return np.array([[s / det, -q / det], [-r / det, p / det]])
+    if len(a) == 1:
+        if a[0, 0] == 0.0:
+            raise np.linalg.LinAlgError('singular 1x1 matrix')
+        return 1.0 / a
+    return np.linalg.inv(a)
 
 
 def propagate(g: np.ndarray, eps_var: np.ndarray) -> np.ndarray:
@@ -733,18 +754,14 @@ class _SideFilter:
         self.cov = np.eye(2 * n)
         self.initialised = False
         self.rejections = 0
-        self.mean_speed = np.zeros(n)    # recent mean |v| of each wheel, m/s
+        self.mean_speed = [0.0] * n      # recent mean |v| of each wheel, m/s
         self.chord_misfit = None          # running mean square chord inconsistency, rad^2
         # constant index sets and matrices of the updates (they depend only on n)
         self.eye = np.eye(2 * n)
         self.diag = (np.arange(2 * n), np.arange(2 * n))
         m_w = 2 * (n - 1)                 # rows of the W equations: (wheel k >= 1, x | z)
-        self.w_rows = np.arange(m_w)
-        self.w_cols = np.repeat(np.arange(1, n), 2)
-        self.v_rows = m_w + np.arange(n)  # rows of the speed readings
-        self.v_cols = n + np.arange(n)
-        self.v_diag = (self.v_rows, self.v_rows)
-        self.diag_m = (np.arange(m_w + n), np.arange(m_w + n))
+        self.v_diag = (m_w + np.arange(n), m_w + np.arange(n))    # the speed readings
+        self.eps_i = np.eye(m_w + n) * 1e-14   # regularisation of R
         self.chord_jac = np.zeros((max(n - 1, 0), 2 * n))
         for k in range(n - 1):
             self.chord_jac[k, k] = self.chord_jac[k, k + 1] = 0.5
@@ -903,43 +920,43 @@ class ContactAngleEstimator:
     def _estimate(self, planar: list, theta: float, dt: float) -> Estimate:
         cfg = self.config
         n = self.n
-        cf = np.zeros(n)
-        cf_obs = np.zeros(n, dtype=bool)
-        cf_sig = np.full(n, cfg.terrain_slope_sigma)
-        fa = np.zeros(n)
-        fo = np.zeros(n, dtype=bool)
-        fs = np.zeros(n)
-        cf_slip_all = np.zeros(n, dtype=bool)
-        f_slip_all = np.zeros(n, dtype=bool)
+        # per-wheel bookkeeping in plain lists, arrays only for the result
+        cf, cf_obs, cf_sig = [0.0] * n, [False] * n, [cfg.terrain_slope_sigma] * n
+        fa, fo, fs = [0.0] * n, [False] * n, [0.0] * n
+        cf_slip_all, f_slip_all = [False] * n, [False] * n
         moving = False
         for side, ps, filt in zip(self.sides, planar, self._filters):
-            idx = list(side.wheels)
-            fast = np.abs(ps.v) >= cfg.min_speed
-            moving = moving or bool(fast.any())
+            idx = side.wheels
+            moving = moving or max(ps.speed) >= cfg.min_speed
             # closed form
             cf_slip = False
             if side.rocker_bogie:
-                a, s, sl, init = self._closed_form(side, ps, theta, self._eps_var, dt)
-                cf[idx], cf_obs[idx], cf_sig[idx] = a, s, sl
-                cf_slip = init
+                a, s, sl, cf_slip = self._closed_form(side, ps, theta, self._eps_var, dt)
+                for i, k in enumerate(idx):
+                    cf[k], cf_obs[k], cf_sig[k] = a[i], s[i], sl[i]
             else:
-                cf[idx] = theta + ps.chord
+                for i, k in enumerate(idx):
+                    cf[k] = theta + ps.chord[i]
             # filter
-            rho, obs, sig, f_slip = self._filter_step(side, ps, filt, theta, dt, cf[idx],
-                                                      cf_obs[idx])
-            fa[idx], fo[idx], fs[idx] = rho, obs, sig
-            cf_slip_all[idx], f_slip_all[idx] = cf_slip, f_slip
-        slip = cf_slip_all | f_slip_all
+            rho, obs, sig, f_slip = self._filter_step(side, ps, filt, theta, dt,
+                                                      [cf[k] for k in idx],
+                                                      [cf_obs[k] for k in idx])
+            for i, k in enumerate(idx):
+                fa[k], fo[k], fs[k] = rho[i], obs[i], sig[i]
+                cf_slip_all[k], f_slip_all[k] = cf_slip, f_slip
+        if not all(map(math.isfinite, cf + cf_sig + fa + fs)):
+            return self._bad('internal: non-finite estimate, sample dropped')  # never a NaN
+        cf, cf_obs, cf_sig = np.array(cf), np.array(cf_obs), np.array(cf_sig)
+        fa, fo, fs = np.array(fa), np.array(fo), np.array(fs)
+        cf_slip_all, f_slip_all = np.array(cf_slip_all), np.array(f_slip_all)
         if cfg.estimator == 'filter':
             angle, observed, sigma = fa, fo, fs
         else:
             angle, observed, sigma = cf, cf_obs, cf_sig
         status = 'ok' if moving else 'stationary'
         message = '' if moving else f'all wheel speeds below min_speed {cfg.min_speed:g} m/s'
-        for arr in (angle, sigma, cf, cf_sig, fa, fs):
-            if not np.all(np.isfinite(arr)):   # defensive: never let a NaN out
-                return self._bad('internal: non-finite estimate, sample dropped')
-        return Estimate(angle=angle, observed=observed, sigma=sigma, slip=slip,
+        return Estimate(angle=angle, observed=observed, sigma=sigma,
+                        slip=cf_slip_all | f_slip_all,
                         closed_form_angle=cf, closed_form_observed=cf_obs,
                         closed_form_sigma=cf_sig, filter_angle=fa, filter_observed=fo,
                         filter_sigma=fs, closed_form_slip=cf_slip_all, filter_slip=f_slip_all,
@@ -953,13 +970,14 @@ class ContactAngleEstimator:
         order, wheels, back = self._cf_layout[side.name]
         v = ps.v[order]
         w = ps.w[order]
-        (f_x, f_z), (m_x, m_z) = ps.pos[order[:2]].tolist()
+        (f_x, f_z), (m_x, m_z) = ps.centres[order[0]], ps.centres[order[1]]
         chord_b = math.atan2(f_z - m_z, f_x - m_x)
         res = closed_form_side(v, w, ps.pivot_w, chord_b, cfg.min_speed)
         # Noise of x = (v, w) from the raw sources, then first order through the closed form.
         g = np.concatenate((ps.gv[order], ps.gw[order].reshape(-1, ps.gw.shape[-1])))
         cov_x = propagate(g, eps_var)
-        cov_x[_DIAG3] += speed_model_variance(cfg, v)
+        speeds = [ps.speed[i] for i in order]
+        cov_x[_DIAG3] += [(cfg.speed_noise_fraction * s) ** 2 for s in speeds]
         sens = closed_form_sensitivity(res, v)
         singular = sens is None
         att2 = cfg.attitude_noise ** 2
@@ -985,7 +1003,6 @@ class ContactAngleEstimator:
         tri_ok = res.triangle_gap ** 2 <= gate * gap_var
         rear_ok = singular or res.rear_residual ** 2 <= gate * (rear_var + 1e-12)
         consistent = tri_ok and rear_ok
-        speeds = [abs(x) for x in v.tolist()]
         fast = [s >= cfg.min_speed for s in speeds]
         two_pi = 2.0 * math.pi
         angle = [(theta + b + math.pi) % two_pi - math.pi for b in res.beta.tolist()]
@@ -1011,7 +1028,7 @@ class ContactAngleEstimator:
         # Fallback: the last observed value within fallback_hold_distance, else the chord.
         out_angle = [0.0] * 3
         out_sigma = [0.0] * 3
-        chord = ps.chord[order].tolist()
+        chord = [ps.chord[i] for i in order]
         lim = cfg.angle_limit
         for i, k in enumerate(wheels):
             if observed[i]:
@@ -1041,34 +1058,35 @@ class ContactAngleEstimator:
         filt.rejections = 0
 
     def _filter_step(self, side: Side, ps: PlanarSide, filt: _SideFilter, theta: float,
-                     dt: float, cf_angle: np.ndarray, cf_observed: np.ndarray) -> tuple:
-        """Predict and update one side's EKF; returns (rho, observed, sigma, slip)."""
+                     dt: float, cf_angle: list, cf_observed: list) -> tuple:
+        """Predict and update one side's EKF; returns (rho, observed, sigma, slip), lists."""
         cfg = self.config
         n = filt.n
-        diag = filt.diag
         # A wheel is rolling when it is faster than min_speed and has not lost more than
         # (1 - stall_speed_fraction) of its recent mean speed: a sudden drop means it ran into
         # something (a concave corner, an edge) and its contact changed without rolling.
-        speed = np.abs(ps.v)
-        fast = speed >= cfg.min_speed
-        rolling = fast & (speed >= cfg.stall_speed_fraction * filt.mean_speed)
+        speed = ps.speed
+        fast = [s >= cfg.min_speed for s in speed]
+        rolling = [f and s >= cfg.stall_speed_fraction * m
+                   for f, s, m in zip(fast, speed, filt.mean_speed)]
         alpha = min(dt / cfg.speed_average_time, 1.0) if filt.initialised else 1.0
-        filt.mean_speed = filt.mean_speed + alpha * (speed - filt.mean_speed)
+        filt.mean_speed = [m + alpha * (s - m) for m, s in zip(filt.mean_speed, speed)]
+        restart = [a if o else theta + c for a, o, c in zip(cf_angle, cf_observed, ps.chord)]
         if not filt.initialised:
-            self._filter_init(filt, ps, np.where(cf_observed, cf_angle, theta + ps.chord))
+            self._filter_init(filt, ps, restart)
         else:
             # angles: random walk in the distance rolled, plus, for a wheel standing still, in
             # time (a driven wheel that stops is pressed into something: its contact can move
             # without rolling); speeds: random walk in time
             # (the stall growth stops at +-angle_limit: knowing nothing, not infinitely less)
-            stalled = ~rolling & (filt.cov.diagonal()[:n] < cfg.angle_limit ** 2)
-            q = np.empty(2 * n)
-            q[:n] = cfg.terrain_slope_rate ** 2 * (speed * dt) \
-                + stalled * cfg.stall_angle_rate ** 2 * dt
-            q[n:] = cfg.speed_process_noise ** 2 * dt
-            filt.cov[diag] += q
+            rate2, stall = cfg.terrain_slope_rate ** 2, cfg.stall_angle_rate ** 2 * dt
+            lim2 = cfg.angle_limit ** 2
+            var = filt.cov.diagonal().tolist()
+            q = [rate2 * (s * dt) + (stall if (not r and d < lim2) else 0.0)
+                 for s, r, d in zip(speed, rolling, var)]
+            filt.cov[filt.diag] += q + [cfg.speed_process_noise ** 2 * dt] * n
         accepted, slip = False, False
-        if fast.any():
+        if any(fast):
             self._chord_update(ps, filt, theta, dt)
             accepted, slip = self._filter_update(ps, filt, theta, cfg.iterations)
             if slip:
@@ -1079,8 +1097,7 @@ class ContactAngleEstimator:
                     # lost. Restart from the closed form where it is observed (else the chord)
                     # with the prior spread, and try once more, still gated: persistent slip
                     # keeps being rejected instead of being forced in.
-                    self._filter_init(filt, ps, np.where(cf_observed, cf_angle,
-                                                         theta + ps.chord))
+                    self._filter_init(filt, ps, restart)
                     self.counters['resets'] += 1
                     accepted, slip = self._filter_update(ps, filt, theta,
                                                          max(cfg.iterations, 3))
@@ -1088,11 +1105,12 @@ class ContactAngleEstimator:
                 filt.rejections = 0
         else:
             self._speed_update(ps, filt)
-        rho = np.clip(filt.x[:n], -cfg.angle_limit, cfg.angle_limit)
+        lim = cfg.angle_limit
+        rho = [min(max(r, -lim), lim) for r in filt.x[:n].tolist()]
         filt.x[:n] = rho
         filt.cov = 0.5 * (filt.cov + filt.cov.T)
-        sigma = np.sqrt(np.maximum(filt.cov.diagonal()[:n], 0.0))
-        observed = rolling & (sigma <= cfg.observed_sigma) & accepted
+        sigma = [math.sqrt(max(d, 0.0)) for d in filt.cov.diagonal()[:n].tolist()]
+        observed = [r and s <= cfg.observed_sigma and accepted for r, s in zip(rolling, sigma)]
         return rho, observed, sigma, slip
 
     def _speed_update(self, ps: PlanarSide, filt: _SideFilter):
@@ -1133,16 +1151,16 @@ class ContactAngleEstimator:
         """
         cfg = self.config
         n = filt.n
-        speeds = np.abs(ps.v).tolist()
-        ds = sum(speeds) / n * dt
+        ds = sum(ps.speed) / n * dt
         if n < 2 or ds <= 0.0:
             return
         jac, jac_t = filt.chord_jac, filt.chord_jac_t      # (rho_k + rho_k+1) / 2, constant
-        pos = ps.pos.tolist()
+        pos = ps.centres
         y = [theta + math.atan2(pos[k][1] - pos[k + 1][1], pos[k][0] - pos[k + 1][0])
              for k in range(n - 1)]
+        xs = filt.x.tolist()
         if n >= 3:
-            rho = filt.x[:n].tolist()
+            rho = xs[:n]
             misfit = 0.5 * (sum(((y[k] - y[k + 1]) - (rho[k] - rho[k + 2]) / 2.0) ** 2
                                 for k in range(n - 2)) / (n - 2))
             if filt.chord_misfit is None:
@@ -1157,7 +1175,7 @@ class ContactAngleEstimator:
         pht = filt.cov @ jac_t
         s_cov = jac @ pht
         s_cov[filt.chord_diag] += r_var
-        e = np.array(y) - jac @ filt.x
+        e = np.array([y[k] - (0.5 * xs[k] + 0.5 * xs[k + 1]) for k in range(n - 1)])
         gain = pht @ _inverse(s_cov)
         filt.x = filt.x + gain @ e
         ikh = filt.eye - gain @ jac
@@ -1174,13 +1192,14 @@ class ContactAngleEstimator:
         and the gain."""
         n = filt.n
         m_w = 2 * (n - 1)
-        y = np.empty(m_w + n)
-        y[:m_w] = (ps.w[1:] - ps.w[0]).ravel()
-        y[m_w:] = ps.v
+        y = np.concatenate(((ps.w[1:] - ps.w[0]).ravel(), ps.v))
+        # the part of R driven by the gyro and encoder-rate noise does not depend on x
+        g = np.concatenate(((ps.gw[1:] - ps.gw[0]).reshape(m_w, -1), ps.gv))
+        r_eps = propagate(g, self._eps_var)
         x0, cov0 = filt.x, filt.cov
         x = x0
         for it in range(iterations):
-            hx, jac, r_cov = self._measurement(ps, filt, x, theta)
+            hx, jac, r_cov = self._measurement(ps, filt, x, theta, r_eps)
             pht = cov0 @ jac.T
             s_cov = jac @ pht + r_cov
             try:
@@ -1201,7 +1220,7 @@ class ContactAngleEstimator:
         filt.x = x
         return True, False
 
-    def _shrunk_speeds(self, spd: np.ndarray) -> np.ndarray:
+    def _shrunk_speeds(self, spd: Sequence[float]) -> list:
         """Speeds for the angle columns of the Jacobian: differences between the wheels'
         speeds that are at the level of the speed noise are shrunk to the side's mean.
 
@@ -1212,53 +1231,52 @@ class ContactAngleEstimator:
         rigid-body speed differences on curved ground) are much larger than the noise and are
         kept: the weight is d^2 / (d^2 + sigma^2) for a difference d, sigma the speed noise.
         """
-        mean = float(spd.sum()) / len(spd)
+        mean = sum(spd) / len(spd)
         sigma2 = (self.config.joint_velocity_noise * self.model.wheel_radius) ** 2 + \
             (self.config.speed_noise_fraction * mean) ** 2 + 1e-18
-        d = spd - mean
-        return mean + d * d * d / (d * d + sigma2)
+        return [mean + d * d * d / (d * d + sigma2) for d in (s - mean for s in spd)]
 
-    def _measurement(self, ps: PlanarSide, filt: _SideFilter, x: np.ndarray,
-                     theta: float) -> tuple:
+    def _measurement(self, ps: PlanarSide, filt: _SideFilter, x: np.ndarray, theta: float,
+                     r_eps: np.ndarray) -> tuple:
         """h(x), dh/dx and the noise covariance R of y = (W_k - W_0 (k = 1..n-1), v), for the
         state x of ``filt``'s side (wheel 0, the front one, is the reference).
 
-        h = (s_k u(beta_k) - s_0 u(beta_0), s) with beta = rho - theta. The noise of
-        y is driven by the gyro and encoder-rate noise through the Jacobians gw, gv (shared
-        sources correlate the W's and the speeds), plus the unmodelled speed error on v and
-        the attitude noise through dh/dtheta.
+        h = (s_k u(beta_k) - s_0 u(beta_0), s) with beta = rho - theta, u(b) = (cos b, sin b).
+        The noise of y is driven by the gyro and encoder-rate noise through the Jacobians gw,
+        gv (shared sources correlate the W's and the speeds): ``r_eps``, computed once per
+        sample by the caller; plus the unmodelled speed error on v and the attitude noise
+        through dh/dtheta. Built row by row in floats (a few dozen entries).
         """
         cfg = self.config
         n = filt.n
-        m_w = 2 * (n - 1)
-        rho, spd = x[:n], x[n:]
-        beta = rho - theta
-        cb, sb = np.cos(beta), np.sin(beta)
-        # u(beta_k) and perp(beta_k) for the rows (k, component) of the W equations
-        u_k = np.empty((n - 1, 2))
-        u_k[:, 0], u_k[:, 1] = cb[1:], sb[1:]
-        du_k = np.empty((n - 1, 2))
-        du_k[:, 0], du_k[:, 1] = -sb[1:], cb[1:]
-        u_0 = np.array((cb[0], sb[0]) * (n - 1))
-        du_0 = np.array((-sb[0], cb[0]) * (n - 1))
-        hx = np.empty(m_w + n)
-        hx[:m_w] = (spd[1:, None] * u_k).ravel() - spd[0] * u_0
-        hx[m_w:] = spd
-        jac = np.zeros((m_w + n, 2 * n))
+        xs = x.tolist()
+        spd = xs[n:]
+        cb = [math.cos(r - theta) for r in xs[:n]]
+        sb = [math.sin(r - theta) for r in xs[:n]]
         # Observability-constrained Jacobian: see _shrunk_speeds.
         s_hat = self._shrunk_speeds(spd)
-        rows, k_rows = filt.w_rows, filt.w_cols
-        jac[rows, k_rows] = (s_hat[1:, None] * du_k).ravel()
-        jac[:m_w, 0] = -s_hat[0] * du_0
-        jac[rows, n + k_rows] = u_k.ravel()
-        jac[:m_w, n] = -u_0
-        jac[filt.v_rows, filt.v_cols] = 1.0
-        g = np.empty((m_w + n, ps.gv.shape[1]))
-        g[:m_w] = (ps.gw[1:] - ps.gw[0]).reshape(m_w, -1)
-        g[m_w:] = ps.gv
-        c_th = jac[rows, k_rows] + jac[:m_w, 0]
-        r_cov = propagate(g, self._eps_var)
-        r_cov[:m_w, :m_w] += np.outer(c_th, c_th) * cfg.attitude_noise ** 2
-        r_cov[filt.v_diag] += speed_model_variance(cfg, ps.v)
-        r_cov[filt.diag_m] += 1e-14
-        return hx, jac, r_cov
+        u_0, du_0 = (cb[0], sb[0]), (-sb[0], cb[0])
+        hx, jac, c_th = [], [], []
+        for k in range(1, n):
+            u_k, du_k = (cb[k], sb[k]), (-sb[k], cb[k])
+            for c in (0, 1):              # the x and z components of W_k - W_0
+                row = [0.0] * (2 * n)
+                row[k] = s_hat[k] * du_k[c]
+                row[0] = -s_hat[0] * du_0[c]
+                row[n + k] = u_k[c]
+                row[n] = -u_0[c]
+                hx.append(spd[k] * u_k[c] - spd[0] * u_0[c])
+                jac.append(row)
+                c_th.append(row[k] + row[0])          # d h / d theta
+        for i in range(n):                # the speed readings
+            row = [0.0] * (2 * n)
+            row[n + i] = 1.0
+            hx.append(spd[i])
+            jac.append(row)
+        c_th.extend([0.0] * n)
+        extra = np.outer(c_th, c_th)
+        extra *= cfg.attitude_noise ** 2
+        extra[filt.v_diag] = [(cfg.speed_noise_fraction * s) ** 2 for s in ps.speed]
+        r_cov = r_eps + extra
+        r_cov += filt.eps_i
+        return np.array(hx), np.array(jac), r_cov

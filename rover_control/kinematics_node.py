@@ -115,12 +115,12 @@ def odometry_msg(state, stamp, frame_id: str, child_frame_id: str) -> OdometryMs
     pose.position.x, pose.position.y, pose.position.z = (float(p[0]), float(p[1]), float(p[2]))
     pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = (
         float(q[0]), float(q[1]), float(q[2]), float(q[3]))
-    msg.pose.covariance = [float(c) for c in state.pose_covariance.reshape(-1)]
+    msg.pose.covariance = state.pose_covariance.reshape(36)   # float64 ndarray: no copy
     tw = state.twist
     lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
     lin.x, lin.y, lin.z = float(tw[0]), float(tw[1]), float(tw[2])
     ang.x, ang.y, ang.z = float(tw[3]), float(tw[4]), float(tw[5])
-    msg.twist.covariance = [float(c) for c in state.twist_covariance.reshape(-1)]
+    msg.twist.covariance = state.twist_covariance.reshape(36)
     return msg
 
 
@@ -192,13 +192,14 @@ class KinematicsNode(Node):
 
     def _on_imu(self, msg: Imu):
         o, g = msg.orientation, msg.angular_velocity
-        quat = np.array([o.x, o.y, o.z, o.w], dtype=float)
-        gyro = np.array([g.x, g.y, g.z], dtype=float)
-        if not (np.all(np.isfinite(quat)) and np.all(np.isfinite(gyro))):
+        quat = (o.x, o.y, o.z, o.w)
+        gyro = (g.x, g.y, g.z)
+        if not all(math.isfinite(x) for x in quat + gyro):
             self.diag.reject('imu', 'non-finite orientation or angular velocity')
             return
         # REP 145: orientation_covariance[0] == -1 means no orientation estimate
-        if msg.orientation_covariance[0] == -1.0 or np.linalg.norm(quat) < 0.5:
+        if (msg.orientation_covariance[0] == -1.0
+                or quat[0] ** 2 + quat[1] ** 2 + quat[2] ** 2 + quat[3] ** 2 < 0.25):
             quat = None
         self._imu = (self._now(), quat, gyro)
 
@@ -209,7 +210,7 @@ class KinematicsNode(Node):
             self.diag.reject('contact_angles', str(exc))
             return
         angles = np.where(arr['velocity'] > 0.5, arr['position'], np.nan)
-        self._contact = (self._now(), angles)
+        self._contact = (self._now(), angles, int(np.isfinite(angles).sum()))
 
     # -- the cycle ----------------------------------------------------------------------------
     def _on_joints(self, msg: JointState):
@@ -238,7 +239,7 @@ class KinematicsNode(Node):
         rho, ca_state = self._fresh_contact_angles(t, v)
 
         v_cmd, w_cmd = self.shaper.step(t)
-        current = np.array([q[j] for j in self.steer_joints])
+        current = [q[j] for j in self.steer_joints]
         try:
             ik = self.kin.inverse(v_cmd, w_cmd, q=q, contact_angles=rho, attitude=attitude,
                                   current_steering=current)
@@ -282,10 +283,10 @@ class KinematicsNode(Node):
             return None, 'disabled'
         if self._contact is None:
             return None, 'none (ground parallel to the body)'
-        arrived, angles = self._contact
+        arrived, angles, observed = self._contact
         if t - arrived > v.input_timeout:
             return None, f'stale ({t - arrived:.2f} s)'
-        return angles, f'{int(np.isfinite(angles).sum())}/{len(angles)} observed'
+        return angles, f'{observed}/{len(angles)} observed'
 
     def _publish(self, stamp, rates, steering):
         self.pub_setpoints.publish(wheel_array(self.wheel_names, stamp, velocity=rates))

@@ -253,8 +253,8 @@ def friction_gauge(polygon: np.ndarray, normal, traction, lateral,
     solver's tolerance into huge ratios; a real tangential force on an unloaded wheel still
     shows as a large (finite, at most 1e6) ratio."""
     n = np.asarray(normal, dtype=float)
-    tl = polygon @ np.vstack([np.asarray(traction, dtype=float),
-                              np.asarray(lateral, dtype=float)])  # (K, n)
+    tl = (polygon[:, :1] * np.asarray(traction, dtype=float)
+          + polygon[:, 1:] * np.asarray(lateral, dtype=float))     # (K, n)
     need = np.maximum(tl.max(axis=0), 0.0)
     return np.minimum(need / np.maximum(n, floor), 1e6)
 
@@ -381,6 +381,9 @@ class TorqueOptimizer:
         self.m = len(self.rows)
         self._eq_pattern = np.asarray(model._pattern, dtype=bool)
         self._length = max(float(np.max(np.abs(model.model.wheel_centres()))), 0.1)
+        self._off_pattern = np.flatnonzero(~self._eq_pattern.ravel())
+        self._row_scale = np.ones(self.m)
+        self._row_scale[3:] = 1.0 / self._length
         self.settings = settings.validated(self.torque_limit)
         self._build()
         self._s_prev: Optional[float] = None
@@ -578,16 +581,15 @@ class TorqueOptimizer:
         if eq.matrix.shape != (self.m, 3 * self.n):
             raise OptimizerError(f'equilibrium has shape {eq.matrix.shape}, expected '
                                  f'{(self.m, 3 * self.n)}')
-        if not (np.all(np.isfinite(eq.matrix)) and np.all(np.isfinite(eq.rhs))):
+        if not (np.isfinite(eq.matrix).all() and np.isfinite(eq.rhs).all()):
             raise OptimizerError('equilibrium rows are not finite')
-        if np.any(eq.matrix[~self._eq_pattern] != 0.0):
+        if self._off_pattern.size and eq.matrix.ravel()[self._off_pattern].any():
             raise OptimizerError('equilibrium has entries outside the fixed sparsity pattern')
-        weight = eq.weight
+        wx, wy, wz = eq.load.tolist()
+        weight = eq.total_mass * math.sqrt(wx * wx + wy * wy + wz * wz)    # eq.weight
         if not weight > 1e-9:
             raise OptimizerError('the load is zero: nothing to balance')
-        row_scale = np.ones(self.m)
-        row_scale[3:] = 1.0 / self._length
-        return eq.matrix * row_scale[:, None], eq.rhs * row_scale / weight, weight
+        return eq.matrix * self._row_scale[:, None], eq.rhs * (self._row_scale / weight), weight
 
     def _load(self, prog: _Program, lay: dict, a: np.ndarray, b: np.ndarray, weight: float,
               in_contact: np.ndarray, friction: float, torques=None):
@@ -837,7 +839,8 @@ class TorqueOptimizer:
             status, broken = 'failed', broken or 'solver'
             nn = np.linalg.lstsq(eq.matrix[:, :n], eq.rhs, rcond=None)[0] / weight
             x = np.concatenate([np.clip(np.nan_to_num(nn), 0.0, None), np.zeros(2 * n)])
-        x = np.nan_to_num(np.asarray(x, dtype=float)[:3 * n], nan=0.0, posinf=0.0, neginf=0.0)
+        x = np.asarray(x, dtype=float)[:3 * n]
+        x = np.where(np.isfinite(x), x, 0.0)
         touching = np.ones(n) if contact is None else np.asarray(contact, dtype=float)
         nn = np.maximum(x[:n], 0.0) * weight * touching      # off the ground: exactly nothing
         tt = x[n:2 * n] * weight * touching

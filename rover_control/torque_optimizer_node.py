@@ -128,6 +128,7 @@ class TorqueOptimizerNode(Node):
         self.opt = TorqueOptimizer(self.qs, settings_from(v))
         self._params_seen = self.params.version
         self.wheel_names = self.model.wheel_names
+        self._wheel_list = list(self.wheel_names)
         self.needed = tuple(n for n in self.model.movable_joints
                             if self.model.joints[n].kind in ('passive', 'steering'))
 
@@ -160,30 +161,42 @@ class TorqueOptimizerNode(Node):
         return self._data_time if self._data_time is not None else 0.0
 
     def _on_imu(self, msg: Imu):
+        # Plain floats: this runs for every imu message (100 Hz), the cycle at most at rate.
         o, a = msg.orientation, msg.linear_acceleration
-        quat = np.array([o.x, o.y, o.z, o.w], dtype=float)
-        force = np.array([a.x, a.y, a.z], dtype=float)
-        if not (np.all(np.isfinite(quat)) and np.all(np.isfinite(force))):
+        quat = (o.x, o.y, o.z, o.w)
+        force = (a.x, a.y, a.z)
+        if not all(map(math.isfinite, quat + force)):
             self.diag.reject('imu', 'non-finite orientation or linear acceleration')
             return
-        if msg.orientation_covariance[0] == -1.0 or np.linalg.norm(quat) < 0.5:
+        if (msg.orientation_covariance[0] == -1.0
+                or o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w < 0.25):
             self.diag.reject('imu', 'no orientation estimate (REP 145)')
             return
         t = stamp_seconds(msg.header.stamp)
         tau = self.params.values.acceleration_filter
         if self._imu is not None and tau > 0.0:
-            dt = max(t - self._imu[3], 0.0)
-            k = 1.0 - math.exp(-dt / tau) if dt > 0 else 0.0
-            force = self._imu[2] + k * (force - self._imu[2])
+            dt = t - self._imu[3]
+            k = 1.0 - math.exp(-dt / tau) if dt > 0.0 else 0.0
+            force = tuple(p + k * (f - p) for p, f in zip(self._imu[2], force))
         self._imu = (self._now(), quat, force, t)
 
     def _on_contact_angles(self, msg: JointState):
-        try:
-            arr = read_wheel_array(msg, self.wheel_names, ('position', 'velocity'))
-        except WheelArrayError as exc:
-            self.diag.reject('contact_angles', str(exc))
-            return
-        angles = np.where(arr['velocity'] > 0.5, arr['position'], np.nan)
+        # The usual message (the estimator's: our wheel names in our order) is checked in plain
+        # floats; anything else goes through read_wheel_array, which says what is wrong.
+        n = len(self.wheel_names)
+        if (msg.name == self._wheel_list and len(msg.position) == n
+                and len(msg.velocity) == n
+                and all(map(math.isfinite, msg.position))
+                and all(map(math.isfinite, msg.velocity))):
+            angles = np.array([p if v > 0.5 else math.nan
+                               for p, v in zip(msg.position, msg.velocity)])
+        else:
+            try:
+                arr = read_wheel_array(msg, self.wheel_names, ('position', 'velocity'))
+            except WheelArrayError as exc:
+                self.diag.reject('contact_angles', str(exc))
+                return
+            angles = np.where(arr['velocity'] > 0.5, arr['position'], np.nan)
         self._contact = (self._now(), angles)
 
     # -- the cycle ----------------------------------------------------------------------------
@@ -240,18 +253,19 @@ class TorqueOptimizerNode(Node):
         return up_from_quaternion(quat), force, 'ok'
 
     def _contact_angles(self, t, v, q, up):
-        plane = self.qs.body_plane_contact_angles(q, up)
         if self._contact is None:
-            return plane, 'none (ground parallel to the body assumed)'
+            return (self.qs.body_plane_contact_angles(q, up),
+                    'none (ground parallel to the body assumed)')
         arrived, angles = self._contact
         if t - arrived > v.input_timeout:
-            return plane, f'stale ({t - arrived:.2f} s; ground parallel to the body assumed)'
+            return (self.qs.body_plane_contact_angles(q, up),
+                    f'stale ({t - arrived:.2f} s; ground parallel to the body assumed)')
         observed = np.isfinite(angles)
-        rho = np.where(observed, angles, plane)
-        state = f'{int(observed.sum())}/{len(angles)} observed'
-        if not observed.all():
-            state += ' (others: ground parallel to the body)'
-        return rho, state
+        if observed.all():
+            return angles, f'{len(angles)}/{len(angles)} observed'
+        rho = np.where(observed, angles, self.qs.body_plane_contact_angles(q, up))
+        return rho, (f'{int(observed.sum())}/{len(angles)} observed (others: ground parallel '
+                     'to the body)')
 
     def _report(self, v, sol, equal, imu_state, ca_state, cycle_time):
         level = _LEVEL.get(sol.status, ERROR)

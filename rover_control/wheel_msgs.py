@@ -17,9 +17,11 @@ wheel_torque_feedforward   normal force, N    friction used T/N       torque, N 
 =========================  =================  ======================  =====================
 
 (steering_cmd names only the steered wheels. A wheel_torque_cmd with an empty effort and
-velocity 0 for every wheel is a brake request: the plant holds the wheels at once.) ``read_wheel_array`` validates an incoming
-message and returns its arrays in the expected wheel order, or raises WheelArrayError saying
-what was wrong: unknown or duplicate names, missing wheels, wrong array lengths, NaN/inf.
+velocity 0 for every wheel is a brake request: the plant holds the wheels at once.)
+
+``read_wheel_array`` validates an incoming message and returns its arrays in the expected
+wheel order, or raises WheelArrayError saying what was wrong: unknown or duplicate names,
+missing wheels, wrong array lengths, NaN/inf.
 """
 
 from __future__ import annotations

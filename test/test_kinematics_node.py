@@ -3,8 +3,11 @@ truth, timeout, bad input, parameters.
 
 Plant-driven tests run the plant in lock-step as fast as the CPU allows; the wheel torque loop
 is a small PI bridge in this test process (wheel_setpoints + joint_states -> wheel_torque_cmd,
-stamped with the state it answers, which is what the lock-step waits for). The other tests feed
-the node hand-made joint_states.
+stamped with the state it answers, which is what the lock-step waits for). The lock-step's
+critical path is plant -> kinematics -> bridge -> plant every period, so this process keeps its
+own per-period work small: the driver records the odometry it reads anyway, sends cmd_vel at
+20 Hz (as a teleop script would), and the ground truth is kept serialized until the end. The
+other tests feed the node hand-made joint_states.
 """
 
 import math
@@ -14,6 +17,8 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
@@ -68,41 +73,76 @@ def fake_joint_states(t, omit=(), rates=None, angles=None):
 
 class Bridge:
     """PI wheel loop in the test process: answers every wheel_setpoints with wheel_torque_cmd
-    stamped like it, from the joint_states of that stamp."""
+    stamped like it, from the joint_states of that stamp (a setpoint that overtakes its
+    joint_states here is answered when they arrive, so the lock-step never waits for it)."""
 
     def __init__(self, ros):
         self.loop = WheelSpeedLoop(len(WHEELS), limit=MODEL.wheel_torque_limit)
         self.rates = {}
+        self.pending = {}
         self.pub = ros.publisher('wheel_torque_cmd', JointState)
         ros.node.create_subscription(JointState, 'joint_states', self._on_js, 100)
         ros.node.create_subscription(JointState, 'wheel_setpoints', self._on_sp, 100)
 
     def _on_js(self, msg):
-        self.rates[stamp(msg)] = np.array([msg.velocity[msg.name.index(j)]
-                                           for j in WHEEL_JOINTS])
+        t = stamp(msg)
+        self.rates[t] = np.array([msg.velocity[msg.name.index(j)] for j in WHEEL_JOINTS])
         if len(self.rates) > 50:
             del self.rates[min(self.rates)]
+        if t in self.pending:
+            self._answer(self.pending.pop(t), self.rates[t])
 
     def _on_sp(self, msg):
         rates = self.rates.get(stamp(msg))
         if rates is None:
+            self.pending[stamp(msg)] = msg
+            if len(self.pending) > 50:
+                del self.pending[min(self.pending)]
             return
+        self._answer(msg, rates)
+
+    def _answer(self, msg, rates):
         ref = np.array([msg.velocity[msg.name.index(w)] for w in WHEELS])
         tau = self.loop.torques(ref, rates, 0.01)
         self.pub.publish(wheel_array(WHEELS, msg.header.stamp, effort=tau))
 
 
-class Driver:
-    """The user's script: segments ended on the node's own odometry, cmd_vel on each odom."""
+class RawRecorder:
+    """A topic kept as serialized messages, deserialized only when read (``messages``): nothing
+    per message on the lock-step's critical path but the executor's own cost."""
 
-    def __init__(self, ros, segments):
+    def __init__(self, ros, topic, msg_type):
+        self.msg_type = msg_type
+        self.data = []
+        ros.node.create_subscription(msg_type, topic, self.data.append, QoSProfile(depth=100),
+                                     raw=True)
+
+    @property
+    def messages(self):
+        return [deserialize_message(d, self.msg_type) for d in self.data]
+
+
+class Driver:
+    """The user's script: segments ended on the node's own odometry (which it records in
+    ``messages``), cmd_vel on every ``every``-th odom and at once when a segment ends.
+
+    Each segment ramps down over its last part: v = min(v, max(v_min, v_gain * remaining)) and
+    likewise for turns, so it ends close to its length without crawling up to it.
+    """
+
+    def __init__(self, ros, segments, every=5, v_gain=1.5, v_min=0.05, w_gain=2.0, w_min=0.15):
         self.segments = list(segments)
         self.pub = ros.publisher('cmd_vel', TwistStamped)
         self.start = None
         self.done = False
+        self.messages = []
+        self.every = every
+        self.gains = (v_gain, v_min, w_gain, w_min)
+        self._count = 0
         ros.node.create_subscription(Odometry, 'odom', self._on_odom, 100)
 
     def _on_odom(self, msg):
+        self.messages.append(msg)
         if self.done:
             return
         p = msg.pose.pose.position
@@ -116,15 +156,20 @@ class Driver:
         if (kind == 'line' and moved >= amount) or (kind == 'turn' and turned >= amount):
             self.segments.pop(0)
             self.start = None
+            self._count = 0
             if not self.segments:
                 self.done = True
                 self.pub.publish(cmd(0.0, 0.0))
             return
+        self._count += 1
+        if self._count % self.every != 1 and self.every > 1:
+            return
+        v_gain, v_min, w_gain, w_min = self.gains
         remaining = amount - (moved if kind == 'line' else turned)
         if kind == 'line':
-            v = math.copysign(min(abs(v), max(0.05, 1.5 * remaining)), v)
+            v = math.copysign(min(abs(v), max(v_min, v_gain * remaining)), v)
         else:
-            w = math.copysign(min(abs(w), max(0.15, 2.0 * remaining)), w)
+            w = math.copysign(min(abs(w), max(w_min, w_gain * remaining)), w)
         self.pub.publish(cmd(v, w))
 
 
@@ -159,29 +204,34 @@ def truth_error(odom_rec, truth_rec):
 
 
 def drive_and_compare(processes, ros, config_dir, segments, timeout, kin_params=None,
-                      **plant_params):
+                      driver_params=None, **plant_params):
     start_kinematics(processes, config_dir, **(kin_params or {}))
-    odom = ros.record('odom', Odometry)
-    truth = ros.record('ground_truth/odom', Odometry)
+    truth = RawRecorder(ros, 'ground_truth/odom', Odometry)
     Bridge(ros)
-    driver = Driver(ros, segments)
+    driver = Driver(ros, segments, **(driver_params or {}))
     start_plant_lockstep(processes, config_dir, **plant_params)
     assert ros.wait_for(lambda: driver.done, timeout), (driver.segments, processes.logs())
     ros.spin_for(0.3)
-    return truth_error(odom, truth)
+    return truth_error(driver, truth)
 
 
 # --------------------------------------------------------------------------------------------
 # Against the plant
 # --------------------------------------------------------------------------------------------
 
-@pytest.mark.slow   # about 30 s of simulated driving through three processes in lock-step
+@pytest.mark.slow   # about 22 s of simulated driving through three processes in lock-step
 def test_drives_a_2m_square_on_flat_ground_within_2_percent(processes, ros, config_dir):
-    # briskly (0.8 m/s of the wheels' 0.9), so the square is about 25 s of simulated time
-    side = [('line', 2.0, 0.8, 0.0), ('turn', math.pi / 2.0, 0.0, 1.5)]
+    # briskly, so the square is about 22 s of simulated time: 0.8 m/s of the wheels' 0.9,
+    # in-place turns at 2 rad/s (corner wheels at 11 of their 15 rad/s), 2 m/s^2 at the
+    # corner wheels either way, and each segment ramped down over its last 0.27 m / 0.5 rad
+    side = [('line', 2.0, 0.8, 0.0), ('turn', math.pi / 2.0, 0.0, 2.0)]
     err, path, dyaw = drive_and_compare(processes, ros, config_dir, side * 4, 150.0,
                                         kin_params={'max_linear_speed': 0.8,
-                                                    'max_linear_accel': 2.0},
+                                                    'max_linear_accel': 2.0,
+                                                    'max_angular_speed': 2.0,
+                                                    'max_angular_accel': 6.0},
+                                        driver_params={'v_gain': 3.0, 'v_min': 0.1,
+                                                       'w_gain': 4.0, 'w_min': 0.3},
                                         start_y=-1.0)
     assert path > 7.5
     assert 100.0 * err / path < 2.0, (err, path)
@@ -267,8 +317,11 @@ class Feed:
         self.ros.spin_for(0.05)
 
 
-def test_command_timeout_decelerates_to_zero(processes, ros, config_dir):
-    start_kinematics(processes, config_dir, use_sim_time=False)
+@pytest.mark.parametrize('use_sim_time', [False, True])
+def test_command_timeout_decelerates_to_zero(processes, ros, config_dir, use_sim_time):
+    # every age is measured on the joint_states stamps: with use_sim_time and no /clock at all
+    # (the node's clock stands still) the node behaves exactly the same
+    start_kinematics(processes, config_dir, use_sim_time=use_sim_time)
     feed = Feed(ros)
     feed.wait_ready(processes)
     feed.step(80, command=(0.3, 0.0))
@@ -283,7 +336,7 @@ def test_command_timeout_decelerates_to_zero(processes, ros, config_dir):
 
 
 def test_bad_commands_are_rejected_with_a_diagnostic(processes, ros, config_dir):
-    start_kinematics(processes, config_dir, use_sim_time=False)
+    start_kinematics(processes, config_dir)
     feed = Feed(ros)
     feed.wait_ready(processes)
     feed.step(60, command=(0.2, 0.0))
@@ -305,7 +358,7 @@ def test_bad_commands_are_rejected_with_a_diagnostic(processes, ros, config_dir)
 
 
 def test_missing_joint_is_named_and_the_last_output_held(processes, ros, config_dir):
-    start_kinematics(processes, config_dir, use_sim_time=False)
+    start_kinematics(processes, config_dir)
     feed = Feed(ros)
     feed.wait_ready(processes)
     feed.step(60, command=(0.2, 0.4))
@@ -328,7 +381,7 @@ def test_missing_joint_is_named_and_the_last_output_held(processes, ros, config_
 
 
 def test_plain_twist_when_selected(processes, ros, config_dir):
-    start_kinematics(processes, config_dir, use_sim_time=False, use_stamped_cmd_vel=False)
+    start_kinematics(processes, config_dir, use_stamped_cmd_vel=False)
     feed = Feed(ros, stamped=False)
     feed.wait_ready(processes)
     feed.step(60, command=(0.0, 1.0), stamped=False)               # in place, left
@@ -341,7 +394,7 @@ def test_plain_twist_when_selected(processes, ros, config_dir):
 
 
 def test_steering_settle_holds_the_drive(processes, ros, config_dir):
-    start_kinematics(processes, config_dir, use_sim_time=False)
+    start_kinematics(processes, config_dir)
     feed = Feed(ros, servo=False)
     feed.wait_ready(processes)
     # the steering angles stay at 0: an in-place turn never settles
@@ -353,7 +406,7 @@ def test_steering_settle_holds_the_drive(processes, ros, config_dir):
 
 
 def test_parameters_are_checked_and_live(processes, ros, config_dir):
-    start_kinematics(processes, config_dir, use_sim_time=False)
+    start_kinematics(processes, config_dir)
     feed = Feed(ros)
     feed.wait_ready(processes)
     res = ros.set_parameters('kinematics', max_linear_speed=50.0)['max_linear_speed']
