@@ -499,12 +499,13 @@ def _parse(argv):
 
 def main(argv=None) -> int:
     args = _parse(argv)
-    from rover_sim.terrain import named_course, TerrainError
+    from rover_sim.terrain import named_course, parse_course, TerrainError
     try:
         course = args.course or (named_course(args.terrain, feature_x=args.feature_x,
                                               slope_deg=args.slope_deg,
                                               step_height=args.step_height)
                                  if args.terrain else SEED002_COURSE)
+        parse_course(course)              # a bad course string is refused before anything starts
     except TerrainError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2

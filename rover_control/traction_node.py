@@ -46,10 +46,11 @@ more message per period).
 
 Stale or missing input. When ``wheel_setpoints`` or ``imu`` is older than ``input_timeout``
 (data time), or joint_states stop arriving for ``input_timeout`` (steady clock, so it works when
-/clock stops too), the node stops commanding: it publishes ONE zero-torque command (so the last
-driving torque is not held) and then nothing, so the plant's own command timeout (0.25 s) brakes
-the wheels. Publishing zero torque continuously instead would keep the plant from braking and let
-the rover roll down a slope on free wheels. The diagnostics go to ERROR naming the stale inputs;
+/clock stops too), the node stops commanding: it publishes ONE brake request (a
+``wheel_torque_cmd`` with no effort and velocity 0 for every wheel, see wheel_msgs), so the plant
+holds the wheels at once instead of after its own command timeout, and then nothing until the
+inputs return. Publishing zero torque instead would leave the wheels free and let the rover roll
+down a slope. The diagnostics go to ERROR naming the stale inputs;
 the controller's integrators and filter are reset, so commanding resumes from a clean state when
 the inputs return. A malformed or non-finite message is rejected with a reason and never used.
 
@@ -366,17 +367,17 @@ class TractionNode(Node):
             self._report(v, out, contact, ff, time.perf_counter() - t0, level)
 
     def _stop(self, stamp, reason: str):
-        """Stop commanding: one zero-torque command, then silence (the plant brakes)."""
+        """Stop commanding: one brake request (the plant holds at once), then silence."""
         if self._commanding:
             self.pub_cmd.publish(wheel_array(self.wheel_names, stamp,
-                                             effort=np.zeros(len(self.wheel_names))))
+                                             velocity=np.zeros(len(self.wheel_names))))
             self._commanding = False
             self.ctl.reset()
         if reason != self._stale_reason:
             self.get_logger().warning(f'torque commands stopped: {reason}')
         self._stale_reason = reason
-        self.diag.update(ERROR, f'{reason}: torque commands stopped (plant brakes after its '
-                         'command timeout)', commanding=False)
+        self.diag.update(ERROR, f'{reason}: torque commands stopped, brake requested',
+                         commanding=False)
 
     def _watchdog(self):
         """joint_states silent for input_timeout (steady clock): stop commanding."""

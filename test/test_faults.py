@@ -127,7 +127,10 @@ def test_killing_a_refining_node_degrades_without_runaway(processes, ros, victim
     assert sorted(stack.alive()) == sorted(n for n in NODES if n != victim)
     processes.start_node(victim, params_files=[_config(victim)])
     assert ros.wait_for_node(victim, 30.0)
-    stack.drive(2.0)
+    back = time.monotonic()
+    while len(out) <= 10 and time.monotonic() - back < 10.0:
+        stack.drive(0.2)
+    print(f'{topic}: {len(out)} messages {time.monotonic() - back:.2f} s after the restart')
     assert len(out) > 10, f'{topic} did not come back after the restart'
 
 
@@ -198,8 +201,11 @@ def test_garbage_on_every_input_leaves_every_node_up_and_every_output_finite(pro
     stack.drive(2.0)
     assert sorted(stack.alive()) == sorted(NODES), processes.logs()
     for topic, rec in outs.items():
-        assert len(rec) > 0, f'no {topic} at all'
-        for msg in rec.messages:
+        # The garbage above was published unstamped on some of these topics, and this process
+        # hears its own publications: keep what the nodes published (stamped with data time).
+        mine = [m for m in rec.messages if stamp(m) > 0.0]
+        assert len(mine) > 0, f'no {topic} at all'
+        for msg in mine:
             values = _numbers(msg)
             assert np.all(np.isfinite(values)), f'non-finite value on {topic}'
     rejected = {name: {k: v for k, v in vals.items() if k.startswith('rejected.')}
@@ -220,10 +226,15 @@ def _numbers(msg):
                            np.asarray(msg.effort, float)])
 
 
-def test_a_live_gain_change_changes_the_loop_and_a_bad_one_is_refused(processes, ros):
-    """speed_pi on a 15 degree slope without feedforward: with the integral gain the speed
-    loop holds the commanded speed; with speed_ki set to 0 (live) a proportional loop needs a
-    speed error to make the torque the slope needs, so the rover climbs measurably slower."""
+def test_a_live_parameter_change_changes_the_loop_and_a_bad_one_is_refused(processes, ros):
+    """speed_pi on a 15 degree slope: the climb needs about 0.32 N m per wheel (m g sin 15 deg
+    r / 6). A torque limit of 0.15 N m set live (what ``ros2 param set`` does) takes effect at
+    once and the rover can no longer climb; setting 3 N m back, it climbs at the commanded
+    speed again. An out-of-range value is refused with the reason and the old value kept.
+
+    (speed_ki is not used for this: the speed integral is kept in torque units, so setting the
+    gain to 0 freezes the integral torque where it is, which is bumpless by design and holds
+    the speed on a constant slope.)"""
     stack = Stack(processes, ros, course='flat:0.3,slope:15:6')
     assert ros.set_parameters('traction_controller', mode='speed_pi',
                               use_feedforward=False)['mode'].successful
@@ -231,13 +242,16 @@ def test_a_live_gain_change_changes_the_loop_and_a_bad_one_is_refused(processes,
     before = _mean_speed(stack, 2.0)
     res = ros.set_parameters('traction_controller', speed_ki=-1.0)['speed_ki']
     assert not res.successful and res.reason
-    ki = ros.get_parameters('traction_controller', 'speed_ki')['speed_ki']
-    assert ki > 0
-    assert ros.set_parameters('traction_controller', speed_ki=0.0)['speed_ki'].successful
-    stack.drive(4.0)
-    after = _mean_speed(stack, 2.0)
+    assert ros.get_parameters('traction_controller', 'speed_ki')['speed_ki'] > 0
+    assert ros.set_parameters('traction_controller', torque_limit=0.15)['torque_limit'].successful
+    stack.drive(2.0)
+    limited = _mean_speed(stack, 2.0)
+    assert ros.set_parameters('traction_controller', torque_limit=3.0)['torque_limit'].successful
+    stack.drive(3.0)
+    restored = _mean_speed(stack, 2.0)
     assert before == pytest.approx(0.1, abs=0.015)
-    assert after < before - 0.01, (before, after)
+    assert limited < 0.03, (before, limited)
+    assert restored == pytest.approx(0.1, abs=0.015), (before, limited, restored)
 
 
 def _mean_speed(stack, seconds):

@@ -25,6 +25,12 @@ R = MODEL.wheel_radius
 SPEED = 0.055
 
 
+def is_brake_request(msg):
+    """The plant's brake request: no effort, velocity 0 for every wheel."""
+    return (list(msg.name) == list(WHEELS) and len(msg.effort) == 0
+            and len(msg.velocity) == 6 and np.all(np.array(msg.velocity) == 0.0))
+
+
 def stamp(msg):
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
@@ -117,18 +123,18 @@ def test_torques_stamps_stale_inputs_and_parameters(processes, ros, config_dir):
     st, values = status(diag)
     assert values.get('commanding') == 'True' and values['mode'] == 'lq'
 
-    # set-points go stale: one zero-torque command, then silence; diagnostics say why
+    # set-points go stale: one brake request, then silence; diagnostics say why
     for _ in range(20):                       # commanding again after the pause above
         feed.step()
     t_stale = feed.t                          # data time of the last set-point
     for _ in range(60):                       # 0.6 s of data time without wheel_setpoints
         feed.step(setpoints=False)
     ros.spin_for(0.3)
-    timeout = 0.2                             # input_timeout in the config
-    late = [m for m in cmd.messages if stamp(m) > t_stale + 0.1]
-    zeros = [m for m in late if np.all(np.array(m.effort) == 0.0)]
-    assert len(zeros) == 1 and late[-1] is zeros[0], [(stamp(m), m.effort[0]) for m in late]
-    assert stamp(zeros[0]) == pytest.approx(t_stale + timeout, abs=0.015)
+    timeout = 0.15                            # input_timeout in the config
+    late = [m for m in cmd.messages if stamp(m) > t_stale + 0.05]
+    brakes = [m for m in late if is_brake_request(m)]
+    assert len(brakes) == 1 and late[-1] is brakes[0], [(stamp(m), m.effort) for m in late]
+    assert stamp(brakes[0]) == pytest.approx(t_stale + timeout, abs=0.015)
     assert ros.wait_for(lambda: 'wheel_setpoints' in (status(diag)[0].message
                                                       if status(diag)[0] else ''), 5.0)
     st, values = status(diag)
@@ -281,4 +287,4 @@ def test_bad_joint_states_stop_the_torques(processes, ros, config_dir, bad):
     assert level(st) == 2 and int(values.get('rejected.joint_states', 0)) >= 10
     assert 'stopped' in st.message
     assert all(np.all(np.isfinite(m.effort)) for m in cmd.messages)
-    assert np.all(np.array(cmd.last.effort) == 0.0)
+    assert is_brake_request(cmd.last)
