@@ -11,6 +11,7 @@ in real time, only quicker; ``--real-time`` runs it at wall-clock speed instead.
 
     rover_scenario --terrain ditch --friction 0.5 --mode lq --speed 0.055
     rover_scenario --course 'flat:1,step:0.1,flat:2' --mode speed_pi --no-feedforward
+    rover_scenario --terrain step --transport inprocess    # same nodes, one process, no DDS
 
 Summary figures: crossed (base_link reached the finish line past the last feature), time,
 distance, mean and peak |slip| (all wheels, while driving), energy per metre (positive
@@ -492,6 +493,10 @@ def _parse(argv):
     p.add_argument('--max-time', type=float, default=240.0, help='simulated s')
     p.add_argument('--real-time', action='store_true', help='wall-clock pacing')
     p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--transport', choices=('processes', 'inprocess'), default='processes',
+                   help='processes: the installed executables, as ros2 run starts them; '
+                        'inprocess: the same node classes in this process without DDS '
+                        '(faster batch runs)')
     p.add_argument('--name', default=None)
     p.add_argument('--out', default='runs/scenario')
     return p.parse_args(argv)
@@ -512,7 +517,8 @@ def main(argv=None) -> int:
     sc = Scenario(name=args.name or f'{args.mode}{"" if args.no_feedforward else "_ff"}',
                   course=course, friction=args.friction, mode=args.mode,
                   feedforward=not args.no_feedforward, speed=args.speed,
-                  max_time=args.max_time, real_time=args.real_time, seed=args.seed)
+                  max_time=args.max_time, real_time=args.real_time, seed=args.seed,
+                  transport=args.transport)
     return run_and_report([sc], Path(args.out))
 
 
@@ -524,7 +530,8 @@ def run_and_report(scenarios: list, out: Path) -> int:
     claim = claim_ros_domain()
     os.environ.update(ros_env(claim.domain_id))
     import rclpy
-    rclpy.init()
+    if any(sc.transport == 'processes' for sc in scenarios):
+        rclpy.init()          # the driver's own node; an in-process stack owns rclpy itself
     summaries = []
     print(f'ROS_DOMAIN_ID={claim.domain_id} (export it to watch the topics with ros2 topic echo)',
           flush=True)

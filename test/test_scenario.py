@@ -8,17 +8,22 @@ import sys
 import numpy as np
 import pytest
 
-from rover_control.scenario import Scenario, summary_table
+from rover_control.scenario import summary_table
 
 
 @pytest.fixture(scope='module')
 def short_run(tmp_path_factory):
-    """The five node classes in-process over a 5 cm step at 0.1 m/s (lq with feedforward)."""
-    from rover_control.scenario import run_scenario
+    """The five node classes in-process over a 5 cm step at 0.1 m/s (lq with feedforward), run
+    by ``rover_scenario --transport inprocess`` in a subprocess (the in-process stack owns
+    rclpy; this pytest process may have it initialised for other tests)."""
     out = tmp_path_factory.mktemp('scenario')
-    sc = Scenario(name='step', course='flat:0.45,step:0.05,flat:0.6', friction=0.8,
-                  mode='lq', feedforward=True, speed=0.1, transport='inprocess')
-    return run_scenario(sc, out), out
+    exe = Path(sys.prefix) / 'lib' / 'rover_control' / 'rover_scenario'
+    result = subprocess.run([str(exe), '--course', 'flat:0.45,step:0.05,flat:0.6',
+                             '--friction', '0.8', '--mode', 'lq', '--speed', '0.1',
+                             '--transport', 'inprocess', '--name', 'step', '--out', str(out)],
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return json.loads((out / 'summary.json').read_text())[0], out
 
 
 def test_crosses_and_reports_consistent_figures(short_run):
