@@ -486,8 +486,11 @@ class QuasiStaticModel:
         if rho.shape != (self.n_wheels,) or not np.isfinite(rho).all():
             raise QuasiStaticError(f'need {self.n_wheels} finite contact angles, got '
                                    f'{contact_angles!r}')
-        if (np.abs(rho) > 0.5 * math.pi).any():
+        if (np.abs(rho) > 0.5 * math.pi + 1e-9).any():
             raise QuasiStaticError(f'contact angles {rho} outside [-pi/2, pi/2]')
+        # A wheel against a vertical wall is at exactly +-pi/2; its angle computed from
+        # contact geometry may land an ulp outside.
+        rho = np.clip(rho, -0.5 * math.pi, 0.5 * math.pi)
         return rho
 
     def _frames(self, axle, centre, rho, up) -> ContactFrames:

@@ -135,14 +135,15 @@ def _worker(mode_name: str, names: list, args, queue):
     os.environ.update(ros_env(claim.domain_id))
     try:
         for name in names:
-            res = _bisect(name, OBSTACLES[name], mode_name, args,
-                          lambda text: queue.put(('progress', text)))
-            if res['crossable']:
-                res['bound_from_path'] = round(_bound(res['path']), 4)
-            res.pop('path', None)
-            queue.put(('result', res))
-    except Exception as exc:  # noqa: BLE001 - surface it in the parent
-        queue.put(('error', f'{mode_name}: {exc!r}'))
+            try:       # one obstacle failing does not lose the others' (long) bisections
+                res = _bisect(name, OBSTACLES[name], mode_name, args,
+                              lambda text: queue.put(('progress', text)))
+                if res['crossable']:
+                    res['bound_from_path'] = round(_bound(res['path']), 4)
+                res.pop('path', None)
+                queue.put(('result', res))
+            except Exception as exc:  # noqa: BLE001 - surface it in the parent
+                queue.put(('error', f'{name} {mode_name}: {exc!r}'))
     finally:
         queue.put(('done', mode_name))
         claim.release()
@@ -183,7 +184,7 @@ def run(args):
             w.join(timeout=10)
             if w.is_alive():
                 w.terminate()
-    if errors:
+    if errors and not results:
         raise RuntimeError('; '.join(errors))
     # The bound of an obstacle: from the lowest-friction crossing of any mode (the path that
     # needed least), i.e. the smallest path maximum among the modes' crossings.
@@ -214,6 +215,13 @@ def run(args):
                         'runs': len(r['runs']), 'wall_s': r['wall_s']}
         table[name] = entry
         lines.append(row)
-    lines.append('goal: lq_ff within 1.15 of the bound on every obstacle it can cross')
+    ratios = [e['lq_ff']['ratio'] for e in table.values()
+              if 'lq_ff' in e and e['lq_ff']['ratio'] is not None]
+    goal_met = bool(ratios) and not errors and all(r <= 1.15 for r in ratios)
+    lines.append(f'goal: lq_ff within 1.15 of the bound on every obstacle it can cross: '
+                 f'{goal_met}' + (f' (worst {max(ratios):.3f})' if ratios else ''))
+    for e in errors:
+        lines.append(f'ERROR {e}')
     return '\n'.join(lines), {'speed_mps': args.speed, 'tolerance': args.tolerance,
-                              'obstacles': table, 'goal_ratio': 1.15}
+                              'obstacles': table, 'goal_ratio': 1.15, 'goal_met': goal_met,
+                              'errors': errors}
