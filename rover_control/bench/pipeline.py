@@ -3,10 +3,18 @@
 1. Real time at the control rate (100 Hz by default) for ``--seconds`` of wall time on rough
    ground at 0.1 m/s: sustained loop rate, end-to-end latency from a ``joint_states`` stamp to
    the ``wheel_torque_cmd`` carrying that stamp (measured inside the plant: publication of the
-   state to arrival of its answer, wall clock), missed cycles (periods the plant stepped before
-   the answer to the previous state arrived) and the CPU share of each node (/proc).
-2. The same at rising control rates: the highest rate held with under 1% missed cycles.
-3. A batch run: the plant in lock-step as fast as the CPU allows; its real-time factor.
+   state to arrival of its answer, wall clock; median and p99 of the plant's last 2000), missed
+   cycles (periods the plant stepped before the answer to the previous state arrived) and the
+   CPU share of each node (/proc).
+   Baseline (``--baseline``, default on), right after run 1 at the same rate and duration: the
+   same plant with the four controllers replaced by messaging-only relays
+   (``rover_control.bench.relay``: same node names, topics, types, QoS and output rates, no
+   computation). Same figures, and real / baseline ratios of latency and CPU: what the
+   baseline costs is rclpy / DDS messaging, the rest is the controllers' own work.
+2. The same at rising control rates (``--rates``, empty: skipped): the highest rate held with
+   under 1% missed cycles.
+3. A batch run (``--batch-seconds`` simulated, 0: skipped): the plant in lock-step as fast as
+   the CPU allows; its real-time factor.
 
 The bench's own client only publishes ``cmd_vel`` (20 Hz) and reads ``diagnostics`` (1 Hz),
 so it adds next to nothing to the load it measures.
@@ -14,7 +22,10 @@ so it adds next to nothing to the load it measures.
 
 from __future__ import annotations
 
+import argparse
+import math
 import os
+import sys
 import time
 
 RATES = (100.0, 150.0, 200.0, 250.0, 300.0, 400.0)
@@ -28,15 +39,28 @@ def add_arguments(parser):
                         help='wall seconds per rate of the sweep')
     parser.add_argument('--rates', default=','.join(f'{r:g}' for r in RATES),
                         help='rates to sweep, Hz')
-    parser.add_argument('--batch-seconds', type=float, default=10.0, help='simulated, run 3')
+    parser.add_argument('--batch-seconds', type=float, default=10.0,
+                        help='simulated seconds of run 3 (0: skip it)')
+    parser.add_argument('--baseline', action=argparse.BooleanOptionalAction, default=True,
+                        help='also run the plant with messaging-only relays instead of the '
+                        'controllers (same rate and duration as run 1)')
 
 
 def _plant_values(diagnostics) -> dict:
     return dict(diagnostics.get('plant', {}))
 
 
-def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0) -> dict:
-    """One run of the five nodes; returns plant loop figures, CPU shares and the sim time."""
+def _start_relays(group):
+    """The four controllers' messaging-only stand-ins, under the controllers' names."""
+    from rover_control.scenario import NODES
+    for role in NODES[1:]:
+        group.start(role, [sys.executable, '-m', 'rover_control.bench.relay', role])
+
+
+def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
+         relays: bool = False) -> dict:
+    """One run of the five nodes (``relays``: the plant and the four relays); returns plant
+    loop figures, CPU shares, the sim time and the nodes heard on ``diagnostics``."""
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import TwistStamped
 
@@ -54,7 +78,7 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0) -> di
     def on_diag(msg):
         for s in msg.status:
             diag[s.name] = {kv.key: kv.value for kv in s.values}
-    logdir = f'/tmp/rover_bench_pipeline_{os.getpid()}'
+    logdir = f'/tmp/rover_bench_pipeline_{os.getpid()}' + ('/baseline' if relays else '')
     client = RosClient(f'bench_pipeline_{os.getpid()}')
     try:
         with ProcessGroup(logdir, os.environ) as group:
@@ -71,7 +95,9 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0) -> di
                     client.spin_for(0.05)
                     if group.dead():
                         raise RuntimeError(f'{group.dead()} died:\n{group.logs()}')
-            start_stack(group, overrides)
+            if relays:
+                _start_relays(group)
+            start_stack(group, overrides, nodes=() if relays else NODES)
             if not client.wait_for(lambda: 'plant' in diag and 'loop_rate_hz' in diag['plant'],
                                    60.0):
                 raise RuntimeError('the plant never reported:\n' + group.logs())
@@ -99,7 +125,47 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0) -> di
         'missed_fraction': round(missed / cycles, 4) if cycles else None,
         'cpu_share': {n: round((cpu1[n] - cpu0[n]) / wall, 3) for n in NODES
                       if cpu0[n] is not None and cpu1[n] is not None},
+        'nodes_reporting': sorted(n for n in diag if n in NODES),
     }
+
+
+def _ratio(a, b):
+    """a / b rounded, None when either is missing, NaN or b is 0."""
+    if a is None or b is None or not (math.isfinite(a) and math.isfinite(b)) or b == 0:
+        return None
+    return round(a / b, 2)
+
+
+def _ratios(main: dict, base: dict) -> dict:
+    """real / baseline: latency p50, p99, CPU share per process and in total."""
+    cpu = {n: _ratio(c, base['cpu_share'].get(n)) for n, c in main['cpu_share'].items()}
+    return {'latency_p50_ms': _ratio(main['latency_p50_ms'], base['latency_p50_ms']),
+            'latency_p99_ms': _ratio(main['latency_p99_ms'], base['latency_p99_ms']),
+            'cpu_share': cpu,
+            'cpu_total': _ratio(sum(main['cpu_share'].values()),
+                                sum(base['cpu_share'].values()))}
+
+
+def _comparison(main: dict, base: dict, ratios: dict) -> list:
+    """Table lines: run 1 and the baseline side by side."""
+    def fmt(x, spec):
+        return 'n/a' if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, spec)
+    rows = [('loop rate, Hz', main['loop_rate_hz'], base['loop_rate_hz'], None, '.1f'),
+            ('latency p50, ms', main['latency_p50_ms'], base['latency_p50_ms'],
+             ratios['latency_p50_ms'], '.2f'),
+            ('latency p99, ms', main['latency_p99_ms'], base['latency_p99_ms'],
+             ratios['latency_p99_ms'], '.2f'),
+            ('missed cycles', main['missed_cycles'], base['missed_cycles'], None, 'd')]
+    for n, c in main['cpu_share'].items():
+        b = base['cpu_share'].get(n)
+        rows.append((f'CPU {n}, %', 100 * c, None if b is None else 100 * b,
+                     ratios['cpu_share'].get(n), '.0f'))
+    rows.append(('CPU total, %', 100 * sum(main['cpu_share'].values()),
+                 100 * sum(base['cpu_share'].values()), ratios['cpu_total'], '.0f'))
+    lines = [f'  {"":<34}{"real":>9}{"baseline":>10}{"real/base":>11}']
+    for label, a, b, r, spec in rows:
+        lines.append(f'  {label:<34}{fmt(a, spec):>9}{fmt(b, spec):>10}{fmt(r, ".2f"):>11}')
+    return lines
 
 
 def run(args):
@@ -112,6 +178,8 @@ def run(args):
     lines = []
     try:
         main = _run(args.rate, args.seconds, lockstep=False)
+        base = _run(args.rate, args.seconds, lockstep=False, relays=True) if args.baseline \
+            else None
         sweep = []
         best = None
         for rate in (float(r) for r in args.rates.split(',') if r):
@@ -122,7 +190,8 @@ def run(args):
                   f'{r["latency_p50_ms"]:.2f} ms p99 {r["latency_p99_ms"]:.2f} ms', flush=True)
             if r['missed_fraction'] is not None and r['missed_fraction'] < 0.01:
                 best = max(best or 0.0, rate)
-        batch = _run(100.0, args.batch_seconds, lockstep=True, warmup=2.0)
+        batch = (_run(100.0, args.batch_seconds, lockstep=True, warmup=2.0)
+                 if args.batch_seconds > 0 else None)
     finally:
         rclpy.try_shutdown()
         claim.release()
@@ -134,20 +203,35 @@ def run(args):
     lines.append(f'  missed cycles            {main["missed_cycles"]} of {main["cycles"]}')
     lines.append('  CPU share per node       ' + ', '.join(
         f'{n} {100 * c:.0f}%' for n, c in main['cpu_share'].items()))
-    lines.append('run 2: rate sweep (real time)')
-    lines.append(f'  {"rate Hz":>8}{"loop Hz":>9}{"missed %":>10}{"p50 ms":>8}{"p99 ms":>8}')
-    for r in sweep:
-        lines.append(f'  {r["rate_hz"]:>8g}{r["loop_rate_hz"]:>9.1f}'
-                     f'{100 * (r["missed_fraction"] or 0):>10.2f}{r["latency_p50_ms"]:>8.2f}'
-                     f'{r["latency_p99_ms"]:>8.2f}')
-    lines.append(f'  highest rate with < 1% missed cycles: {best} Hz   (goal: >= 250 Hz)')
-    lines.append(f'run 3: batch, lock-step at 100 Hz: {batch["real_time_factor"]}x real time')
+    ratios = None
+    if base is not None:
+        ratios = _ratios(main, base)
+        lines.append(f'baseline: the same plant, {args.rate:g} Hz for {base["wall_s"]} s, with '
+                     'messaging-only relays (rover_control.bench.relay) as the controllers')
+        lines.extend(_comparison(main, base, ratios))
+    if sweep:
+        lines.append('run 2: rate sweep (real time)')
+        lines.append(f'  {"rate Hz":>8}{"loop Hz":>9}{"missed %":>10}{"p50 ms":>8}'
+                     f'{"p99 ms":>8}')
+        for r in sweep:
+            lines.append(f'  {r["rate_hz"]:>8g}{r["loop_rate_hz"]:>9.1f}'
+                         f'{100 * (r["missed_fraction"] or 0):>10.2f}'
+                         f'{r["latency_p50_ms"]:>8.2f}{r["latency_p99_ms"]:>8.2f}')
+        lines.append(f'  highest rate with < 1% missed cycles: {best} Hz   (goal: >= 250 Hz)')
+    else:
+        lines.append('run 2: rate sweep skipped (--rates empty)')
+    if batch is not None:
+        lines.append(f'run 3: batch, lock-step at 100 Hz: {batch["real_time_factor"]}x real '
+                     'time')
+    else:
+        lines.append('run 3: batch skipped (--batch-seconds 0)')
     figures = {'rate_hz': args.rate, 'loop_rate_hz': main['loop_rate_hz'],
                'latency_p50_ms': main['latency_p50_ms'],
                'latency_p99_ms': main['latency_p99_ms'],
                'missed_cycles': main['missed_cycles'], 'cycles': main['cycles'],
                'cpu_share': main['cpu_share'], 'sweep': sweep,
                'highest_rate_under_1pct_missed_hz': best,
-               'batch_real_time_factor': batch['real_time_factor'],
+               'batch_real_time_factor': batch['real_time_factor'] if batch else None,
+               'baseline': base, 'ratio_to_baseline': ratios,
                'goals': {'latency_p50_ms': 3.0, 'latency_p99_ms': 10.0, 'rate_hz': 250.0}}
     return '\n'.join(lines), figures
