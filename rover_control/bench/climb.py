@@ -85,6 +85,8 @@ def _path(table, every: float = 0.1) -> list:
 
 def _bound(path: list) -> float:
     """Max over the path of the least friction any torque distribution needs (s*)."""
+    import numpy as np
+
     from rover_control.geometry import load_rover
     from rover_control.torque_optimizer import OptimizerSettings, TorqueFeedforward
     model = load_rover()
@@ -92,7 +94,10 @@ def _bound(path: list) -> float:
                                                     friction=5.0), acceleration_weight=0.0)
     worst = 0.0
     for sample in path:
-        sol = ff(sample['q'], sample['angles'], sample['orientation'], None,
+        # pybullet's contact point of a wheel pressed against a vertical wall can sit a hair
+        # below the wheel centre (angle just past pi/2): that is the wall, pi/2.
+        angles = np.clip(sample['angles'], -0.5 * math.pi, 0.5 * math.pi)
+        sol = ff(sample['q'], angles, sample['orientation'], None,
                  in_contact=sample['in_contact'])
         if math.isfinite(sol.required_friction):
             worst = max(worst, sol.required_friction)
