@@ -13,7 +13,10 @@ in the air carrying nothing) evaluated with the TRUE contact angles and contact 
 path the rover actually took in the lowest-friction crossing (sampled every 0.1 s; the
 maximum over the path). Reported: climb / bound per obstacle and mode.
 
-A physically impossible climb (no crossing at the top of the bracket) is reported as such.
+A physically impossible climb (no crossing at the top of the bracket) is reported as such. A
+crossing at a friction below the bound proves that the quasi-static model does not describe
+that climb (e.g. a wheel touching the wall and the top of a tall step at once, links touching
+the step, momentum): the bound is reported invalid there and the goal cannot be claimed.
 The modes run in two worker processes (two cores), each in its own ROS domain.
 """
 
@@ -218,13 +221,24 @@ def run(args):
             entry[m] = {'lowest': r['lowest'], 'ratio': round(ratio, 3) if ratio else None,
                         'bound_own_path': r.get('bound_from_path'),
                         'runs': len(r['runs']), 'wall_s': r['wall_s']}
+        # A crossing below the bound (beyond the bisection's resolution) proves the bound is
+        # not one there: the quasi-static model (one contact per wheel, wheels only, no
+        # momentum) does not describe that climb, and no ratio to it means anything.
+        crossed = [entry[m]['lowest'] for m in modes if entry[m]['lowest'] is not None]
+        entry['bound_valid'] = (b is not None and bool(crossed)
+                                and min(crossed) >= b - args.tolerance)
+        if b is not None and crossed and not entry['bound_valid']:
+            row += '   bound invalid: crossed below it'
         table[name] = entry
         lines.append(row)
     ratios = [e['lq_ff']['ratio'] for e in table.values()
-              if 'lq_ff' in e and e['lq_ff']['ratio'] is not None]
-    goal_met = bool(ratios) and not errors and all(r <= 1.15 for r in ratios)
+              if e.get('bound_valid') and e.get('lq_ff', {}).get('ratio') is not None]
+    unverifiable = [n for n, e in table.items() if e.get('lq_ff', {}).get('lowest') is not None
+                    and not e.get('bound_valid')]
+    goal_met = bool(ratios) and not errors and not unverifiable and all(r <= 1.15 for r in ratios)
     lines.append(f'goal: lq_ff within 1.15 of the bound on every obstacle it can cross: '
-                 f'{goal_met}' + (f' (worst {max(ratios):.3f})' if ratios else ''))
+                 f'{goal_met}' + (f' (worst valid ratio {max(ratios):.3f})' if ratios else '')
+                 + (f'; no valid bound for {", ".join(unverifiable)}' if unverifiable else ''))
     for e in errors:
         lines.append(f'ERROR {e}')
     return '\n'.join(lines), {'speed_mps': args.speed, 'tolerance': args.tolerance,
