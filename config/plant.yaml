@@ -19,7 +19,7 @@ plant:
     control_rate: 100.0            # Hz
     real_time_factor: 1.0          # 0 = as fast as possible (live)
     lockstep: false
-    command_timeout: 0.25          # s without a valid wheel_torque_cmd -> brake (live)
+    command_timeout: 0.2           # s without a valid wheel_torque_cmd -> brake (live)
     seed: 0
     gyro_noise: 0.002              # rad/s
     accel_noise: 0.02              # m/s^2

@@ -83,7 +83,7 @@ PARAMS = [
     Param('lockstep', False, 'wait each period for the wheel_torque_cmd answering the last '
           'joint_states (stamp >= its stamp)', read_only=True),
     Param('lockstep_timeout', 0.5, 'longest wall-time wait for that answer', 's', 0.001, 60.0),
-    Param('command_timeout', 0.25, 'hold the wheels when wheel_torque_cmd is older', 's',
+    Param('command_timeout', 0.2, 'hold the wheels when wheel_torque_cmd is older', 's',
           0.01, 10.0),
     Param('seed', 0, 'seed of all sensor noise', '', 0, 2 ** 31 - 1, read_only=True),
     Param('settle_time', _DEFAULT.settle_time, 'simulated with the wheels braked before the '

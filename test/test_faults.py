@@ -97,12 +97,17 @@ def test_killing_a_node_the_wheels_need_brakes_them_within_0p3_s(processes, ros,
         if held_at is not None:
             break
     assert held_at is not None, f'the plant never held after {victim} died'
+    print(f'{victim} killed: the plant held {held_at - kill_wall:.3f} s later (wall)')
     assert held_at - kill_wall < 0.3, f'held {held_at - kill_wall:.2f} s after {victim} died'
     assert abs(stack.speed_now()) < 0.01, 'the rover still moves while held'
     assert sorted(stack.alive()) == sorted(n for n in NODES if n != victim)
     processes.start_node(victim, params_files=[_config(victim)])
     assert ros.wait_for_node(victim, 30.0)
-    stack.drive(4.0)
+    back = time.monotonic()     # DDS matches a restarted node's topics in ~3-8 s here
+    while stack.speed_now() <= 0.05 and time.monotonic() - back < 15.0:
+        stack.drive(0.2)
+    print(f'{victim} restarted: the rover moves again {time.monotonic() - back:.2f} s after '
+          'the node appeared on the graph')
     assert stack.speed_now() > 0.05, 'the rover did not resume after the restart'
     assert sorted(stack.alive()) == sorted(NODES)
 
@@ -116,6 +121,7 @@ def test_killing_a_refining_node_degrades_without_runaway(processes, ros, victim
     assert len(out) > 0
     os.kill(processes.procs[victim].pid, signal.SIGKILL)
     processes.procs[victim].proc.wait(5)
+    stack.drive(0.3)    # take what was already on its way when the node died
     out.clear()
     speeds = []
     end = time.monotonic() + 3.0
@@ -128,7 +134,7 @@ def test_killing_a_refining_node_degrades_without_runaway(processes, ros, victim
     processes.start_node(victim, params_files=[_config(victim)])
     assert ros.wait_for_node(victim, 30.0)
     back = time.monotonic()
-    while len(out) <= 10 and time.monotonic() - back < 10.0:
+    while len(out) <= 10 and time.monotonic() - back < 15.0:
         stack.drive(0.2)
     print(f'{topic}: {len(out)} messages {time.monotonic() - back:.2f} s after the restart')
     assert len(out) > 10, f'{topic} did not come back after the restart'

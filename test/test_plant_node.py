@@ -86,7 +86,7 @@ def test_stale_commands_hold_the_wheels_and_fresh_ones_release_them(
 
     drive(1.0)
     assert np.all(wheel_rates(js.last) > 0.5), 'torque commands were not applied'
-    ros.spin_for(1.0)                      # commands stop: stale after 0.25 s -> brake
+    ros.spin_for(1.0)                      # commands stop: stale after 0.2 s -> brake
     assert np.all(np.abs(wheel_rates(js.last)) < 0.05)
     status, values = plant_status(diag)
     assert values.get('holding') == 'True' and 'stale' in status.message
@@ -188,7 +188,7 @@ def test_a_brake_request_holds_at_once_and_torque_releases(processes, ros, confi
         status = plant_status(diag)[0]
         return status is not None and 'brake requested' in status.message
     assert ros.wait_for(braked, 3.0)
-    # the plant announces a change of level at once: it held well inside the 0.25 s timeout
+    # the plant announces a change of level at once: it held well inside the 0.2 s timeout
     assert diag.times[-1] - t_brake < 0.1
     ros.spin_for(0.2)
     assert np.all(np.abs(wheel_rates(js.last)) < 0.05)
