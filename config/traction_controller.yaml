@@ -31,4 +31,4 @@ traction_controller:
     slip_gate: 9.0                 # chi-square gate of a wheel's rolling row
     trust_slip: 0.1                # |S| above which the filter stops trusting a wheel
     trust_holdoff: 0.5             # s a wheel stays untrusted after slipping
-    input_timeout: 0.15            # s: older wheel_setpoints / imu / joint_states stop the torques
+    input_timeout: 0.2             # s: older wheel_setpoints / imu / joint_states stop the torques

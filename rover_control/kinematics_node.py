@@ -150,9 +150,12 @@ class KinematicsNode(Node):
         self.diag = Diagnostics(self)
         cmd_type = TwistStamped if v.use_stamped_cmd_vel else Twist
         self.create_subscription(cmd_type, 'cmd_vel', self._on_cmd, 10)
-        self.create_subscription(JointState, 'joint_states', self._on_joints, 10)
-        self.create_subscription(Imu, 'imu', self._on_imu, 10)
-        self.create_subscription(JointState, 'contact_angles', self._on_contact_angles, 10)
+        # Depth 1: a state that waited behind a newer one is of no use to a controller, and a
+        # queue of them is a lag (10 deep: 0.1 s at 100 Hz) that the traction controller would
+        # see as stale set-points and brake on.
+        self.create_subscription(JointState, 'joint_states', self._on_joints, 1)
+        self.create_subscription(Imu, 'imu', self._on_imu, 1)
+        self.create_subscription(JointState, 'contact_angles', self._on_contact_angles, 1)
 
         self._data_time = None        # latest joint_states stamp seen (s): the node's "now"
         self._imu = None              # (arrival data time, rotation quaternion or None, gyro)

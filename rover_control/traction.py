@@ -286,7 +286,7 @@ class TractionParams:
     slip_gate: float = 9.0            # chi-square gate (1 dof) for a wheel's rolling row
     trust_slip: float = 0.1           # |S| above which a wheel is not trusted by the filter
     trust_holdoff: float = 0.5        # s a wheel stays untrusted after it slipped
-    input_timeout: float = 0.15       # s, older set-points / IMU / joint states are stale
+    input_timeout: float = 0.2        # s, older set-points / IMU / joint states are stale
 
     def validated(self) -> 'TractionParams':
         if self.mode not in MODES:

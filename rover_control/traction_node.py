@@ -165,11 +165,13 @@ class TractionNode(Node):
         self.pub_slip = self.create_publisher(JointState, 'slip', 10)
         self.diag = Diagnostics(self)
         self.create_subscription(JointState, 'joint_states', self._on_joints, 10)
-        self.create_subscription(JointState, 'wheel_setpoints', self._on_setpoints, 10)
+        # Depth 1 for the refining inputs: only the newest set-point / angles matter, and a
+        # backlog would be a lag.
+        self.create_subscription(JointState, 'wheel_setpoints', self._on_setpoints, 1)
         self.create_subscription(Imu, 'imu', self._on_imu, 10)
-        self.create_subscription(JointState, 'contact_angles', self._on_contact_angles, 10)
+        self.create_subscription(JointState, 'contact_angles', self._on_contact_angles, 1)
         self.create_subscription(JointState, 'wheel_torque_feedforward', self._on_feedforward,
-                                 10)
+                                 1)
         if v.compare_odom:
             self.create_subscription(Odometry, 'odom', self._on_odom, 10)
         # joint_states stopping also stops /clock when the plant dies: watch on a steady clock

@@ -10,7 +10,8 @@ physics thread owns pybullet, applies the stored commands at the start of each c
 steps, and publishes. Pacing: ``real_time_factor`` 1.0 keeps sim time with the wall clock,
 N runs N times faster, 0 runs as fast as the CPU allows. With ``lockstep`` the physics thread
 waits (up to ``lockstep_timeout`` s of wall time) for a ``wheel_torque_cmd`` stamped with the
-latest published state before stepping, so a batch run at any speed sees the controllers
+latest published state (and, once steering commands come, the ``steering_cmd`` answering it)
+before stepping, so a batch run at any speed sees the controllers
 exactly as a real-time one would, and the same seed and commands give the same trajectory.
 
 Safety: a command with NaN/inf, the wrong length or unknown/missing wheel names is rejected
@@ -173,6 +174,7 @@ class PlantNode(Node):
         self._lock = threading.Condition()
         self._torque = None          # latest valid torques (not yet applied)
         self._torque_stamp = -math.inf
+        self._steering_stamp = None      # latest steering_cmd stamp (None: none ever came)
         self._torque_time = None     # sim time a valid command last arrived
         self._steering = None
         self._published_stamp = -math.inf
@@ -231,8 +233,12 @@ class PlantNode(Node):
         except WheelArrayError as exc:
             self.diag.reject('steering_cmd', str(exc))
             return
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         with self._lock:
             self._steering = angles
+            self._steering_stamp = (stamp if self._steering_stamp is None
+                                    else max(self._steering_stamp, stamp))
+            self._lock.notify_all()
 
     # -- physics thread -----------------------------------------------------------------------
     def _physics_loop(self):
@@ -274,7 +280,11 @@ class PlantNode(Node):
         self._publish_state()
 
     def _wait_for_answer(self, timeout: float):
-        """Lock-step: block until the wheel_torque_cmd answering the last state arrives.
+        """Lock-step: block until the wheel_torque_cmd answering the last state arrives, and,
+        once any steering_cmd has arrived, the steering_cmd answering it too: the kinematics is
+        then part of the handshake, so the plant cannot run ahead of it (in lock-step the data
+        time advances as fast as the slowest answer; a node outside the handshake would fall
+        behind in data time whenever it gets less CPU, and its output would look stale).
 
         Until the first command ever arrives the plant waits indefinitely, re-publishing its
         state every 0.2 s for subscribers that join late (controllers take a repeated stamp
@@ -285,7 +295,9 @@ class PlantNode(Node):
         republish = time.monotonic() + 0.2
         while not self._stop.is_set():
             with self._lock:
-                if self._torque_stamp >= self._published_stamp - 1e-9:
+                steering_done = (self._steering_stamp is None   # no steering source (yet)
+                                 or self._steering_stamp >= self._published_stamp - 1e-9)
+                if self._torque_stamp >= self._published_stamp - 1e-9 and steering_done:
                     return
                 first = self._torque_time is None
                 now = time.monotonic()

@@ -130,7 +130,7 @@ def test_torques_stamps_stale_inputs_and_parameters(processes, ros, config_dir):
     for _ in range(60):                       # 0.6 s of data time without wheel_setpoints
         feed.step(setpoints=False)
     ros.spin_for(0.3)
-    timeout = 0.15                            # input_timeout in the config
+    timeout = 0.2                             # input_timeout in the config
     late = [m for m in cmd.messages if stamp(m) > t_stale + 0.05]
     brakes = [m for m in late if is_brake_request(m)]
     assert len(brakes) == 1 and late[-1] is brakes[0], [(stamp(m), m.effort) for m in late]
