@@ -2,7 +2,7 @@
 
 ``python -m rover_control.bench.relay <role>``, role one of contact_angle_estimator,
 kinematics, torque_optimizer, traction_controller. Each role is a node with the real node's
-name, subscriptions and publications (same topics, message types, QoS depth 10, the same
+name, subscriptions and publications (same topics, message types, QoS depths, the same
 ``diagnostics`` status at 1 Hz) spun by the same executor (``node_common.run``), and the same
 output rates: one output per ``joint_states`` (the optimiser at most 50 Hz of data time, as
 its ``rate`` default). It computes nothing: every output is a fixed, valid message that only
@@ -60,8 +60,8 @@ class Relay(Node):
             self._out('wheel_setpoints', wheel_array(wheels, stamp, velocity=[1.0] * n))
             self._out('steering_cmd', wheel_array(steered, stamp, position=[0.0] * len(steered)))
             self._out('odom', odom)
-            self._listen(('cmd_vel', TwistStamped), ('joint_states', JointState), ('imu', Imu),
-                         ('contact_angles', JointState))
+            self._listen(('cmd_vel', TwistStamped), ('joint_states', JointState, 1),
+                         ('imu', Imu, 1), ('contact_angles', JointState, 1))
         elif role == 'torque_optimizer':
             load = model.total_mass * 9.81 / n
             self._out('wheel_torque_feedforward', wheel_array(
@@ -74,9 +74,9 @@ class Relay(Node):
             self._out('wheel_torque_cmd', wheel_array(wheels, stamp, effort=[TORQUE] * n))
             self._out('slip', wheel_array(wheels, stamp, position=[0.0] * n,
                                           velocity=[0.1] * n, effort=[0.1] * n))
-            self._listen(('joint_states', JointState), ('wheel_setpoints', JointState),
-                         ('imu', Imu), ('contact_angles', JointState),
-                         ('wheel_torque_feedforward', JointState))
+            self._listen(('joint_states', JointState), ('wheel_setpoints', JointState, 1),
+                         ('imu', Imu), ('contact_angles', JointState, 1),
+                         ('wheel_torque_feedforward', JointState, 1))
         self._period = 1.0 / OPTIMISER_RATE if role == 'torque_optimizer' else 0.0
         self._diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.create_timer(1.0, self._report)
@@ -87,9 +87,10 @@ class Relay(Node):
                            hasattr(msg, 'header')))
 
     def _listen(self, *topics):
-        for topic, msg_type in topics:
+        """(topic, type[, depth]) each; depth as the real node's subscription (default 10)."""
+        for topic, msg_type, *depth in topics:
             cb = self._on_joints if topic == 'joint_states' else self._on_other
-            self.create_subscription(msg_type, topic, cb, 10)
+            self.create_subscription(msg_type, topic, cb, depth[0] if depth else 10)
 
     def _on_other(self, msg):
         self.received += 1
