@@ -103,8 +103,8 @@ def test_killing_a_node_the_wheels_need_brakes_them_within_0p3_s(processes, ros,
     assert sorted(stack.alive()) == sorted(n for n in NODES if n != victim)
     processes.start_node(victim, params_files=[_config(victim)])
     assert ros.wait_for_node(victim, 30.0)
-    back = time.monotonic()     # DDS matches a restarted node's topics in ~3-8 s here
-    while stack.speed_now() <= 0.05 and time.monotonic() - back < 15.0:
+    back = time.monotonic()     # DDS matching of a restarted node: 2-15 s here
+    while stack.speed_now() <= 0.05 and time.monotonic() - back < 30.0:
         stack.drive(0.2)
     print(f'{victim} restarted: the rover moves again {time.monotonic() - back:.2f} s after '
           'the node appeared on the graph')
@@ -134,7 +134,7 @@ def test_killing_a_refining_node_degrades_without_runaway(processes, ros, victim
     processes.start_node(victim, params_files=[_config(victim)])
     assert ros.wait_for_node(victim, 30.0)
     back = time.monotonic()
-    while len(out) <= 10 and time.monotonic() - back < 15.0:
+    while len(out) <= 10 and time.monotonic() - back < 30.0:
         stack.drive(0.2)
     print(f'{topic}: {len(out)} messages {time.monotonic() - back:.2f} s after the restart')
     assert len(out) > 10, f'{topic} did not come back after the restart'
