@@ -49,7 +49,7 @@ from rover_control.kinematics import (CommandLimits, CommandShaper, FKNoise, Kin
                                       Odometry, RoverKinematics, steering_settled)
 from rover_control.node_common import (Diagnostics, ERROR, OK, Param, ParamSet, run,
                                        stamp_seconds, WARN)
-from rover_control.wheel_msgs import (read_joint_state, read_wheel_array, wheel_array,
+from rover_control.wheel_msgs import (observed_contact_angles, read_joint_state, wheel_array,
                                       WheelArrayError)
 
 PARAMS = [
@@ -208,11 +208,10 @@ class KinematicsNode(Node):
 
     def _on_contact_angles(self, msg: JointState):
         try:
-            arr = read_wheel_array(msg, self.wheel_names, ('position', 'velocity'))
+            angles = observed_contact_angles(msg, self.wheel_names)
         except WheelArrayError as exc:
             self.diag.reject('contact_angles', str(exc))
             return
-        angles = np.where(arr['velocity'] > 0.5, arr['position'], np.nan)
         self._contact = (self._now(), angles, int(np.isfinite(angles).sum()))
 
     # -- the cycle ----------------------------------------------------------------------------

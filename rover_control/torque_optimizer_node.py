@@ -54,7 +54,7 @@ from rover_control.quasi_static import (load_per_unit_mass, QuasiStaticError,
                                         QuasiStaticModel, up_from_quaternion)
 from rover_control.torque_optimizer import (OBJECTIVES, OptimizerError, OptimizerSettings,
                                             TorqueOptimizer)
-from rover_control.wheel_msgs import (read_joint_state, read_wheel_array, wheel_array,
+from rover_control.wheel_msgs import (observed_contact_angles, read_joint_state, wheel_array,
                                       WheelArrayError)
 
 _D = OptimizerSettings()
@@ -128,7 +128,6 @@ class TorqueOptimizerNode(Node):
         self.opt = TorqueOptimizer(self.qs, settings_from(v))
         self._params_seen = self.params.version
         self.wheel_names = self.model.wheel_names
-        self._wheel_list = list(self.wheel_names)
         self.needed = tuple(n for n in self.model.movable_joints
                             if self.model.joints[n].kind in ('passive', 'steering'))
 
@@ -181,22 +180,11 @@ class TorqueOptimizerNode(Node):
         self._imu = (self._now(), quat, force, t)
 
     def _on_contact_angles(self, msg: JointState):
-        # The usual message (the estimator's: our wheel names in our order) is checked in plain
-        # floats; anything else goes through read_wheel_array, which says what is wrong.
-        n = len(self.wheel_names)
-        if (msg.name == self._wheel_list and len(msg.position) == n
-                and len(msg.velocity) == n
-                and all(map(math.isfinite, msg.position))
-                and all(map(math.isfinite, msg.velocity))):
-            angles = np.array([p if v > 0.5 else math.nan
-                               for p, v in zip(msg.position, msg.velocity)])
-        else:
-            try:
-                arr = read_wheel_array(msg, self.wheel_names, ('position', 'velocity'))
-            except WheelArrayError as exc:
-                self.diag.reject('contact_angles', str(exc))
-                return
-            angles = np.where(arr['velocity'] > 0.5, arr['position'], np.nan)
+        try:
+            angles = observed_contact_angles(msg, self.wheel_names)
+        except WheelArrayError as exc:
+            self.diag.reject('contact_angles', str(exc))
+            return
         self._contact = (self._now(), angles)
 
     # -- the cycle ----------------------------------------------------------------------------

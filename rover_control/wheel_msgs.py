@@ -26,6 +26,7 @@ missing wheels, wrong array lengths, NaN/inf.
 
 from __future__ import annotations
 
+import math
 from typing import Iterable, Optional, Sequence
 
 import numpy as np
@@ -109,3 +110,18 @@ def read_joint_state(msg: JointState, needed: Sequence[str],
             raise WheelArrayError(f'joint_states {field} not finite for {bad}')
         out[field] = picked
     return out
+
+
+def observed_contact_angles(msg: JointState, expected: Sequence[str]) -> np.ndarray:
+    """A ``contact_angles`` message as (n,) rad in ``expected`` wheel order, NaN where the
+    estimator flags the wheel not observed (velocity <= 0.5). The usual message (the
+    estimator's own: these names in this order, finite) is read in plain floats; anything
+    else goes through ``read_wheel_array``. Raises WheelArrayError saying what is wrong."""
+    n = len(expected)
+    if (list(msg.name) == list(expected) and len(msg.position) == n
+            and len(msg.velocity) == n and all(map(math.isfinite, msg.position))
+            and all(map(math.isfinite, msg.velocity))):
+        return np.array([p if v > 0.5 else math.nan
+                         for p, v in zip(msg.position, msg.velocity)])
+    arr = read_wheel_array(msg, expected, ('position', 'velocity'))
+    return np.where(arr['velocity'] > 0.5, arr['position'], np.nan)
