@@ -115,6 +115,8 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 
 from rover_control.geometry import RoverModel
+from rover_control.mat9 import (as_mat9, as_vec3, axis_rotation9, IDENTITY9, matmul9,
+                                matvec9)
 
 EPS_SPEED = 1e-6      # m/s: |v| below this and |w| below EPS_RATE is a zero command
 EPS_RATE = 1e-6       # rad/s
@@ -134,8 +136,8 @@ class KinematicsError(ValueError):
 
 def rodrigues(k, angle: float) -> np.ndarray:
     """Rotation by ``angle`` rad about the unit axis k, 3x3 (as geometry.axis_angle_matrix;
-    the hot path uses the same formula on plain floats, ``_axis_rot9``)."""
-    return np.array(_axis_rot9(_vec3(k), float(angle))).reshape(3, 3)
+    the hot path uses the same formula on plain floats, ``axis_rotation9``)."""
+    return np.array(axis_rotation9(as_vec3(k), float(angle))).reshape(3, 3)
 
 
 def rotation_from_attitude(attitude) -> np.ndarray:
@@ -190,10 +192,10 @@ def _quaternion9(m) -> np.ndarray:
 def _rotation9(attitude) -> tuple:
     """``rotation_from_attitude`` as a row-major 9-tuple (a quaternion in plain floats)."""
     if attitude is None:
-        return _IDENTITY9
+        return IDENTITY9
     a = np.asarray(attitude, dtype=float)
     if a.shape != (4,):
-        return _mat9(rotation_from_attitude(a))
+        return as_mat9(rotation_from_attitude(a))
     x, y, z, w = a.tolist()
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(w)):
         raise KinematicsError('attitude must be finite')
@@ -257,26 +259,7 @@ def _per_wheel(name: str, values, n: int, allow_nan: bool = False) -> Optional[n
 # operation on a 3-vector) would be most of the cost.
 # --------------------------------------------------------------------------------------------
 
-_IDENTITY9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 _COS_MAX_TILT2 = math.cos(MAX_TILT) ** 2
-
-
-def _mat9(m) -> tuple:
-    """A 3x3 array as a row-major 9-tuple of floats."""
-    return tuple(float(x) for x in np.asarray(m, dtype=float).reshape(9))
-
-
-def _vec3(v) -> tuple:
-    return (float(v[0]), float(v[1]), float(v[2]))
-
-
-def _mm(a: tuple, b: tuple) -> tuple:
-    """a @ b of two 3x3 9-tuples."""
-    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
-    b0, b1, b2, b3, b4, b5, b6, b7, b8 = b
-    return (a0 * b0 + a1 * b3 + a2 * b6, a0 * b1 + a1 * b4 + a2 * b7, a0 * b2 + a1 * b5 + a2 * b8,
-            a3 * b0 + a4 * b3 + a5 * b6, a3 * b1 + a4 * b4 + a5 * b7, a3 * b2 + a4 * b5 + a5 * b8,
-            a6 * b0 + a7 * b3 + a8 * b6, a6 * b1 + a7 * b4 + a8 * b7, a6 * b2 + a7 * b5 + a8 * b8)
 
 
 _AXIS_CODES = {(1.0, 0.0, 0.0): (0, 1.0), (0.0, 1.0, 0.0): (1, 1.0), (0.0, 0.0, 1.0): (2, 1.0),
@@ -286,7 +269,7 @@ _AXIS_CODES = {(1.0, 0.0, 0.0): (0, 1.0), (0.0, 1.0, 0.0): (1, 1.0), (0.0, 0.0, 
 
 def _rotate_about_column(r: tuple, code: tuple, angle: float) -> tuple:
     """r @ Rot(sign e_i, angle) for a coordinate axis (``_AXIS_CODES``): two columns of r mix,
-    the same product as ``_mm(r, _axis_rot9(axis, angle))`` at a third of the cost."""
+    the same product as ``matmul9(r, axis_rotation9(axis, angle))`` at a third of the cost."""
     i, sign = code
     c, s = math.cos(angle), sign * math.sin(angle)
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = r
@@ -299,23 +282,6 @@ def _rotate_about_column(r: tuple, code: tuple, angle: float) -> tuple:
     # Rx: col1' = c col1 + s col2, col2' = -s col1 + c col2
     return (r0, c * r1 + s * r2, c * r2 - s * r1, r3, c * r4 + s * r5, c * r5 - s * r4,
             r6, c * r7 + s * r8, c * r8 - s * r7)
-
-
-def _mv(a: tuple, v: tuple) -> tuple:
-    """a @ v of a 3x3 9-tuple and a 3-vector."""
-    x, y, z = v
-    return (a[0] * x + a[1] * y + a[2] * z, a[3] * x + a[4] * y + a[5] * z,
-            a[6] * x + a[7] * y + a[8] * z)
-
-
-def _axis_rot9(k: tuple, angle: float) -> tuple:
-    """Rodrigues rotation by ``angle`` rad about the unit axis k as a 9-tuple (``rodrigues``)."""
-    c, s = math.cos(angle), math.sin(angle)
-    v = 1.0 - c
-    x, y, z = k
-    return (c + x * x * v, x * y * v - z * s, x * z * v + y * s,
-            y * x * v + z * s, c + y * y * v, y * z * v - x * s,
-            z * x * v - y * s, z * y * v + x * s, c + z * z * v)
 
 
 def _turn(k: tuple, c: float, s: float, v: tuple) -> tuple:
@@ -529,7 +495,7 @@ class RoverKinematics:
         self.lower = np.array([model.joints[j].lower for j in self.steering_joints], dtype=float)
         self.upper = np.array([model.joints[j].upper for j in self.steering_joints], dtype=float)
         self._unsteered = [k for k, w in enumerate(model.wheels) if not w.steering]
-        self._wheel_axes = [_vec3(model.joints[w.joint].axis) for w in model.wheels]
+        self._wheel_axes = [as_vec3(model.joints[w.joint].axis) for w in model.wheels]
         self._walk, self._key_joints = self._tree_walk(model)
         self._chain_meta = [[(name, name == w.joint) for name in chain]
                             for w, chain in zip(model.wheels, self._chains)]
@@ -556,15 +522,15 @@ class RoverKinematics:
         for name in walk_names:
             j = model.joints[name]
             origin = j.origin()
-            rot9 = _mat9(origin[:3, :3])
+            rot9 = as_mat9(origin[:3, :3])
             leaf_wheel = (j.kind == 'wheel' and j.child in wheel_links
                           and j.child not in parents)
             rotates = j.kind != 'fixed' and not leaf_wheel
             if rotates:
                 key.append(name)
-            axis = _vec3(j.axis)
-            walk.append((name, j.parent, j.child, None if rot9 == _IDENTITY9 else rot9,
-                         _vec3(origin[:3, 3]), axis, _AXIS_CODES.get(axis),
+            axis = as_vec3(j.axis)
+            walk.append((name, j.parent, j.child, None if rot9 == IDENTITY9 else rot9,
+                         as_vec3(origin[:3, 3]), axis, _AXIS_CODES.get(axis),
                          len(key) - 1 if rotates else None))
         return walk, tuple(key)
 
@@ -583,17 +549,17 @@ class RoverKinematics:
         if not math.isfinite(sum(key)):     # NaN / inf anywhere (or absurdly large angles)
             bad = [n for n, a in zip(self._key_joints, key) if not math.isfinite(a)]
             raise KinematicsError(f'joint angles must be finite: {", ".join(bad) or key}')
-        links = {self.model.root: (_IDENTITY9, (0.0, 0.0, 0.0))}
+        links = {self.model.root: (IDENTITY9, (0.0, 0.0, 0.0))}
         frames = {}
         for name, parent, child, rot9, pos, axis, code, kidx in self._walk:
             rp, pp = links[parent]
-            rf = rp if rot9 is None else _mm(rp, rot9)
+            rf = rp if rot9 is None else matmul9(rp, rot9)
             x, y, z = pos
             pf = (rp[0] * x + rp[1] * y + rp[2] * z + pp[0],
                   rp[3] * x + rp[4] * y + rp[5] * z + pp[1],
                   rp[6] * x + rp[7] * y + rp[8] * z + pp[2])
             if code is None:
-                frames[name] = (pf, _mv(rf, axis))
+                frames[name] = (pf, matvec9(rf, axis))
             else:       # a coordinate axis (times +-1): a column of the frame's rotation
                 i, sign = code
                 frames[name] = (pf, (sign * rf[i], sign * rf[3 + i], sign * rf[6 + i]))
@@ -601,14 +567,14 @@ class RoverKinematics:
             if angle == 0.0:
                 links[child] = (rf, pf)
             elif code is None:
-                links[child] = (_mm(rf, _axis_rot9(axis, angle)), pf)
+                links[child] = (matmul9(rf, axis_rotation9(axis, angle)), pf)
             else:
                 links[child] = (_rotate_about_column(rf, code, angle), pf)
         geo = _Geometry()
         geo.links, geo.frames = links, frames
         wheels = self.model.wheels
         geo.centre = [links[w.link][1] for w in wheels]
-        geo.axle = [_mv(links[w.link][0], a) for w, a in zip(wheels, self._wheel_axes)]
+        geo.axle = [matvec9(links[w.link][0], a) for w, a in zip(wheels, self._wheel_axes)]
         geo.chains = [[frames[name] for name in chain] for chain in self._chains]
         steer = []
         for k, w in enumerate(wheels):
@@ -663,8 +629,8 @@ class RoverKinematics:
             geo = self._geometry(q)
             centres, axles = geo.centre, geo.axle
         else:
-            centres = [_vec3(poses[w.link][:3, 3]) for w in model.wheels]
-            axles = [_vec3(poses[w.link][:3, :3] @ model.joints[w.joint].axis)
+            centres = [as_vec3(poses[w.link][:3, 3]) for w in model.wheels]
+            axles = [as_vec3(poses[w.link][:3, :3] @ model.joints[w.joint].axis)
                      for w in model.wheels]
         contacts = self._contacts(centres, axles, rho, _world_up(attitude))
         return _contact_arrays(centres, axles, contacts)
@@ -961,7 +927,7 @@ class RoverKinematics:
             g = np.asarray(gyro, dtype=float).reshape(-1)
             if g.shape != (3,) or not np.all(np.isfinite(g)):
                 raise KinematicsError(f'gyro needs 3 finite rates, got {gyro!r}')
-            g = _vec3(g)
+            g = as_vec3(g)
         geo = self._geometry(q)
         rho = _per_wheel('contact_angles', contact_angles, n, allow_nan=True)
         contacts = self._contacts(geo.centre, geo.axle, rho, _world_up(attitude))
@@ -1293,7 +1259,7 @@ class Odometry:
         rot_ob = (c * tilt[0] - s * tilt[3], c * tilt[1] - s * tilt[4], c * tilt[2] - s * tilt[5],
                   s * tilt[0] + c * tilt[3], s * tilt[1] + c * tilt[4], s * tilt[2] + c * tilt[5],
                   tilt[6], tilt[7], tilt[8])                                   # Rz(yaw) tilt
-        v_odom = _mv(rot_ob, (vx, vy, vz))
+        v_odom = matvec9(rot_ob, (vx, vy, vz))
         rot_ob_m = np.array(rot_ob).reshape(3, 3)
         if integrate:
             v0 = self._v_odom

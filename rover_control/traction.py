@@ -231,6 +231,7 @@ import numpy as np
 from scipy.linalg import solve_continuous_are
 
 from rover_control.geometry import RoverModel
+from rover_control.mat9 import as_mat9, axis_rotation9, IDENTITY9, matmul9, matvec9
 
 GRAVITY = 9.81                   # m/s^2
 MODES = ('speed_pi', 'lq')
@@ -946,7 +947,7 @@ class WheelGeometry:
             r0 = origin[:3, :3]
             rotates = joint.kind != 'fixed' and name not in wheel_joints
             self._tree.append((name, joint.parent, joint.child,
-                               None if np.array_equal(r0, np.eye(3)) else _m9(r0),
+                               None if np.array_equal(r0, np.eye(3)) else as_mat9(r0),
                                tuple(float(c) for c in origin[:3, 3]),
                                tuple(float(c) for c in joint.axis), rotates))
         self._root = model.root
@@ -962,20 +963,20 @@ class WheelGeometry:
         """Per joint: (origin point, unit axis) as 3-tuples in base_link at joint angles q
         (rad), as ``RoverModel.joint_frames`` (wheel joints' own angles do not matter). Plain
         floats: on 3x3 matrices they are several times faster than numpy."""
-        rot = {self._root: _I9}
+        rot = {self._root: IDENTITY9}
         pos = {self._root: (0.0, 0.0, 0.0)}
         out = {}
         for name, parent, child, r0, p0, axis, rotates in self._tree:
             r_p = rot[parent]
-            r_f = r_p if r0 is None else _mm9(r_p, r0)
-            d = _mv9(r_p, p0)
+            r_f = r_p if r0 is None else matmul9(r_p, r0)
+            d = matvec9(r_p, p0)
             p_p = pos[parent]
             p_f = (p_p[0] + d[0], p_p[1] + d[1], p_p[2] + d[2])
-            out[name] = (p_f, _mv9(r_f, axis))
+            out[name] = (p_f, matvec9(r_f, axis))
             if rotates:
                 angle = float(q.get(name, 0.0))
                 if angle != 0.0:
-                    r_f = _mm9(r_f, _rot9(axis, angle))
+                    r_f = matmul9(r_f, axis_rotation9(axis, angle))
             rot[child] = r_f
             pos[child] = p_f
         return out
@@ -1025,40 +1026,6 @@ class WheelGeometry:
         return ContactRows(tangent=tangent, normal=normal, axle=axle, point=point,
                            carried=carried, centre=centre, centre_carried=centre_carried,
                            carrier_rate=carrier_rate, known=known, radius=self.radius)
-
-
-_I9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-
-
-def _m9(m) -> tuple:
-    """A 3x3 matrix as a row-major 9-tuple of floats."""
-    return tuple(float(c) for c in np.asarray(m, dtype=float).reshape(9))
-
-
-def _mm9(a: tuple, b: tuple) -> tuple:
-    """Product of two row-major 3x3 9-tuples."""
-    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
-    b0, b1, b2, b3, b4, b5, b6, b7, b8 = b
-    return (a0 * b0 + a1 * b3 + a2 * b6, a0 * b1 + a1 * b4 + a2 * b7, a0 * b2 + a1 * b5 + a2 * b8,
-            a3 * b0 + a4 * b3 + a5 * b6, a3 * b1 + a4 * b4 + a5 * b7, a3 * b2 + a4 * b5 + a5 * b8,
-            a6 * b0 + a7 * b3 + a8 * b6, a6 * b1 + a7 * b4 + a8 * b7, a6 * b2 + a7 * b5 + a8 * b8)
-
-
-def _mv9(a: tuple, v: tuple) -> tuple:
-    """A row-major 3x3 9-tuple times a 3-tuple."""
-    x, y, z = v
-    return (a[0] * x + a[1] * y + a[2] * z, a[3] * x + a[4] * y + a[5] * z,
-            a[6] * x + a[7] * y + a[8] * z)
-
-
-def _rot9(k: tuple, angle: float) -> tuple:
-    """Rotation by ``angle`` rad about the unit axis k (Rodrigues), as a 9-tuple."""
-    c, s = math.cos(angle), math.sin(angle)
-    v = 1.0 - c
-    x, y, z = k
-    return (c + x * x * v, x * y * v - z * s, x * z * v + y * s,
-            y * x * v + z * s, c + y * y * v, y * z * v - x * s,
-            z * x * v - y * s, z * y * v + x * s, c + z * z * v)
 
 
 def _norm_rows(a: np.ndarray) -> np.ndarray:
