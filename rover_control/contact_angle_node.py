@@ -50,8 +50,8 @@ from sensor_msgs.msg import Imu, JointState
 from rover_control.contact_angles import (ContactAngleError, ContactAngleEstimator,
                                           EstimatorConfig, ESTIMATORS, RANGES)
 from rover_control.geometry import load_rover
-from rover_control.node_common import (Diagnostics, ERROR, OK, Param, ParamSet, run,
-                                       stamp_seconds, WARN)
+from rover_control.node_common import (Diagnostics, ERROR, has_orientation, OK, Param,
+                                       ParamSet, run, stamp_seconds, WARN)
 from rover_control.wheel_msgs import wheel_array
 
 IMU_WAIT_WINDOW = 0.1   # s: an imu this far behind a joint_states is waited for (same period)
@@ -157,8 +157,7 @@ class ContactAngleNode(Node):
         if not all(map(math.isfinite, quat + gyro)):
             self.diag.reject('imu', 'non-finite orientation or angular velocity')
             return
-        if (msg.orientation_covariance[0] == -1.0
-                or math.sqrt(sum(c * c for c in quat)) < 0.5):
+        if not has_orientation(msg):
             self.diag.reject('imu', 'no orientation estimate (REP 145)')
             return
         self._imu = (stamp_seconds(msg.header.stamp), quat, gyro)

@@ -47,8 +47,8 @@ from sensor_msgs.msg import Imu, JointState
 from rover_control.geometry import load_rover
 from rover_control.kinematics import (CommandLimits, CommandShaper, FKNoise, KinematicsError,
                                       Odometry, RoverKinematics, steering_settled)
-from rover_control.node_common import (Diagnostics, ERROR, OK, Param, ParamSet, run,
-                                       stamp_seconds, WARN)
+from rover_control.node_common import (Diagnostics, ERROR, has_orientation, OK, Param,
+                                       ParamSet, run, stamp_seconds, WARN)
 from rover_control.wheel_msgs import (observed_contact_angles, read_joint_state, wheel_array,
                                       WheelArrayError)
 
@@ -200,9 +200,7 @@ class KinematicsNode(Node):
         if not all(math.isfinite(x) for x in quat + gyro):
             self.diag.reject('imu', 'non-finite orientation or angular velocity')
             return
-        # REP 145: orientation_covariance[0] == -1 means no orientation estimate
-        if (msg.orientation_covariance[0] == -1.0
-                or quat[0] ** 2 + quat[1] ** 2 + quat[2] ** 2 + quat[3] ** 2 < 0.25):
+        if not has_orientation(msg):
             quat = None
         self._imu = (self._now(), quat, gyro)
 

@@ -208,6 +208,15 @@ def stamp_seconds(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+def has_orientation(imu) -> bool:
+    """Whether a sensor_msgs/Imu carries an orientation estimate: not when REP 145 says none
+    (``orientation_covariance[0] == -1``) or the quaternion is far from unit (norm < 0.5).
+    Assumes its orientation is finite (the caller checks that with its other fields)."""
+    o = imu.orientation
+    return not (imu.orientation_covariance[0] == -1.0
+                or o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w < 0.25)
+
+
 def run(node_class, args=None) -> int:
     """main() of every node: init, construct, spin; Ctrl-C and shutdown end it cleanly.
 

@@ -48,8 +48,8 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64
 
 from rover_control.geometry import load_rover
-from rover_control.node_common import (Diagnostics, ERROR, OK, Param, ParamSet, run,
-                                       stamp_seconds, WARN)
+from rover_control.node_common import (Diagnostics, ERROR, has_orientation, OK, Param,
+                                       ParamSet, run, stamp_seconds, WARN)
 from rover_control.quasi_static import (load_per_unit_mass, QuasiStaticError,
                                         QuasiStaticModel, up_from_quaternion)
 from rover_control.torque_optimizer import (OBJECTIVES, OptimizerError, OptimizerSettings,
@@ -167,8 +167,7 @@ class TorqueOptimizerNode(Node):
         if not all(map(math.isfinite, quat + force)):
             self.diag.reject('imu', 'non-finite orientation or linear acceleration')
             return
-        if (msg.orientation_covariance[0] == -1.0
-                or o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w < 0.25):
+        if not has_orientation(msg):
             self.diag.reject('imu', 'no orientation estimate (REP 145)')
             return
         t = stamp_seconds(msg.header.stamp)

@@ -72,8 +72,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
 from rover_control.geometry import load_rover
-from rover_control.node_common import (Diagnostics, ERROR, OK, Param, ParamSet, run,
-                                       stamp_seconds, WARN)
+from rover_control.node_common import (Diagnostics, ERROR, has_orientation, OK, Param,
+                                       ParamSet, run, stamp_seconds, WARN)
 from rover_control.traction import (ImuReading, MODES, PARAM_RANGES, TractionController,
                                     TractionError, TractionParams)
 from rover_control.wheel_msgs import (read_joint_state, read_wheel_array, wheel_array,
@@ -250,8 +250,7 @@ class TractionNode(Node):
         if not math.isfinite(sum(values)):
             self.diag.reject('imu', 'non-finite orientation, angular velocity or acceleration')
             return
-        if (msg.orientation_covariance[0] == -1.0
-                or o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w < 0.25):
+        if not has_orientation(msg):
             self.diag.reject('imu', 'no orientation estimate (REP 145)')
             return
         arr = np.array(values)
