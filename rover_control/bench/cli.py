@@ -25,6 +25,16 @@ BENCHMARKS = {
 }
 
 
+def name_list(text: str, allowed, what: str) -> list:
+    """A comma-separated command-line list of names, each checked against ``allowed``; an
+    unknown one ends the benchmark with a one-line message naming the choices."""
+    names = [n.strip() for n in text.split(',') if n.strip()]
+    for n in names:
+        if n not in allowed:
+            raise SystemExit(f'unknown {what} {n!r}; one of {list(allowed)}')
+    return names
+
+
 def _load(name: str):
     try:
         return importlib.import_module(BENCHMARKS[name])

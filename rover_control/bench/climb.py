@@ -158,18 +158,13 @@ def _worker(mode_name: str, names: list, args, queue):
 
 
 def run(args):
+    from rover_control.bench.cli import name_list
     from rover_control.geometry import load_rover
     model = load_rover()
     if abs(2 * model.wheel_radius - DIAMETER) > 1e-9:
         raise ValueError(f'the obstacle table assumes {DIAMETER} m wheels')
-    names = [n for n in args.obstacles.split(',') if n]
-    modes = [m for m in args.modes.split(',') if m]
-    for n in names:
-        if n not in OBSTACLES:
-            raise ValueError(f'unknown obstacle {n!r}; one of {list(OBSTACLES)}')
-    for m in modes:
-        if m not in MODES:
-            raise ValueError(f'unknown mode {m!r}; one of {list(MODES)}')
+    names = name_list(args.obstacles, OBSTACLES, 'obstacle')
+    modes = name_list(args.modes, MODES, 'mode')
     ctx = mp.get_context('spawn')
     queue = ctx.Queue()
     workers = [ctx.Process(target=_worker, args=(m, names, args, queue)) for m in modes]

@@ -44,6 +44,7 @@ import time
 
 import numpy as np
 
+from rover_control.bench.cli import name_list
 from rover_control.geometry import load_rover
 from rover_control.traction import (ImuReading, slip_ratio, straight_setpoints,
                                     TractionController, TractionParams, WheelGeometry)
@@ -294,14 +295,8 @@ def _progress(text):
 
 def run(args):
     model = load_rover('rover_6w.yaml')
-    names = [s.strip() for s in args.scenarios.split(',') if s.strip()]
-    modes = [m.strip() for m in args.modes.split(',') if m.strip()]
-    for name in names:
-        if name not in SCENARIOS:
-            raise SystemExit(f'unknown scenario {name!r}; one of {list(SCENARIOS)}')
-    for mode in modes:
-        if mode not in MODES:
-            raise SystemExit(f'unknown mode {mode!r}; one of {list(MODES)}')
+    names = name_list(args.scenarios, SCENARIOS, 'scenario')
+    modes = name_list(args.modes, MODES, 'mode')
     variants = [(m, None) for m in modes]
     ff_note = 'not requested (--no-feedforward)'
     if args.feedforward:
