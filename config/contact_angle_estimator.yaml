@@ -21,7 +21,7 @@ contact_angle_estimator:
     terrain_slope_rate: 0.4         # rad/sqrt(m), contact-angle random walk per distance rolled
     chord_sigma: 0.05               # rad, chord measurement error of a two-wheel side
     chord_sigma_min: 0.01           # rad, floor of the estimated chord error
-    chord_length: 0.1               # m, distance over which chord errors are correlated
+    chord_length: 0.03              # m, distance over which chord errors are correlated
     speed_process_noise: 0.05       # m/s^1.5, rolling-speed state random walk
     gate_probability: 0.999         # chi-square innovation gate
     reset_after: 10                 # rejected updates in a row before a side restarts

@@ -194,7 +194,7 @@ class EstimatorConfig:
     terrain_slope_rate: float = 0.4
     chord_sigma: float = 0.05
     chord_sigma_min: float = 0.01
-    chord_length: float = 0.1
+    chord_length: float = 0.03
     gate_probability: float = 0.999
     reset_after: int = 10
     iterations: int = 1

@@ -276,8 +276,12 @@ def test_with_the_plant_on_a_20_degree_slope(processes, ros, config_dir):
         return bool(started) and stamp(out.last) > started[0] + 5.0
 
     assert ros.wait_for(drive, 60.0), processes.logs()
+    # every output carries a joint_states stamp (from when this test's recorder was matched:
+    # the estimator may discover the plant first)
     stamps = {round(stamp(m), 6) for m in js.messages}
-    assert all(round(stamp(m), 6) in stamps for m in out.messages)   # joint_states stamps
+    recorded = [m for m in out.messages if stamp(m) >= min(stamps) - 1e-9]
+    assert len(recorded) > 300
+    assert all(round(stamp(m), 6) in stamps for m in recorded)
     assert all(np.all(np.isfinite(m.position)) for m in out.messages)
     t0 = min(stamp(m) for m in out.messages if any(m.position))
     late = [m for m in out.messages if stamp(m) > t0 + 2.0]   # the speed loop has engaged

@@ -639,9 +639,10 @@ def test_on_a_20_degree_slope_the_estimates_stay_near_the_slope():
     """The issue asks every estimate within 1 deg. The closed form (singular on a plane, so
     its chord fallback, exact there) meets that at every sample. The filter does on average
     (RMS < 1 deg once the speed loop has engaged) but not at every sample: its relative
-    angles carry the per-sample noise its random-walk terrain model admits (about 0.8 deg
-    at terrain_slope_rate 0.4, which rough ground needs), and the first second holds the
-    speed loop's start-up transient (the rover rolls back 3 cm before the torque builds)."""
+    angles carry the per-sample noise its random-walk terrain model admits (worst sample
+    about 1.6 deg at terrain_slope_rate 0.4, which rough ground needs), and the first second
+    holds the speed loop's start-up transient (the rover rolls back 3 cm before the torque
+    builds)."""
     log = plant_run('slope:20:6', 3.0, start_x=3.0)
     assert np.all(log['in_contact'])
     assert log['x'][-1] - log['x'][0] > 0.05                  # it drove up the slope
@@ -663,7 +664,7 @@ def _stats(log, key, obs_key, mask=None):
 def test_over_a_step_the_filter_follows_the_climb():
     # Bounds: the issue's 2 deg RMS is a goal over the benchmark course; on this single edge
     # the estimate lags the edge roll (the angle falls at 1/r per metre rolled, faster than
-    # the random-walk terrain model follows) by up to ~6 deg, and the observed RMS is ~3 deg.
+    # the random-walk terrain model follows) by up to ~6 deg, and the observed RMS is ~2.3 deg.
     log = plant_run('flat:0.3,step:0.06,flat:1', 9.0)
     rms, worst, _, err, obs = _stats(log, 'kf', 'kf_obs')
     climbing = log['truth'] > math.radians(20.0)      # the front wheels on the step's edge
@@ -677,7 +678,7 @@ def test_over_a_step_the_filter_follows_the_climb():
 def test_over_rough_ground_the_filter_follows_the_truth():
     # Started on the patch (another terrain seed than the benchmark's): the issue's goals
     # for observed fraction and worst error hold; its 2 deg RMS goal holds on the benchmark
-    # course (1.9 deg on its rough patch) but not on every seed: here 2.5 deg, from a
+    # course (1.5 deg on its rough patch) but not on every seed: here 2.3 deg, from a
     # common-mode offset of 3-6 deg over a gently varying stretch.
     log = plant_run('flat:0.3,rough:1.2:0.03:0.3:5', 8.0, start_x=0.6)
     rms, worst, fraction, _, _ = _stats(log, 'kf', 'kf_obs')
