@@ -1,14 +1,24 @@
 """The ``plant`` node: the pybullet rover (rover_sim.plant) on ROS 2 topics, in place of hardware.
 
-Subscribes ``wheel_torque_cmd`` and ``steering_cmd``; publishes, once per control period,
-``/clock`` (sim time), ``joint_states``, ``imu``, ``ground_truth/odom``,
+Subscribes ``wheel_torque_cmd`` and ``steering_cmd``; publishes, once per control period and
+in this order, ``/clock`` (sim time), ``imu``, ``joint_states``, ``ground_truth/odom``,
 ``ground_truth/contacts`` and, at 1 Hz, ``diagnostics``. All stamps are sim time: run the
-other nodes with ``use_sim_time:=true``.
+other nodes with ``use_sim_time:=true``. The imu goes before the joint_states of its period
+because the controllers tick on joint_states and wait for the imu of the same stamp: sent
+first, it is usually there already (measured, one traced five-process pipeline run each: the
+traction controller's wait from joint_states to its tick fell from 1.05 to 0.02 ms, median).
 
 Threads: rclpy callbacks run in the main thread and only validate and store commands; one
 physics thread owns pybullet, applies the stored commands at the start of each control period,
-steps, and publishes. Pacing: ``real_time_factor`` 1.0 keeps sim time with the wall clock,
-N runs N times faster, 0 runs as fast as the CPU allows. With ``lockstep`` the physics thread
+steps, and publishes. The physics thread holds the GIL for milliseconds per period (message
+building and publishing are Python), and a thread waiting for the GIL only asks for it after
+the interpreter's switch interval (5 ms by default), so ``main`` sets that interval to
+``GIL_SWITCH_INTERVAL``: a command arriving mid-period reaches its callback sooner
+(measured, one traced pipeline run each: controller publish -> plant callback 2.3 -> 1.4 ms
+median, 34 -> 16 ms p99).
+
+Pacing: ``real_time_factor`` 1.0 keeps sim time with the wall clock, N runs N times faster,
+0 runs as fast as the CPU allows. With ``lockstep`` the physics thread
 waits (up to ``lockstep_timeout`` s of wall time) for a ``wheel_torque_cmd`` stamped with the
 latest published state (and, once steering commands come, the ``steering_cmd`` answering it)
 before stepping, so a batch run at any speed sees the controllers
@@ -28,6 +38,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import replace
 import math
+import sys
 import threading
 import time
 
@@ -109,6 +120,7 @@ PARAMS = [
     Param('base_frame', 'base_link', 'frame of the rover body (and the IMU)', read_only=True),
 ]
 BRAKE = object()   # a stored wheel_torque_cmd that asks for the brake
+GIL_SWITCH_INTERVAL = 0.0005   # s, the plant process's sys.setswitchinterval (docstring)
 _LIVE_NOISE = ('gyro_noise', 'accel_noise', 'orientation_noise', 'joint_position_noise',
                'joint_velocity_noise')
 
@@ -350,15 +362,6 @@ class PlantNode(Node):
         clock = Clock(clock=stamp)
         self.pub_clock.publish(clock)
 
-        js = p.joint_state()
-        msg = JointState()
-        msg.header.stamp = stamp
-        msg.name = list(js.names)
-        msg.position, msg.velocity, msg.effort = (js.position.tolist(), js.velocity.tolist(),
-                                                  js.effort.tolist())
-        sent = time.monotonic()
-        self.pub_joints.publish(msg)
-
         imu = p.imu()
         cfg = p.config
         im = Imu()
@@ -375,6 +378,15 @@ class PlantNode(Node):
         im.angular_velocity_covariance = _diag3(cfg.gyro_noise ** 2 + cfg.gyro_bias ** 2)
         im.linear_acceleration_covariance = _diag3(cfg.accel_noise ** 2 + cfg.accel_bias ** 2)
         self.pub_imu.publish(im)
+
+        js = p.joint_state()
+        msg = JointState()
+        msg.header.stamp = stamp
+        msg.name = list(js.names)
+        msg.position, msg.velocity, msg.effort = (js.position.tolist(), js.velocity.tolist(),
+                                                  js.effort.tolist())
+        sent = time.monotonic()
+        self.pub_joints.publish(msg)
 
         base = p.base_state()
         od = Odometry()
@@ -395,7 +407,7 @@ class PlantNode(Node):
         contacts = wheel_array(self.wheel_names, stamp, v.world_frame, position=c.angle,
                                velocity=c.in_contact.astype(float), effort=c.normal_force)
         self.pub_contacts.publish(contacts)
-        self._last_msgs = ((self.pub_clock, clock), (self.pub_joints, msg), (self.pub_imu, im),
+        self._last_msgs = ((self.pub_clock, clock), (self.pub_imu, im), (self.pub_joints, msg),
                            (self.pub_odom, od), (self.pub_contacts, contacts))
         with self._lock:
             self._published_stamp = t
@@ -458,6 +470,7 @@ def _diag3(var: float) -> list:
 
 
 def main(args=None):
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL)   # see the module docstring, "Threads"
     return run(PlantNode, args)
 
 
