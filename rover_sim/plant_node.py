@@ -1,12 +1,9 @@
 """The ``plant`` node: the pybullet rover (rover_sim.plant) on ROS 2 topics, in place of hardware.
 
-Subscribes ``wheel_torque_cmd`` and ``steering_cmd``; publishes, once per control period and
-in this order, ``/clock`` (sim time), ``imu``, ``joint_states``, ``ground_truth/odom``,
+Subscribes ``wheel_torque_cmd`` and ``steering_cmd``; publishes, once per control period,
+``/clock`` (sim time), ``joint_states``, ``imu``, ``ground_truth/odom``,
 ``ground_truth/contacts`` and, at 1 Hz, ``diagnostics``. All stamps are sim time: run the
-other nodes with ``use_sim_time:=true``. The imu goes before the joint_states of its period
-because the controllers tick on joint_states and wait for the imu of the same stamp: sent
-first, it is usually there already (measured, one traced five-process pipeline run each: the
-traction controller's wait from joint_states to its tick fell from 1.05 to 0.02 ms, median).
+other nodes with ``use_sim_time:=true``.
 
 Threads: rclpy callbacks run in the main thread and only validate and store commands; one
 physics thread owns pybullet, applies the stored commands at the start of each control period,
@@ -362,6 +359,15 @@ class PlantNode(Node):
         clock = Clock(clock=stamp)
         self.pub_clock.publish(clock)
 
+        js = p.joint_state()
+        msg = JointState()
+        msg.header.stamp = stamp
+        msg.name = list(js.names)
+        msg.position, msg.velocity, msg.effort = (js.position.tolist(), js.velocity.tolist(),
+                                                  js.effort.tolist())
+        sent = time.monotonic()
+        self.pub_joints.publish(msg)
+
         imu = p.imu()
         cfg = p.config
         im = Imu()
@@ -378,15 +384,6 @@ class PlantNode(Node):
         im.angular_velocity_covariance = _diag3(cfg.gyro_noise ** 2 + cfg.gyro_bias ** 2)
         im.linear_acceleration_covariance = _diag3(cfg.accel_noise ** 2 + cfg.accel_bias ** 2)
         self.pub_imu.publish(im)
-
-        js = p.joint_state()
-        msg = JointState()
-        msg.header.stamp = stamp
-        msg.name = list(js.names)
-        msg.position, msg.velocity, msg.effort = (js.position.tolist(), js.velocity.tolist(),
-                                                  js.effort.tolist())
-        sent = time.monotonic()
-        self.pub_joints.publish(msg)
 
         base = p.base_state()
         od = Odometry()
@@ -407,7 +404,7 @@ class PlantNode(Node):
         contacts = wheel_array(self.wheel_names, stamp, v.world_frame, position=c.angle,
                                velocity=c.in_contact.astype(float), effort=c.normal_force)
         self.pub_contacts.publish(contacts)
-        self._last_msgs = ((self.pub_clock, clock), (self.pub_imu, im), (self.pub_joints, msg),
+        self._last_msgs = ((self.pub_clock, clock), (self.pub_joints, msg), (self.pub_imu, im),
                            (self.pub_odom, od), (self.pub_contacts, contacts))
         with self._lock:
             self._published_stamp = t
