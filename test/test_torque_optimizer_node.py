@@ -213,12 +213,16 @@ def test_normal_forces_match_the_plant_on_a_slope(processes, ros, config_dir):
     ff = ros.record('wheel_torque_feedforward', JointState)
     truth = ros.record('ground_truth/contacts', JointState)
     req = ros.record('required_friction', Float64)
-    assert ros.wait_for(lambda: len(ff) >= 40, 60.0), processes.logs()
-    by_stamp = {stamp(m): np.array(m.effort) for m in truth.messages}
-    pairs = [(np.array(m.position), by_stamp[stamp(m)]) for m in ff.messages[-20:]
-             if stamp(m) in by_stamp]
-    assert len(pairs) >= 10
-    for predicted, actual in pairs:
+
+    def pairs():
+        # feedforward with the truth of the same stamp (the truth recorder may be matched
+        # later than the feedforward one: wait until it has caught up)
+        by_stamp = {stamp(m): np.array(m.effort) for m in truth.messages}
+        return [(np.array(m.position), by_stamp[stamp(m)]) for m in ff.messages[-20:]
+                if stamp(m) in by_stamp]
+    assert ros.wait_for(lambda: len(ff) >= 40 and len(pairs()) >= 10, 60.0), \
+        processes.logs()
+    for predicted, actual in pairs():
         assert np.max(np.abs(predicted - actual)) < 0.1 * WEIGHT
     assert np.median([m.data for m in req.messages[-20:]]) == pytest.approx(
         math.tan(math.radians(20.0)), abs=0.02)
