@@ -76,8 +76,8 @@ from rover_control.node_common import (Diagnostics, ERROR, has_orientation, OK, 
                                        ParamSet, run, stamp_seconds, WARN)
 from rover_control.traction import (ImuReading, MODES, PARAM_RANGES, TractionController,
                                     TractionError, TractionParams)
-from rover_control.wheel_msgs import (read_joint_state, read_wheel_array, wheel_array,
-                                      WheelArrayError)
+from rover_control.wheel_msgs import (observed_contact_angles, read_joint_state,
+                                      read_wheel_array, wheel_array, WheelArrayError)
 
 _D = TractionParams()
 IMU_WAIT_WINDOW = 0.1   # s: an imu this far behind a joint_states is waited for (same period)
@@ -261,11 +261,11 @@ class TractionNode(Node):
 
     def _on_contact_angles(self, msg: JointState):
         try:
-            arr = self._wheel_values(msg, ('position', 'velocity'))
+            angles = observed_contact_angles(msg, self.wheel_names)
         except WheelArrayError as exc:
             self.diag.reject('contact_angles', str(exc))
             return
-        self._contact = (self._now(), np.where(arr['velocity'] > 0.5, arr['position'], np.nan))
+        self._contact = (self._now(), angles)
 
     def _on_feedforward(self, msg: JointState):
         try:
