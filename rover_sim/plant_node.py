@@ -48,7 +48,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
 from rover_control.geometry import load_rover
-from rover_control.node_common import Diagnostics, ERROR, OK, Param, ParamSet, run, WARN
+from rover_control.node_common import (Diagnostics, ERROR, OK, Param, ParamSet, run,
+                                       stamp_seconds, WARN)
 from rover_control.wheel_msgs import read_wheel_array, wheel_array, WheelArrayError
 from rover_sim.plant import PlantConfig, PlantError, RoverPlant
 from rover_sim.terrain import named_course, Terrain, TerrainError
@@ -224,7 +225,7 @@ class PlantNode(Node):
         except WheelArrayError as exc:
             self.diag.reject('wheel_torque_cmd', str(exc))
             return
-        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        stamp = stamp_seconds(msg.header.stamp)
         with self._lock:
             sent = self._sent_wall.pop(round(stamp, 6), None)
             if sent is not None:
@@ -242,7 +243,7 @@ class PlantNode(Node):
         except WheelArrayError as exc:
             self.diag.reject('steering_cmd', str(exc))
             return
-        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        stamp = stamp_seconds(msg.header.stamp)
         with self._lock:
             self._steering = angles
             self._steering_stamp = (stamp if self._steering_stamp is None

@@ -26,7 +26,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64
 
 from rover_control.geometry import load_rover
-from rover_control.node_common import run
+from rover_control.node_common import run, stamp_seconds
 from rover_control.wheel_msgs import wheel_array
 
 ROLES = ('contact_angle_estimator', 'kinematics', 'torque_optimizer', 'traction_controller')
@@ -98,7 +98,7 @@ class Relay(Node):
     def _on_joints(self, msg: JointState):
         self.received += 1
         if self._period:
-            t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            t = stamp_seconds(msg.header.stamp)
             if self._last is not None and 0.0 <= t - self._last < self._period - 1e-9:
                 return
             self._last = t
