@@ -152,7 +152,9 @@ def test_output_is_the_pure_estimators_message_for_message(processes, ros, confi
     assert np.mean([np.mean(m.velocity) for m in out.messages[-20:]]) >= 0.8  # observed
     truth = samples[-1][-1]
     assert np.degrees(np.max(np.abs(np.array(out.last.position) - truth))) < 2.0
-    assert ros.wait_for(lambda: status(diag)[0] is not None, 3.0)
+    # a status published after the samples were processed (the node's first one, at start-up,
+    # carries no values yet; the status goes out at 1 Hz)
+    assert ros.wait_for(lambda: 'estimator' in status(diag)[1], 3.0)
     st, values = status(diag)
     assert level(st) == 0 and values['estimator'] == 'filter' and values['status'] == 'ok'
 
