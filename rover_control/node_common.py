@@ -12,7 +12,8 @@ they have in common lives here:
 * ``Diagnostics``: one DiagnosticStatus per node on ``diagnostics``, with key/values, counters
   of rejected input, published at 1 Hz and at once when the level changes.
 * ``InputWatch``: receipt time of each input on the node's clock; says which are stale.
-* ``run(node_class)``: the demo_nodes_py main(): init, spin, clean shutdown on Ctrl-C.
+* ``run(node_class)``: the demo_nodes_py main(): init, spin (``executor.LeanExecutor``), clean
+  shutdown on Ctrl-C.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+
+from rover_control.executor import LeanExecutor
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
@@ -225,16 +228,21 @@ def run(node_class, args=None) -> int:
     """
     rclpy.init(args=args)
     node = None
+    executor = None
     status = 0
     try:
         node = node_class()
-        rclpy.spin(node)
+        executor = LeanExecutor()
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, FileNotFoundError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         status = 2
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
