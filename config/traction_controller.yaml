@@ -1,8 +1,9 @@
 # Parameters of the `traction_controller` node
 #   ros2 run rover_control traction_controller --ros-args --params-file config/traction_controller.yaml
 # Every parameter, its unit and range: README "Parameters", or the node's descriptors
-# (ros2 param describe /traction_controller <name>). All but rover_config are live
-# (ros2 param set); a change takes effect on the next tick and re-designs the LQ gains.
+# (ros2 param describe /traction_controller <name>). All but rover_config, compare_odom and
+# realtime_priority are live (ros2 param set); a change takes effect on the next tick and
+# re-designs the LQ gains.
 traction_controller:
   ros__parameters:
     use_sim_time: false            # every age is on message stamps: no /clock subscription
@@ -10,6 +11,7 @@ traction_controller:
     mode: lq                       # speed_pi (per-wheel speed PI, the baseline) | lq
     use_feedforward: false         # add wheel_torque_feedforward to the speed loop
     compare_odom: false            # read-only: subscribe to odom for a diagnostics comparison
+    realtime_priority: 50          # read-only: SCHED_FIFO for the control loop (0: normal)
     slip_setpoint: 0.2             # S*, driving slip a slipping wheel is held at
     brake_slip_setpoint: 0.2       # braking slip magnitude allowed
     q_slip: 0.008                  # LQ Q11 on (S - S*)^2 at reference_speed

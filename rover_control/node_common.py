@@ -13,13 +13,15 @@ they have in common lives here:
   of rejected input, published at 1 Hz and at once when the level changes.
 * ``InputWatch``: receipt time of each input on the node's clock; says which are stale.
 * ``run(node_class)``: the demo_nodes_py main(): init, spin (``executor.LeanExecutor``), clean
-  shutdown on Ctrl-C.
+  shutdown on Ctrl-C; a node that declares ``REALTIME_PRIORITY`` gets its threads under
+  SCHED_FIFO first (``set_realtime_priority``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import os
 import sys
 from types import SimpleNamespace
 from typing import Any, Callable, Iterable, Optional
@@ -220,8 +222,76 @@ def has_orientation(imu) -> bool:
                 or o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w < 0.25)
 
 
+REALTIME_PRIORITY = Param(
+    'realtime_priority', 0, 'SCHED_FIFO priority of every thread of the process, set once at '
+    "start-up (for the control loop's nodes: their callbacks then preempt the other nodes' "
+    'computation instead of queueing for a core); 0: normal scheduling. Needs root, '
+    'CAP_SYS_NICE or an rtprio limit (/etc/security/limits.conf); refused: a warning and normal '
+    'scheduling', '', 0, 99, read_only=True)
+
+
+def set_realtime_priority(priority: int) -> Optional[str]:
+    """Put every thread of this process under SCHED_FIFO at ``priority`` (1-99; 0: leave the
+    scheduling alone). Threads started later inherit it from the thread that starts them.
+
+    Returns None on success (or for 0), else why it was refused (the process then keeps its
+    normal scheduling: a thread already switched is switched back).
+    """
+    if priority <= 0:
+        return None
+    if not hasattr(os, 'sched_setscheduler'):
+        return 'SCHED_FIFO is not available on this platform'
+    try:
+        tids = sorted(int(t) for t in os.listdir('/proc/self/task'))
+    except OSError:
+        tids = [0]
+    done = []
+    try:
+        for tid in tids:
+            try:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            except ProcessLookupError:
+                continue          # the thread ended meanwhile
+            done.append(tid)
+    except OSError as exc:
+        for tid in done:
+            try:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+            except OSError:
+                pass
+        return f'SCHED_FIFO {priority} refused ({exc.strerror or exc})'
+    return None
+
+
+def _apply_realtime_priority(node: Node):
+    """The node's ``realtime_priority``, unless its ``realtime_priority_waived()`` gives a
+    reason not to (the plant: no deadline to meet in a batch run)."""
+    if not node.has_parameter(REALTIME_PRIORITY.name):
+        return
+    priority = int(node.get_parameter(REALTIME_PRIORITY.name).value)
+    if priority <= 0:
+        return
+    waived = getattr(node, 'realtime_priority_waived', lambda: None)()
+    diag = getattr(node, 'diag', None)
+    if waived:
+        node.get_logger().info(f'realtime_priority {priority} not applied: {waived}')
+        if isinstance(diag, Diagnostics):
+            diag.values['scheduling'] = f'normal ({waived})'
+        return
+    refused = set_realtime_priority(priority)
+    if refused:
+        node.get_logger().warning(f'{refused}: running with normal scheduling')
+        scheduling = f'normal ({refused})'
+    else:
+        node.get_logger().info(f'all threads under SCHED_FIFO priority {priority}')
+        scheduling = f'SCHED_FIFO {priority}'
+    if isinstance(diag, Diagnostics):
+        diag.values['scheduling'] = scheduling
+
+
 def run(node_class, args=None) -> int:
-    """main() of every node: init, construct, spin; Ctrl-C and shutdown end it cleanly.
+    """main() of every node: init, construct, realtime priority (when the node declares
+    ``realtime_priority``), spin; Ctrl-C and shutdown end it cleanly.
 
     A ValueError from the constructor (bad parameters, bad config) is printed as one clear
     line and the process exits with status 2.
@@ -232,6 +302,7 @@ def run(node_class, args=None) -> int:
     status = 0
     try:
         node = node_class()
+        _apply_realtime_priority(node)
         executor = LeanExecutor()
         executor.add_node(node)
         executor.spin()

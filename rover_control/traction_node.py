@@ -73,7 +73,8 @@ from sensor_msgs.msg import Imu, JointState
 
 from rover_control.geometry import load_rover
 from rover_control.node_common import (Diagnostics, ERROR, has_orientation, OK, Param,
-                                       ParamSet, run, stamp_seconds, WARN)
+                                       ParamSet, REALTIME_PRIORITY, run, stamp_seconds,
+                                       WARN)
 from rover_control.traction import (ImuReading, MODES, PARAM_RANGES, TractionController,
                                     TractionError, TractionParams)
 from rover_control.wheel_msgs import (observed_contact_angles, read_joint_state,
@@ -130,6 +131,7 @@ PARAMS = [
           'add wheel_torque_feedforward (torque optimiser) to the speed loop when fresh'),
     Param('compare_odom', False, 'subscribe to odom and report its forward speed minus the '
           "filter's in diagnostics (read at start)", read_only=True),
+    REALTIME_PRIORITY,
 ] + [Param(name, float(getattr(_D, name)), _TEXT[name], _UNITS[name], lo, hi)
      for name, (lo, hi) in PARAM_RANGES.items()]
 _FIELDS = tuple(f.name for f in fields(TractionParams))

@@ -48,8 +48,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
 from rover_control.geometry import load_rover
-from rover_control.node_common import (Diagnostics, ERROR, OK, Param, ParamSet, run,
-                                       stamp_seconds, WARN)
+from rover_control.node_common import (Diagnostics, ERROR, OK, Param, ParamSet,
+                                       REALTIME_PRIORITY, run, stamp_seconds, WARN)
 from rover_control.wheel_msgs import read_wheel_array, wheel_array, WheelArrayError
 from rover_sim.plant import PlantConfig, PlantError, RoverPlant
 from rover_sim.terrain import named_course, Terrain, TerrainError
@@ -116,6 +116,8 @@ PARAMS = [
           'encoder rate noise (1 sigma)', 'rad/s', 0.0, 10.0),
     Param('world_frame', 'world', 'frame of the ground truth', read_only=True),
     Param('base_frame', 'base_link', 'frame of the rover body (and the IMU)', read_only=True),
+    replace(REALTIME_PRIORITY, description=REALTIME_PRIORITY.description
+            + '; not applied in a batch run (real_time_factor 0 at start-up)'),
 ]
 BRAKE = object()   # a stored wheel_torque_cmd that asks for the brake
 GIL_SWITCH_INTERVAL = 0.0005   # s, the plant process's sys.setswitchinterval (docstring)
@@ -209,6 +211,14 @@ class PlantNode(Node):
             self._thread.start()
         else:
             self._publish_state()
+
+    def realtime_priority_waived(self):
+        """Why ``realtime_priority`` is not applied, or None: a batch run (real_time_factor 0
+        at start-up) has no deadline, and a SCHED_FIFO plant stepping flat out would starve
+        every normal-priority node and recorder on the machine."""
+        if self.params.values.real_time_factor <= 0.0:
+            return 'batch run, real_time_factor 0: no deadline'
+        return None
 
     # -- commands (executor thread): validate and store --------------------------------------
     def _on_torque(self, msg: JointState):

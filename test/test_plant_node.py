@@ -1,6 +1,7 @@
 """The plant node over ROS: rates, names, units, stale-command hold, rejection, parameters."""
 
 import math
+import os
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -199,3 +200,26 @@ def test_a_brake_request_holds_at_once_and_torque_releases(processes, ros, confi
         send(effort=[0.4] * 6)
         ros.spin_for(0.01)
     assert np.all(wheel_rates(js.last) > 0.2)
+
+
+@pytest.mark.parametrize('real_time_factor', [1.0, 0.0])
+def test_realtime_priority_only_when_pacing_in_real_time(processes, ros, config_dir,
+                                                         real_time_factor):
+    """config/plant.yaml asks for SCHED_FIFO 50: applied (when the machine grants it) to every
+    thread of a real-time plant, waived in a batch run; diagnostics and /proc say which."""
+    proc = start_plant(processes, config_dir, real_time_factor=real_time_factor)
+    diag = ros.record('diagnostics', DiagnosticArray)
+    assert ros.wait_for(lambda: 'scheduling' in plant_status(diag)[1], 30.0), processes.logs()
+    scheduling = plant_status(diag)[1]['scheduling']
+    policies = {int(t): os.sched_getscheduler(int(t))
+                for t in os.listdir(f'/proc/{proc.pid}/task')}
+    if real_time_factor == 0.0:
+        assert scheduling.startswith('normal (batch run')
+        assert set(policies.values()) == {os.SCHED_OTHER}
+    elif scheduling == 'SCHED_FIFO 50':
+        assert set(policies.values()) == {os.SCHED_FIFO}
+        assert {os.sched_getparam(t).sched_priority for t in policies} == {50}
+    else:                                   # a machine that refuses it: said, and normal
+        assert 'SCHED_FIFO 50 refused' in scheduling
+        assert set(policies.values()) == {os.SCHED_OTHER}
+        assert os.geteuid() != 0

@@ -51,10 +51,13 @@ def _plant_values(diagnostics) -> dict:
 
 
 def _start_relays(group):
-    """The four controllers' messaging-only stand-ins, under the controllers' names."""
+    """The four controllers' messaging-only stand-ins, under the controllers' names, with the
+    real nodes' parameter files (of which a relay reads only ``realtime_priority``)."""
+    from rover_control.resources import config_path
     from rover_control.scenario import NODES
     for role in NODES[1:]:
-        group.start(role, [sys.executable, '-m', 'rover_control.bench.relay', role])
+        group.start(role, [sys.executable, '-m', 'rover_control.bench.relay', role,
+                           '--ros-args', '--params-file', str(config_path(f'{role}.yaml'))])
 
 
 def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,

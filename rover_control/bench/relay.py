@@ -11,7 +11,9 @@ wheel, so the plant rolls the rover slowly forward and measures its loop on it a
 
 So the plant + four relays cost exactly what rclpy / DDS messaging costs in this pipeline; the
 real stack's CPU and latency over this baseline is our own computation (and waiting, e.g. the
-estimator's and traction's wait for the imu of a period). No parameters are declared.
+estimator's and traction's wait for the imu of a period). The one parameter declared is the
+real node's ``realtime_priority`` where it has one (the traction controller), so the relay is
+scheduled as the node it stands in for.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64
 
 from rover_control.geometry import load_rover
-from rover_control.node_common import run, stamp_seconds
+from rover_control.node_common import REALTIME_PRIORITY, run, stamp_seconds
 from rover_control.wheel_msgs import wheel_array
 
 ROLES = ('contact_angle_estimator', 'kinematics', 'torque_optimizer', 'traction_controller')
@@ -78,6 +80,9 @@ class Relay(Node):
                          ('imu', Imu), ('contact_angles', JointState, 1),
                          ('wheel_torque_feedforward', JointState, 1))
         self._period = 1.0 / OPTIMISER_RATE if role == 'torque_optimizer' else 0.0
+        if role == 'traction_controller':
+            self.declare_parameter(REALTIME_PRIORITY.name, REALTIME_PRIORITY.default,
+                                   REALTIME_PRIORITY.descriptor())
         self._diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.create_timer(1.0, self._report)
         self.get_logger().info(f'relay {role}: messaging only, no computation')
