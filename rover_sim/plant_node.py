@@ -15,7 +15,12 @@ the interpreter's switch interval (5 ms by default), so ``main`` sets that inter
 median, 34 -> 16 ms p99).
 
 Pacing: ``real_time_factor`` 1.0 keeps sim time with the wall clock, N runs N times faster,
-0 runs as fast as the CPU allows. With ``lockstep`` the physics thread
+0 runs as fast as the CPU allows. A period that ends late (an overrun) starts the next one
+at once and re-anchors the pacing there, as a real-time control loop skips a missed deadline
+(ros2_control's controller manager does the same): it never runs periods back to back to
+catch up, so one slow period costs one late state, not a burst of them, and sim time then
+lags the wall clock by what was lost (``overruns`` in diagnostics; the real-time factor
+over a run says how much). With ``lockstep`` the physics thread
 waits (up to ``lockstep_timeout`` s of wall time) for a ``wheel_torque_cmd`` stamped with the
 latest published state (and, once steering commands come, the ``steering_cmd`` answering it)
 before stepping, so a batch run at any speed sees the controllers
@@ -200,6 +205,7 @@ class PlantNode(Node):
         self._answered_stamp = -math.inf
         self.cycles = 0               # periods stepped since the first command
         self.missed_cycles = 0        # of those, stepped without the answer to the last state
+        self.overruns = 0             # real-time periods that ended late (pacing re-anchored)
         self._rate_window = deque(maxlen=200)  # wall times of recent ticks
         self._applied_friction = v.friction
         self._thread = threading.Thread(target=self._physics_loop, name='physics', daemon=True)
@@ -278,8 +284,9 @@ class PlantNode(Node):
                     delay = wall0 + (self.plant.time - sim0) / rtf_seen - time.monotonic()
                     if delay > 0:
                         self._stop.wait(delay)
-                    elif delay < -1.0:  # far behind (CPU starved): don't try to catch up
+                    elif delay < 0.0:   # overrun: no debt (module docstring, "Pacing")
                         wall0, sim0 = time.monotonic(), self.plant.time
+                        self.overruns += 1
         except Exception as exc:  # noqa: BLE001 - report, never die silently
             if self._stop.is_set() or not self.context.ok():
                 return  # shutting down (Ctrl-C invalidates the publishers first)
@@ -451,8 +458,10 @@ class PlantNode(Node):
         """Control-loop timing for diagnostics and benchmarks: loop rate over the last 200
         periods (Hz, wall), latency from a state's publication to the wheel_torque_cmd stamped
         with it (ms, median and 99th percentile of the last 2000), missed cycles (periods
-        stepped before the answer to the previous state arrived) since the first command."""
-        out = {'cycles': self.cycles, 'missed_cycles': self.missed_cycles}
+        stepped before the answer to the previous state arrived) since the first command, and
+        overruns (real-time periods that ended late) since the start."""
+        out = {'cycles': self.cycles, 'missed_cycles': self.missed_cycles,
+               'overruns': self.overruns}
         w = self._rate_window
         if len(w) > 1 and w[-1] > w[0]:
             out['loop_rate_hz'] = round((len(w) - 1) / (w[-1] - w[0]), 2)
