@@ -24,3 +24,15 @@ def test_baseline_run_closes_the_loop(rclpy_session):
     assert r['cycles'] > 0
     assert math.isfinite(r['latency_p50_ms']) and r['latency_p50_ms'] > 0.0
     assert r['latency_p99_ms'] >= r['latency_p50_ms']
+    # cycles over the interval between two plant reports: at most the requested rate (the
+    # plant never runs periods back to back to catch up), give or take the stamps' rounding
+    assert 0.0 < r['sustained_rate_hz'] <= 100.0 * 1.02
+    assert r['overruns'] >= 0
+
+
+def test_a_rate_is_held_only_without_misses_and_when_sustained():
+    ok = {'rate_hz': 250.0, 'missed_fraction': 0.005, 'sustained_rate_hz': 249.0}
+    assert pipeline._held(ok)
+    assert not pipeline._held({**ok, 'missed_fraction': 0.02})
+    assert not pipeline._held({**ok, 'sustained_rate_hz': 240.0})   # overruns cost periods
+    assert not pipeline._held({**ok, 'sustained_rate_hz': None})

@@ -1,7 +1,9 @@
 """Closed-loop performance: all five nodes as separate processes, as ``ros2 run`` starts them.
 
 1. Real time at the control rate (100 Hz by default) for ``--seconds`` of wall time on rough
-   ground at 0.1 m/s: sustained loop rate, end-to-end latency from a ``joint_states`` stamp to
+   ground at 0.1 m/s: sustained loop rate (control periods stepped per second between two
+   plant reports; overruns, periods that ended late, re-anchor the plant's pacing),
+   end-to-end latency from a ``joint_states`` stamp to
    the ``wheel_torque_cmd`` carrying that stamp (measured inside the plant: publication of the
    state to arrival of its answer, wall clock; median and p99 of the plant's last 2000), missed
    cycles (periods the plant stepped before the answer to the previous state arrived) and the
@@ -12,7 +14,7 @@
    computation). Same figures, and real / baseline ratios of latency and CPU: what the
    baseline costs is rclpy / DDS messaging, the rest is the controllers' own work.
 2. The same at rising control rates (``--rates``, empty: skipped): the highest rate held with
-   under 1% missed cycles.
+   under 1% missed cycles and at least 99% of it sustained.
 3. A batch run (``--batch-seconds`` simulated, 0: skipped): the plant in lock-step as fast as
    the CPU allows; its real-time factor.
 
@@ -68,6 +70,7 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
     from geometry_msgs.msg import TwistStamped
 
     from rover_control.launching import ProcessGroup
+    from rover_control.node_common import stamp_seconds
     from rover_control.ros_client import RosClient
     from rover_control.scenario import NODES, start_stack
 
@@ -81,6 +84,7 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
     def on_diag(msg):
         for s in msg.status:
             diag[s.name] = {kv.key: kv.value for kv in s.values}
+            diag[s.name]['_stamp'] = stamp_seconds(msg.header.stamp)  # publisher's wall clock
     logdir = f'/tmp/rover_bench_pipeline_{os.getpid()}' + ('/baseline' if relays else '')
     client = RosClient(f'bench_pipeline_{os.getpid()}')
     try:
@@ -117,19 +121,32 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
         client.close()
     cycles = int(v1.get('cycles', 0)) - int(v0.get('cycles', 0))
     missed = int(v1.get('missed_cycles', 0)) - int(v0.get('missed_cycles', 0))
+    overruns = int(v1.get('overruns', 0)) - int(v0.get('overruns', 0))
+    window = v1.get('_stamp', 0.0) - v0.get('_stamp', 0.0)  # s between the two plant reports
     sim = float(v1.get('sim_time', 0)) - float(v0.get('sim_time', 0))
     return {
         'rate_hz': rate, 'lockstep': lockstep, 'wall_s': round(wall, 2),
         'sim_s': round(sim, 2), 'real_time_factor': round(sim / wall, 3) if wall else None,
         'loop_rate_hz': float(v1.get('loop_rate_hz', 'nan')),
+        'sustained_rate_hz': round(cycles / window, 2) if window > 0 else None,
         'latency_p50_ms': float(v1.get('latency_p50_ms', 'nan')),
         'latency_p99_ms': float(v1.get('latency_p99_ms', 'nan')),
-        'cycles': cycles, 'missed_cycles': missed,
+        'cycles': cycles, 'missed_cycles': missed, 'overruns': overruns,
         'missed_fraction': round(missed / cycles, 4) if cycles else None,
         'cpu_share': {n: round((cpu1[n] - cpu0[n]) / wall, 3) for n in NODES
                       if cpu0[n] is not None and cpu1[n] is not None},
         'nodes_reporting': sorted(n for n in diag if n in NODES),
     }
+
+
+def _held(r: dict) -> bool:
+    """A rate is held when under 1% of its cycles missed the answer and the plant sustained at
+    least 99% of it (cycles between two plant reports over their stamps' interval: overruns
+    re-anchor the pacing, so a loop that cannot keep up shows as a lower rate, not as periods
+    run back to back)."""
+    return (r['missed_fraction'] is not None and r['missed_fraction'] < 0.01
+            and r['sustained_rate_hz'] is not None
+            and r['sustained_rate_hz'] >= 0.99 * r['rate_hz'])
 
 
 def _ratio(a, b):
@@ -153,7 +170,9 @@ def _comparison(main: dict, base: dict, ratios: dict) -> list:
     """Table lines: run 1 and the baseline side by side."""
     def fmt(x, spec):
         return 'n/a' if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, spec)
-    rows = [('loop rate, Hz', main['loop_rate_hz'], base['loop_rate_hz'], None, '.1f'),
+    rows = [('sustained loop rate, Hz', main['sustained_rate_hz'], base['sustained_rate_hz'],
+             None, '.1f'),
+            ('overruns', main['overruns'], base['overruns'], None, 'd'),
             ('latency p50, ms', main['latency_p50_ms'], base['latency_p50_ms'],
              ratios['latency_p50_ms'], '.2f'),
             ('latency p99, ms', main['latency_p99_ms'], base['latency_p99_ms'],
@@ -188,10 +207,10 @@ def run(args):
         for rate in (float(r) for r in args.rates.split(',') if r):
             r = _run(rate, args.sweep_seconds, lockstep=False)
             sweep.append(r)
-            print(f'  sweep {rate:g} Hz: loop {r["loop_rate_hz"]:.1f} Hz, missed '
+            print(f'  sweep {rate:g} Hz: loop {r["sustained_rate_hz"]:.1f} Hz, missed '
                   f'{100 * (r["missed_fraction"] or 0):.2f}%, latency p50 '
                   f'{r["latency_p50_ms"]:.2f} ms p99 {r["latency_p99_ms"]:.2f} ms', flush=True)
-            if r['missed_fraction'] is not None and r['missed_fraction'] < 0.01:
+            if _held(r):
                 best = max(best or 0.0, rate)
         batch = (_run(100.0, args.batch_seconds, lockstep=True, warmup=2.0)
                  if args.batch_seconds > 0 else None)
@@ -200,7 +219,8 @@ def run(args):
         claim.release()
     lines.append(f'run 1: {args.rate:g} Hz real time for {main["wall_s"]} s (five nodes, '
                  'separate processes)')
-    lines.append(f'  sustained loop rate      {main["loop_rate_hz"]:.1f} Hz')
+    lines.append(f'  sustained loop rate      {main["sustained_rate_hz"]:.1f} Hz '
+                 f'({main["overruns"]} overruns)')
     lines.append(f'  latency state -> command p50 {main["latency_p50_ms"]:.2f} ms, '
                  f'p99 {main["latency_p99_ms"]:.2f} ms   (goals: <= 3 ms, <= 10 ms)')
     lines.append(f'  missed cycles            {main["missed_cycles"]} of {main["cycles"]}')
@@ -217,10 +237,11 @@ def run(args):
         lines.append(f'  {"rate Hz":>8}{"loop Hz":>9}{"missed %":>10}{"p50 ms":>8}'
                      f'{"p99 ms":>8}')
         for r in sweep:
-            lines.append(f'  {r["rate_hz"]:>8g}{r["loop_rate_hz"]:>9.1f}'
+            lines.append(f'  {r["rate_hz"]:>8g}{r["sustained_rate_hz"]:>9.1f}'
                          f'{100 * (r["missed_fraction"] or 0):>10.2f}'
                          f'{r["latency_p50_ms"]:>8.2f}{r["latency_p99_ms"]:>8.2f}')
-        lines.append(f'  highest rate with < 1% missed cycles: {best} Hz   (goal: >= 250 Hz)')
+        lines.append(f'  highest rate held (< 1% missed cycles, >= 99% of the rate sustained): '
+                     f'{best} Hz   (goal: >= 250 Hz)')
     else:
         lines.append('run 2: rate sweep skipped (--rates empty)')
     if batch is not None:
@@ -229,6 +250,7 @@ def run(args):
     else:
         lines.append('run 3: batch skipped (--batch-seconds 0)')
     figures = {'rate_hz': args.rate, 'loop_rate_hz': main['loop_rate_hz'],
+               'sustained_rate_hz': main['sustained_rate_hz'], 'overruns': main['overruns'],
                'latency_p50_ms': main['latency_p50_ms'],
                'latency_p99_ms': main['latency_p99_ms'],
                'missed_cycles': main['missed_cycles'], 'cycles': main['cycles'],
