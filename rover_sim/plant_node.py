@@ -43,6 +43,7 @@ import math
 import sys
 import threading
 import time
+from typing import Optional
 
 from geometry_msgs.msg import Quaternion, Vector3
 from nav_msgs.msg import Odometry
@@ -135,6 +136,20 @@ def sim_time_msg(t: float):
     return Time(nanoseconds=int(round(t * 1e9))).to_msg()
 
 
+def check_period(v) -> Optional[str]:
+    """Why ``control_rate`` and ``time_step`` don't fit, or None: each control period must be a
+    whole number of physics steps, else periods alternate between n and n + 1 steps and the
+    state comes out at uneven intervals (at 250 Hz with 2.5 ms steps: every 2.5 or 5 ms)."""
+    period = 1.0 / v.control_rate
+    steps = period / v.time_step
+    if round(steps) >= 1 and abs(steps - round(steps)) <= 1e-6 * steps:
+        return None
+    n = max(1, math.ceil(steps - 1e-6))
+    return (f'the control period 1/control_rate = {1e3 * period:g} ms is not a whole number '
+            f'of time_step = {1e3 * v.time_step:g} ms physics steps ({steps:.3g}): use '
+            f'time_step {period / n:.6g} s (the period / {n})')
+
+
 def make_terrain(v) -> Terrain:
     """The Terrain the parameters describe (raises TerrainError with a reason)."""
     course = named_course(v.terrain, feature_x=v.terrain_feature_x,
@@ -155,7 +170,7 @@ class PlantNode(Node):
         """``physics_thread=False`` leaves the stepping to the caller (``tick()``), as
         rover_control.inprocess does; ``kwargs`` go to rclpy's Node."""
         super().__init__('plant', **kwargs)
-        self.params = ParamSet(self, PARAMS)
+        self.params = ParamSet(self, PARAMS, validate=check_period)
         v = self.params.values
         self.model = load_rover(v.rover_config)
         try:

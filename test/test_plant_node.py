@@ -140,6 +140,14 @@ def test_bad_start_up_parameters_exit_with_a_reason(processes, ros, config_dir):
     assert 'unknown feature' in proc.log_text()
 
 
+def test_a_control_period_of_uneven_steps_is_refused(processes, ros, config_dir):
+    """250 Hz with 2.5 ms steps would publish every 2.5 or 5 ms: refused, with the fix."""
+    proc = start_plant(processes, config_dir, control_rate=250.0, time_step=0.0025)
+    proc.proc.wait(30)
+    assert proc.returncode == 2
+    assert 'not a whole number' in proc.log_text() and 'use time_step 0.002 s' in proc.log_text()
+
+
 def test_lockstep_runs_are_reproducible(processes, ros, config_dir):
     """Same seed, same command policy -> the same trajectory, at any speed."""
     pub = ros.publisher('wheel_torque_cmd', JointState)
