@@ -254,14 +254,17 @@ def test_with_the_plant_on_a_20_degree_slope(processes, ros, config_dir):
                          params={'terrain': 'slope', 'terrain_feature_x': 0.0,
                                  'terrain_slope_deg': 20.0, 'start_x': 1.5})
     start(processes, config_dir, use_sim_time=True)
-    out = ros.record('contact_angles', JointState)
-    js = ros.record('joint_states', JointState)
-    truth = ros.record('ground_truth/contacts', JointState)
+    # deep queues: this client must not drop a joint_states the stamp check below needs (the
+    # plant runs SCHED_FIFO and this process may be the last to get a core)
+    out = ros.record('contact_angles', JointState, depth=2000)
+    js = ros.record('joint_states', JointState, depth=2000)
+    truth = ros.record('ground_truth/contacts', JointState, depth=2000)
     cmd = ros.publisher('wheel_torque_cmd', JointState)
     assert ros.wait_for_node(NODE, 30.0) and ros.wait_for_node('plant', 30.0), processes.logs()
     wheel_idx = None
     integral = np.zeros(6)
     seen = 0
+    first = []        # stamp of the first output with an estimate
 
     def drive():
         nonlocal wheel_idx, integral, seen
@@ -274,8 +277,9 @@ def test_with_the_plant_on_a_20_degree_slope(processes, ros, config_dir):
             integral = np.clip(integral + 0.5 * err * 0.01, -3.0, 3.0)
             cmd.publish(wheel_array(WHEELS, m.header.stamp,
                                     effort=np.clip(0.1 * err + integral, -3.0, 3.0)))
-        started = [stamp(m) for m in out.messages if any(m.position)]   # first estimate
-        return bool(started) and stamp(out.last) > started[0] + 5.0
+        if not first:
+            first.extend(stamp(m) for m in out.messages if any(m.position))
+        return bool(first) and stamp(out.last) > first[0] + 5.0
 
     assert ros.wait_for(drive, 60.0), processes.logs()
     # every output carries a joint_states stamp (from when this test's recorder was matched:
