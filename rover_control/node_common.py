@@ -223,9 +223,10 @@ def has_orientation(imu) -> bool:
 
 
 REALTIME_PRIORITY = Param(
-    'realtime_priority', 0, 'SCHED_FIFO priority of every thread of the process, set once at '
-    "start-up (for the control loop's nodes: their callbacks then preempt the other nodes' "
-    'computation instead of queueing for a core); 0: normal scheduling. Needs root, '
+    'realtime_priority', 50, 'SCHED_FIFO priority of every thread of the process, set once at '
+    "start-up (the control loop's nodes, as ros2_control's thread_priority: their callbacks "
+    "then preempt the other nodes' computation instead of queueing for a core); 0: normal "
+    'scheduling. Needs root, '
     'CAP_SYS_NICE or an rtprio limit (/etc/security/limits.conf); refused: a warning and normal '
     'scheduling', '', 0, 99, read_only=True)
 
@@ -289,9 +290,11 @@ def _apply_realtime_priority(node: Node):
         diag.values['scheduling'] = scheduling
 
 
-def run(node_class, args=None) -> int:
+def run(node_class, args=None, loop=None) -> int:
     """main() of every node: init, construct, realtime priority (when the node declares
-    ``realtime_priority``), spin; Ctrl-C and shutdown end it cleanly.
+    ``realtime_priority``), spin; Ctrl-C and shutdown end it cleanly. ``loop(node,
+    executor)``, if given, runs instead of ``executor.spin()`` (the plant's control loop, which
+    spins the executor itself while it waits).
 
     A ValueError from the constructor (bad parameters, bad config) is printed as one clear
     line and the process exits with status 2.
@@ -305,7 +308,10 @@ def run(node_class, args=None) -> int:
         _apply_realtime_priority(node)
         executor = LeanExecutor()
         executor.add_node(node)
-        executor.spin()
+        if loop is None:
+            executor.spin()
+        else:
+            loop(node, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, FileNotFoundError) as exc:
