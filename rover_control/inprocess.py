@@ -5,7 +5,7 @@ paying DDS for every message would dominate. Nothing here re-implements a node: 
 constructed from its own class with its own parameters (the ``config/<node>.yaml`` files plus
 overrides), its publishers are redirected into a FIFO queue, and every queued message is handed
 to each subscription of that topic, in node order, until the queue is empty. The plant node
-runs without its physics thread; ``step()`` is one control period: the plant applies the
+runs without its control loop; ``step()`` is one control period: the plant applies the
 commands it received, steps, publishes its state, and the other nodes answer.
 
 Differences from separate processes, on purpose: messages are passed by reference (no
@@ -84,7 +84,7 @@ class InProcessStack:
         self._rclpy = rclpy
         self.nodes = {}
         try:
-            self.plant = _node_class('plant')(physics_thread=False)
+            self.plant = _node_class('plant')()
             self.nodes['plant'] = self.plant
             for name in NODE_CLASSES:
                 if name != 'plant' and name in nodes:

@@ -5,14 +5,14 @@ Subscribes ``wheel_torque_cmd`` and ``steering_cmd``; publishes, once per contro
 ``ground_truth/contacts`` and, at 1 Hz, ``diagnostics``. All stamps are sim time: run the
 other nodes with ``use_sim_time:=true``.
 
-Threads: rclpy callbacks run in the main thread and only validate and store commands; one
-physics thread owns pybullet, applies the stored commands at the start of each control period,
-steps, and publishes. The physics thread holds the GIL for milliseconds per period (message
-building and publishing are Python), and a thread waiting for the GIL only asks for it after
-the interpreter's switch interval (5 ms by default), so ``main`` sets that interval to
-``GIL_SWITCH_INTERVAL``: a command arriving mid-period reaches its callback sooner
-(measured, one traced pipeline run each: controller publish -> plant callback 2.3 -> 1.4 ms
-median, 34 -> 16 ms p99).
+Threads: one. ``main`` runs ``run_loop``: each control period the node applies the stored
+commands, steps, publishes, and then, while it waits for the next period (real time) or for
+the controllers' answer (lock-step), spins the executor, whose callbacks only validate and
+store commands. A command is therefore taken the moment it arrives whenever the plant is idle,
+and never preempts a period in progress. (A physics thread beside an executor thread, as
+before, made the two contend for the GIL: measured in a traced 250 Hz pipeline run, tick start
+to ``joint_states`` 1.2 ms median instead of the ~0.7 ms a period costs alone, and commands
+reaching their callback up to 0.9 ms late at p90.)
 
 Pacing: ``real_time_factor`` 1.0 keeps sim time with the wall clock, N runs N times faster,
 0 runs as fast as the CPU allows. A period that ends late (an overrun) starts the next one
@@ -20,7 +20,7 @@ at once and re-anchors the pacing there, as a real-time control loop skips a mis
 (ros2_control's controller manager does the same): it never runs periods back to back to
 catch up, so one slow period costs one late state, not a burst of them, and sim time then
 lags the wall clock by what was lost (``overruns`` in diagnostics; the real-time factor
-over a run says how much). With ``lockstep`` the physics thread
+over a run says how much). With ``lockstep`` the control loop
 waits (up to ``lockstep_timeout`` s of wall time) for a ``wheel_torque_cmd`` stamped with the
 latest published state (and, once steering commands come, the ``steering_cmd`` answering it)
 before stepping, so a batch run at any speed sees the controllers
@@ -40,7 +40,6 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import replace
 import math
-import sys
 import threading
 import time
 from typing import Optional
@@ -48,6 +47,7 @@ from typing import Optional
 from geometry_msgs.msg import Quaternion, Vector3
 from nav_msgs.msg import Odometry
 import numpy as np
+from rclpy.executors import ExternalShutdownException, ShutdownException
 from rclpy.node import Node
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
@@ -126,7 +126,6 @@ PARAMS = [
             + '; not applied in a batch run (real_time_factor 0 at start-up)'),
 ]
 BRAKE = object()   # a stored wheel_torque_cmd that asks for the brake
-GIL_SWITCH_INTERVAL = 0.0005   # s, the plant process's sys.setswitchinterval (docstring)
 _LIVE_NOISE = ('gyro_noise', 'accel_noise', 'orientation_noise', 'joint_position_noise',
                'joint_velocity_noise')
 
@@ -166,9 +165,9 @@ def make_terrain(v) -> Terrain:
 class PlantNode(Node):
     """Thin ROS wrapper of RoverPlant; see the module docstring."""
 
-    def __init__(self, physics_thread: bool = True, **kwargs):
-        """``physics_thread=False`` leaves the stepping to the caller (``tick()``), as
-        rover_control.inprocess does; ``kwargs`` go to rclpy's Node."""
+    def __init__(self, **kwargs):
+        """Publishes the initial state; the stepping is ``run_loop(executor)`` (``main``) or
+        the caller's ``tick()`` (rover_control.inprocess). ``kwargs`` go to rclpy's Node."""
         super().__init__('plant', **kwargs)
         self.params = ParamSet(self, PARAMS, validate=check_period)
         v = self.params.values
@@ -203,7 +202,6 @@ class PlantNode(Node):
         self.create_subscription(JointState, 'wheel_torque_cmd', self._on_torque, 10)
         self.create_subscription(JointState, 'steering_cmd', self._on_steering, 10)
 
-        self._lock = threading.Condition()
         self._torque = None          # latest valid torques (not yet applied)
         self._torque_stamp = -math.inf
         self._steering_stamp = None      # latest steering_cmd stamp (None: none ever came)
@@ -223,15 +221,12 @@ class PlantNode(Node):
         self.overruns = 0             # real-time periods that ended late (pacing re-anchored)
         self._rate_window = deque(maxlen=200)  # wall times of recent ticks
         self._applied_friction = v.friction
-        self._thread = threading.Thread(target=self._physics_loop, name='physics', daemon=True)
         self.get_logger().info(
             f'plant: {self.model.name} on {terrain.course!r}, friction {v.friction}, '
             f'step {v.time_step:g} s, {v.control_rate:g} Hz, real-time factor '
             f'{v.real_time_factor:g}{", lockstep" if v.lockstep else ""}')
-        if physics_thread:
-            self._thread.start()
-        else:
-            self._publish_state()
+        self._executor = None        # the executor run_loop spins while it waits
+        self._publish_state()
 
     def realtime_priority_waived(self):
         """Why ``realtime_priority`` is not applied, or None: a batch run (real_time_factor 0
@@ -257,16 +252,14 @@ class PlantNode(Node):
             self.diag.reject('wheel_torque_cmd', str(exc))
             return
         stamp = stamp_seconds(msg.header.stamp)
-        with self._lock:
-            sent = self._sent_wall.pop(round(stamp, 6), None)
-            if sent is not None:
-                self._latencies.append(time.monotonic() - sent)
-            if stamp > self._answered_stamp:
-                self._answered_stamp = stamp
-            self._torque = tau
-            self._torque_stamp = stamp
-            self._torque_time = self.plant.time
-            self._lock.notify_all()
+        sent = self._sent_wall.pop(round(stamp, 6), None)
+        if sent is not None:
+            self._latencies.append(time.monotonic() - sent)
+        if stamp > self._answered_stamp:
+            self._answered_stamp = stamp
+        self._torque = tau
+        self._torque_stamp = stamp
+        self._torque_time = self.plant.time
 
     def _on_steering(self, msg: JointState):
         try:
@@ -275,47 +268,61 @@ class PlantNode(Node):
             self.diag.reject('steering_cmd', str(exc))
             return
         stamp = stamp_seconds(msg.header.stamp)
-        with self._lock:
-            self._steering = angles
-            self._steering_stamp = (stamp if self._steering_stamp is None
-                                    else max(self._steering_stamp, stamp))
-            self._lock.notify_all()
+        self._steering = angles
+        self._steering_stamp = (stamp if self._steering_stamp is None
+                                else max(self._steering_stamp, stamp))
 
-    # -- physics thread -----------------------------------------------------------------------
-    def _physics_loop(self):
+    # -- the control loop ----------------------------------------------------------------------
+    def run_loop(self, executor):
+        """The control loop, in the calling thread, until the node stops or the context shuts
+        down: per period, wait (lock-step: for the answer; real time: until the period is due)
+        by spinning ``executor``, whose callbacks only validate and store commands, then
+        ``tick()``. See the module docstring, "Threads" and "Pacing"."""
+        self._executor = executor
         wall0 = time.monotonic()
         sim0 = self.plant.time
         rtf_seen = self.params.values.real_time_factor
         try:
-            self._publish_state()
             while not self._stop.is_set():
                 v = self.params.values
                 if v.real_time_factor != rtf_seen:  # re-anchor pacing on a live change
                     wall0, sim0, rtf_seen = time.monotonic(), self.plant.time, v.real_time_factor
                 if v.lockstep:
                     self._wait_for_answer(v.lockstep_timeout)
+                elif rtf_seen <= 0:
+                    executor.spin_once(timeout_sec=0.0)   # take what came during the tick
                 self.tick()
                 if rtf_seen > 0:
-                    delay = wall0 + (self.plant.time - sim0) / rtf_seen - time.monotonic()
-                    if delay > 0:
-                        self._stop.wait(delay)
-                    elif delay < 0.0:   # overrun: no debt (module docstring, "Pacing")
+                    due = wall0 + (self.plant.time - sim0) / rtf_seen
+                    if due > time.monotonic():
+                        self._spin_until(due)
+                    else:               # overrun: no debt (module docstring, "Pacing")
+                        executor.spin_once(timeout_sec=0.0)
                         wall0, sim0 = time.monotonic(), self.plant.time
                         self.overruns += 1
+        except (ExternalShutdownException, ShutdownException):
+            return
         except Exception as exc:  # noqa: BLE001 - report, never die silently
             if self._stop.is_set() or not self.context.ok():
                 return  # shutting down (Ctrl-C invalidates the publishers first)
-            self.diag.update(ERROR, f'physics thread stopped: {exc!r}')
-            self.get_logger().error(f'physics thread stopped: {exc!r}')
+            self.diag.update(ERROR, f'control loop stopped: {exc!r}')
+            self.get_logger().error(f'control loop stopped: {exc!r}')
             raise
+
+    def _spin_until(self, deadline: float):
+        """Run the executor's callbacks as they come until ``deadline`` (time.monotonic)."""
+        while not self._stop.is_set():
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0:
+                return
+            self._executor.spin_once(timeout_sec=remaining)
 
     def tick(self):
         """One control period: apply the commands received, step the physics, publish."""
-        with self._lock:
-            if self._torque_time is not None:
-                self.cycles += 1
-                if self._answered_stamp < self._published_stamp - 1e-9:
-                    self.missed_cycles += 1
+        if self._torque_time is not None:
+            self.cycles += 1
+            if self._answered_stamp < self._published_stamp - 1e-9:
+                self.missed_cycles += 1
         self._rate_window.append(time.monotonic())
         self._apply_commands(self.params.values)
         self.plant.advance(self.period)
@@ -336,27 +343,25 @@ class PlantNode(Node):
         deadline = time.monotonic() + timeout
         republish = time.monotonic() + 0.2
         while not self._stop.is_set():
-            with self._lock:
-                steering_done = (self._steering_stamp is None   # no steering source (yet)
-                                 or self._steering_stamp >= self._published_stamp - 1e-9)
-                if self._torque_stamp >= self._published_stamp - 1e-9 and steering_done:
-                    return
-                first = self._torque_time is None
-                now = time.monotonic()
-                if not first and now >= deadline:
-                    self.missed_lockstep += 1
-                    return
-                self._lock.wait(min(deadline - now if not first else 0.2,
-                                    max(republish - now, 0.0)) + 1e-4)
+            steering_done = (self._steering_stamp is None   # no steering source (yet)
+                             or self._steering_stamp >= self._published_stamp - 1e-9)
+            if self._torque_stamp >= self._published_stamp - 1e-9 and steering_done:
+                return
+            first = self._torque_time is None
+            now = time.monotonic()
+            if not first and now >= deadline:
+                self.missed_lockstep += 1
+                return
+            self._executor.spin_once(timeout_sec=min(deadline - now if not first else 0.2,
+                                                     max(republish - now, 0.0)) + 1e-4)
             if first and time.monotonic() >= republish:
                 republish = time.monotonic() + 0.2
                 self._republish()
 
     def _apply_commands(self, v):
-        with self._lock:
-            torque, self._torque = self._torque, None
-            steering, self._steering = self._steering, None
-            last = self._torque_time
+        torque, self._torque = self._torque, None
+        steering, self._steering = self._steering, None
+        last = self._torque_time
         if v.friction != self._applied_friction:
             self.plant.set_friction(v.friction)
             self._applied_friction = v.friction
@@ -439,18 +444,16 @@ class PlantNode(Node):
         self.pub_contacts.publish(contacts)
         self._last_msgs = ((self.pub_clock, clock), (self.pub_joints, msg), (self.pub_imu, im),
                            (self.pub_odom, od), (self.pub_contacts, contacts))
-        with self._lock:
-            self._published_stamp = t
-            self._sent_wall[round(t, 6)] = sent
-            if len(self._sent_wall) > 500:   # unanswered states: forget the oldest
-                for key in sorted(self._sent_wall)[:250]:
-                    del self._sent_wall[key]
+        self._published_stamp = t
+        self._sent_wall[round(t, 6)] = sent
+        if len(self._sent_wall) > 500:   # unanswered states: forget the oldest
+            for key in sorted(self._sent_wall)[:250]:
+                del self._sent_wall[key]
         self._update_diagnostics(v, c)
 
     def _update_diagnostics(self, v, contacts):
         p = self.plant
-        with self._lock:
-            last = self._torque_time
+        last = self._torque_time
         if last is None:
             level, message = OK, 'holding: no wheel_torque_cmd yet'
         elif p.holding and p.time - last > v.command_timeout:
@@ -489,10 +492,6 @@ class PlantNode(Node):
 
     def destroy_node(self):
         self._stop.set()
-        with self._lock:
-            self._lock.notify_all()
-        if self._thread.is_alive():
-            self._thread.join(timeout=5.0)
         self.plant.close()
         return super().destroy_node()
 
@@ -502,8 +501,7 @@ def _diag3(var: float) -> list:
 
 
 def main(args=None):
-    sys.setswitchinterval(GIL_SWITCH_INTERVAL)   # see the module docstring, "Threads"
-    return run(PlantNode, args)
+    return run(PlantNode, args, loop=PlantNode.run_loop)
 
 
 if __name__ == '__main__':
