@@ -144,7 +144,10 @@ class ContactSample:
     normal_force, traction_force: N (traction along the contact tangent, + driving forward);
     lateral_force: N along the axle; in_contact: bool; normal: (n, 3) unit ground normals
     (world); point: (n, 3) mean contact points (world, m); body_contacts: count of non-wheel
-    links touching the ground.
+    links touching the ground; normal_coherence: per wheel |sum Fn n| / sum Fn over the
+    period's contact points, 1 when they all share one normal (one contact, as every
+    quasi-static model here assumes), less when the wheel touches at two places at once
+    (about 0.71 for a floor and a wall), NaN in the air.
     """
 
     angle: np.ndarray
@@ -155,6 +158,7 @@ class ContactSample:
     normal: np.ndarray
     point: np.ndarray
     body_contacts: int = 0
+    normal_coherence: Optional[np.ndarray] = None
 
 
 @dataclass
@@ -566,7 +570,9 @@ class RoverPlant:
         force = acc[:, 0] / steps
         in_contact = force > 1e-6
         safe = np.where(in_contact, acc[:, 0], 1.0)
-        nvec = acc[:, 1:4] / np.maximum(np.linalg.norm(acc[:, 1:4], axis=1), 1e-12)[:, None]
+        nsum = np.linalg.norm(acc[:, 1:4], axis=1)
+        nvec = acc[:, 1:4] / np.maximum(nsum, 1e-12)[:, None]
+        coherence = np.where(in_contact, nsum / safe, np.nan)
         # heading f = axle x z (horizontal), up u = f x axle, tangent t = axle x n
         heading = np.stack([axle[:, 1], -axle[:, 0], np.zeros(len(axle))], axis=1)
         heading /= np.maximum(np.hypot(axle[:, 0], axle[:, 1]), 1e-12)[:, None]
@@ -585,7 +591,7 @@ class RoverPlant:
                                lateral_force=lateral, in_contact=in_contact,
                                normal=np.where(mask, nvec, 0.0),
                                point=np.where(mask, acc[:, 7:10] / safe[:, None], 0.0),
-                               body_contacts=acc_body)
+                               body_contacts=acc_body, normal_coherence=coherence)
         self._contacts_cache = (self.steps, sample)
         return sample
 

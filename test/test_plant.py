@@ -36,6 +36,24 @@ def test_settles_on_flat_ground_with_the_weight_on_six_wheels(model):
         assert c.body_contacts == 0
 
 
+def test_normal_coherence_tells_one_contact_from_two(model):
+    """A wheel on the floor touches at one place (coherence 1); pushed against a wall taller
+    than its radius it touches the floor and the wall (normals 90 deg apart: about 0.71),
+    and its averaged contact angle (about 45 deg) describes neither."""
+    with make(model, 'flat:0.3,step:0.18,flat:1', start_x=-0.03) as plant:
+        plant.advance(0.5)
+        assert plant.contacts().normal_coherence == pytest.approx([1.0] * 6, abs=1e-6)
+        plant.command_torques([0.4] * 6)
+        plant.advance(1.0)
+        c = plant.contacts()
+        front = [model.wheel_names.index(n) for n in ('front_left', 'front_right')]
+        others = [k for k in range(6) if k not in front]
+        assert c.in_contact.all()
+        assert np.all(np.abs(c.normal_coherence[front] - math.sqrt(0.5)) < 0.05)
+        assert np.all(c.normal_coherence[others] > 0.9999)
+        assert np.all(np.abs(np.degrees(c.angle[front]) - 45.0) < 10.0)
+
+
 def test_contact_angles_equal_a_20_degree_slope(model):
     with make(model, 'slope:20:6', start_x=3.0) as plant:
         plant.advance(1.0)
