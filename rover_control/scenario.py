@@ -175,9 +175,14 @@ class _InProcess:
 
 
 def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str], None]] = None,
-                 client=None, group=None, outputs: bool = True) -> dict:
+                 client=None, group=None, outputs: bool = True,
+                 contacts_hook: Optional[Callable] = None) -> dict:
     """Run ``sc``; returns the summary dict (and writes ``<name>.csv``, ``<name>.png`` unless
     ``outputs`` is false; the recorded table is then in ``summary['table']``).
+
+    ``contacts_hook(stamp, sample)``, in-process only: called every period with the state's
+    stamp (s) and the plant's full truth ``rover_sim.plant.ContactSample`` of that period
+    (more than ``ground_truth/contacts`` carries, e.g. ``normal_coherence``).
 
     With ``sc.transport == 'processes'`` rclpy must be initialised and ROS_DOMAIN_ID set by the
     caller (``client``, a RosClient, and ``group``, a ProcessGroup, may be given to reuse them);
@@ -240,6 +245,11 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str],
             cmd.twist.linear.x = sc.speed
             publish_cmd(cmd)
         io.subscribe('joint_states', JointState, drive)
+        if contacts_hook is not None:
+            if sc.transport != 'inprocess':
+                raise ValueError('contacts_hook needs the inprocess transport')
+            io.subscribe('ground_truth/contacts', JointState,
+                         lambda m: contacts_hook(_stamp(m), io.stack.plant.plant.contacts()))
 
         io.start(overrides, sc.nodes)
         if not io.wait_for(lambda: rec['truth'].last is not None, 90.0):

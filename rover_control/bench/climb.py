@@ -13,6 +13,14 @@ in the air carrying nothing) evaluated with the TRUE contact angles and contact 
 path the rover actually took in the lowest-friction crossing (sampled every 0.1 s; the
 maximum over the path). Reported: climb / bound per obstacle and mode.
 
+Only the samples that model describes count: every loaded wheel touching the ground at one
+place (the plant's ``normal_coherence`` >= ``COHERENCE_MIN``; a wheel pressed against a tall
+step's wall while still on the floor touches at two, and its averaged contact angle describes
+neither) and no other link touching the ground. The bound over those samples is at most the
+true bound over the whole path, so climb / bound is at least the true ratio: a ratio within
+the goal there is within it for the true bound too. How many samples were set aside is
+reported per obstacle.
+
 A physically impossible climb (no crossing at the top of the bracket) is reported as such. A
 crossing at a friction below the bound proves that the quasi-static model does not describe
 that climb (e.g. a wheel touching the wall and the top of a tall step at once, links touching
@@ -28,6 +36,7 @@ import os
 import time
 
 DIAMETER = 0.12    # m, this rover's wheel diameter (checked against the rover config)
+COHERENCE_MIN = 0.99   # a wheel's |sum Fn n| / sum Fn at or above this: one contact
 OBSTACLES = {
     'step_0.5D': 'flat:0.45,step:0.06,flat:1.0',
     'step_1.0D': 'flat:0.45,step:0.12,flat:1.0',
@@ -57,18 +66,31 @@ def _attempt(course: str, mode: str, feedforward: bool, friction: float, speed: 
     sc = Scenario(name='climb', course=course, friction=friction, mode=mode,
                   feedforward=feedforward, speed=speed, stuck_time=stuck_time,
                   max_time=120.0, transport='inprocess')
-    summary = run_scenario(sc, '/tmp/rover_bench_climb', outputs=False)
+    contacts = {}
+
+    def hook(stamp, sample):
+        contacts[round(stamp, 4)] = (sample.normal_coherence, sample.body_contacts)
+    summary = run_scenario(sc, '/tmp/rover_bench_climb', outputs=False,
+                           contacts_hook=hook if keep_path else None)
     table = summary.pop('table')
     out = {k: summary[k] for k in ('outcome', 'crossed', 'time_s', 'mean_abs_slip',
                                    'peak_torque_Nm', 'energy_per_m_J', 'real_time_factor')}
     if keep_path:
-        out['path'] = _path(table)
+        out['path'] = _path(table, contacts)
     return out
 
 
-def _path(table, every: float = 0.1) -> list:
+def single_contact(coherence, body_contacts: int) -> bool:
+    """Whether the one-contact-per-wheel model describes a period: no link but the wheels on
+    the ground, and every wheel in contact touching at one place (NaN: in the air)."""
+    coherence = [c for c in coherence if c == c]
+    return body_contacts == 0 and all(c >= COHERENCE_MIN for c in coherence)
+
+
+def _path(table, contacts: dict, every: float = 0.1) -> list:
     """Samples of the climb for the bound: joint angles, true contact angles and flags,
-    attitude quaternion (ground truth), every ``every`` s."""
+    attitude quaternion (ground truth), whether each is a single-contact period (``contacts``:
+    {stamp: (normal_coherence, body_contacts)} from the plant), every ``every`` s."""
     import numpy as np
 
     from rover_control.geometry import load_rover
@@ -80,14 +102,21 @@ def _path(table, every: float = 0.1) -> list:
                 and np.all(np.isfinite(table['joint_pos'][i]))):
             keep.append(i)
             last = t[i]
-    return [{'q': dict(zip(joints, table['joint_pos'][i].tolist())),
-             'angles': table['angle_true'][i].tolist(),
-             'in_contact': (table['in_contact'][i] > 0.5).tolist(),
-             'orientation': table['orientation'][i].tolist()} for i in keep]
+    out = []
+    for i in keep:
+        seen = contacts.get(round(float(t[i]), 4))
+        out.append({'q': dict(zip(joints, table['joint_pos'][i].tolist())),
+                    'angles': table['angle_true'][i].tolist(),
+                    'in_contact': (table['in_contact'][i] > 0.5).tolist(),
+                    'orientation': table['orientation'][i].tolist(),
+                    'single_contact': seen is not None and single_contact(*seen)})
+    return out
 
 
-def _bound(path: list) -> float:
-    """Max over the path of the least friction any torque distribution needs (s*)."""
+def _bound(path: list) -> tuple:
+    """Max over the path's single-contact samples of the least friction any torque
+    distribution needs (s*); also the max over all samples, and how many were set aside.
+    Returns (bound, bound over every sample, samples used, samples set aside)."""
     import numpy as np
 
     from rover_control.geometry import load_rover
@@ -95,16 +124,22 @@ def _bound(path: list) -> float:
     model = load_rover()
     ff = TorqueFeedforward(model, OptimizerSettings(objective='min_friction_ratio',
                                                     friction=5.0), acceleration_weight=0.0)
-    worst = 0.0
+    worst, worst_all, used, aside = 0.0, 0.0, 0, 0
     for sample in path:
         # pybullet's contact point of a wheel pressed against a vertical wall can sit a hair
         # below the wheel centre (angle just past pi/2): that is the wall, pi/2.
         angles = np.clip(sample['angles'], -0.5 * math.pi, 0.5 * math.pi)
         sol = ff(sample['q'], angles, sample['orientation'], None,
                  in_contact=sample['in_contact'])
-        if math.isfinite(sol.required_friction):
+        if not math.isfinite(sol.required_friction):
+            continue
+        worst_all = max(worst_all, sol.required_friction)
+        if sample['single_contact']:
             worst = max(worst, sol.required_friction)
-    return worst
+            used += 1
+        else:
+            aside += 1
+    return worst, worst_all, used, aside
 
 
 def _bisect(name: str, course: str, mode_name: str, args, report) -> dict:
@@ -147,7 +182,10 @@ def _worker(mode_name: str, names: list, args, queue):
                 res = _bisect(name, OBSTACLES[name], mode_name, args,
                               lambda text: queue.put(('progress', text)))
                 if res['crossable']:
-                    res['bound_from_path'] = round(_bound(res['path']), 4)
+                    bound, bound_all, used, aside = _bound(res['path'])
+                    res['bound_from_path'] = round(bound, 4)
+                    res['bound_all_samples'] = round(bound_all, 4)
+                    res['samples_used'], res['samples_set_aside'] = used, aside
                 res.pop('path', None)
                 queue.put(('result', res))
             except Exception as exc:  # noqa: BLE001 - surface it in the parent
@@ -191,11 +229,12 @@ def run(args):
         raise RuntimeError('; '.join(errors))
     # The bound of an obstacle: from the lowest-friction crossing of any mode (the path that
     # needed least), i.e. the smallest path maximum among the modes' crossings.
-    bounds = {}
+    bounds, provenance = {}, {}
     for r in results:
-        if r.get('bound_from_path') is not None:
-            bounds[r['obstacle']] = min(bounds.get(r['obstacle'], math.inf),
-                                        r['bound_from_path'])
+        if r.get('bound_from_path') is not None and (
+                r['obstacle'] not in bounds or r['bound_from_path'] < bounds[r['obstacle']]):
+            bounds[r['obstacle']] = r['bound_from_path']
+            provenance[r['obstacle']] = r
     lines = [f'lowest friction at which the stack crosses (bisection to +-{args.tolerance / 2:g}),'
              f' {args.speed} m/s; bound = quasi-static limit along the path',
              f'{"obstacle":<12}{"bound":>8}' + ''.join(f'{m:>12}{"ratio":>8}' for m in modes)]
@@ -204,7 +243,10 @@ def run(args):
         row = f'{name:<12}'
         b = bounds.get(name)
         row += f'{b:>8.3f}' if b is not None else f'{"-":>8}'
-        entry = {'bound': b}
+        src = provenance.get(name, {})
+        entry = {'bound': b, 'bound_all_samples': src.get('bound_all_samples'),
+                 'samples_used': src.get('samples_used'),
+                 'samples_set_aside': src.get('samples_set_aside')}
         for m in modes:
             r = next((x for x in results if x['obstacle'] == name and x['mode'] == m), None)
             if r is None or not r['crossable']:
@@ -224,6 +266,10 @@ def run(args):
                                 and min(crossed) >= b - args.tolerance)
         if b is not None and crossed and not entry['bound_valid']:
             row += '   bound invalid: crossed below it'
+        if src.get('samples_set_aside'):
+            row += (f'   ({src["samples_set_aside"]} of '
+                    f'{src["samples_set_aside"] + src["samples_used"]} samples two-contact; '
+                    f'with them {src["bound_all_samples"]:.3f})')
         table[name] = entry
         lines.append(row)
     ratios = [e['lq_ff']['ratio'] for e in table.values()
