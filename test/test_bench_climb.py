@@ -1,5 +1,5 @@
-"""rover_bench climb's bound: computed over the samples the one-contact-per-wheel model
-describes, and never above the bound over every sample."""
+"""rover_bench climb's bound: computed over the samples the quasi-static one-contact-per-wheel
+model describes, and never above the bound over every sample."""
 
 import math
 
@@ -12,10 +12,11 @@ from rover_control.geometry import load_rover
 NAN = float('nan')
 
 
-def test_single_contact_needs_one_place_per_wheel_and_no_body_on_the_ground():
-    assert climb.single_contact([1.0, 1.0, NAN, 1.0, 0.9999, 1.0], 0)    # NaN: in the air
-    assert not climb.single_contact([1.0, 0.71, 1.0, 1.0, 1.0, 1.0], 0)  # floor and wall
-    assert not climb.single_contact([1.0] * 6, 1)                        # a link touches
+def test_modelled_needs_every_wheel_down_at_one_place_and_no_body_on_the_ground():
+    assert climb.modelled([1.0, 1.0, 1.0, 1.0, 0.9999, 1.0], 0)
+    assert not climb.modelled([1.0, 1.0, NAN, 1.0, 1.0, 1.0], 0)      # NaN: in the air
+    assert not climb.modelled([1.0, 0.71, 1.0, 1.0, 1.0, 1.0], 0)     # floor and wall
+    assert not climb.modelled([1.0] * 6, 1)                           # a link touches
 
 
 def _sample(slope_deg: float, single: bool) -> dict:
@@ -25,7 +26,7 @@ def _sample(slope_deg: float, single: bool) -> dict:
             'angles': [math.radians(slope_deg)] * 6, 'in_contact': [True] * 6,
             # REP 103: nose up on an upslope is a negative pitch about y
             'orientation': [0.0, -math.sin(half), 0.0, math.cos(half)],
-            'single_contact': single}
+            'modelled': single}
 
 
 def test_the_bound_leaves_out_two_contact_samples():

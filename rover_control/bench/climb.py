@@ -13,13 +13,14 @@ in the air carrying nothing) evaluated with the TRUE contact angles and contact 
 path the rover actually took in the lowest-friction crossing (sampled every 0.1 s; the
 maximum over the path). Reported: climb / bound per obstacle and mode.
 
-Only the samples that model describes count: every loaded wheel touching the ground at one
-place (the plant's ``normal_coherence`` >= ``COHERENCE_MIN``; a wheel pressed against a tall
-step's wall while still on the floor touches at two, and its averaged contact angle describes
-neither) and no other link touching the ground. The bound over those samples is at most the
-true bound over the whole path, so climb / bound is at least the true ratio: a ratio within
-the goal there is within it for the true bound too. How many samples were set aside is
-reported per obstacle.
+Only the samples of a quasi-static climb that model describes count: all six wheels on the
+ground (the rocker-bogie climbs with every wheel down; a wheel in the air is a bounce, a
+transient the rover passes through rather than a configuration it must be held in), each at
+one place (the plant's ``normal_coherence`` >= ``COHERENCE_MIN``; a wheel pressed against a
+tall step's wall while still on the floor touches at two, and its averaged contact angle
+describes neither), and no other link on the ground. The bound over a subset of the path is at
+most the bound over all of it, so climb / bound can only overstate the ratio. How many samples
+were set aside, and the maximum over every sample, are reported per obstacle.
 
 A physically impossible climb (no crossing at the top of the bracket) is reported as such. A
 crossing at a friction below the bound proves that the quasi-static model does not describe
@@ -80,16 +81,15 @@ def _attempt(course: str, mode: str, feedforward: bool, friction: float, speed: 
     return out
 
 
-def single_contact(coherence, body_contacts: int) -> bool:
-    """Whether the one-contact-per-wheel model describes a period: no link but the wheels on
-    the ground, and every wheel in contact touching at one place (NaN: in the air)."""
-    coherence = [c for c in coherence if c == c]
-    return body_contacts == 0 and all(c >= COHERENCE_MIN for c in coherence)
+def modelled(coherence, body_contacts: int) -> bool:
+    """Whether the quasi-static one-contact-per-wheel model describes a period: every wheel on
+    the ground (NaN coherence: in the air) touching it at one place, no other link on it."""
+    return body_contacts == 0 and all(c >= COHERENCE_MIN for c in coherence)   # NaN: False
 
 
 def _path(table, contacts: dict, every: float = 0.1) -> list:
     """Samples of the climb for the bound: joint angles, true contact angles and flags,
-    attitude quaternion (ground truth), whether each is a single-contact period (``contacts``:
+    attitude quaternion (ground truth), whether the model describes it (``contacts``:
     {stamp: (normal_coherence, body_contacts)} from the plant), every ``every`` s."""
     import numpy as np
 
@@ -109,12 +109,12 @@ def _path(table, contacts: dict, every: float = 0.1) -> list:
                     'angles': table['angle_true'][i].tolist(),
                     'in_contact': (table['in_contact'][i] > 0.5).tolist(),
                     'orientation': table['orientation'][i].tolist(),
-                    'single_contact': seen is not None and single_contact(*seen)})
+                    'modelled': seen is not None and modelled(*seen)})
     return out
 
 
 def _bound(path: list) -> tuple:
-    """Max over the path's single-contact samples of the least friction any torque
+    """Max over the path's modelled samples of the least friction any torque
     distribution needs (s*); also the max over all samples, and how many were set aside.
     Returns (bound, bound over every sample, samples used, samples set aside)."""
     import numpy as np
@@ -134,7 +134,7 @@ def _bound(path: list) -> tuple:
         if not math.isfinite(sol.required_friction):
             continue
         worst_all = max(worst_all, sol.required_friction)
-        if sample['single_contact']:
+        if sample['modelled']:
             worst = max(worst, sol.required_friction)
             used += 1
         else:
@@ -268,7 +268,7 @@ def run(args):
             row += '   bound invalid: crossed below it'
         if src.get('samples_set_aside'):
             row += (f'   ({src["samples_set_aside"]} of '
-                    f'{src["samples_set_aside"] + src["samples_used"]} samples two-contact; '
+                    f'{src["samples_set_aside"] + src["samples_used"]} samples set aside; '
                     f'with them {src["bound_all_samples"]:.3f})')
         table[name] = entry
         lines.append(row)
