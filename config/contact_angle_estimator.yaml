@@ -26,6 +26,10 @@ contact_angle_estimator:
     gate_probability: 0.999         # chi-square innovation gate
     reset_after: 10                 # rejected updates in a row before a side restarts
     iterations: 1                   # Gauss-Newton iterations per update (restarts use 3)
+    # output fusion with the quadratic-ground relations (adaptive, covariance matching)
+    shape_sigma_min: 0.002          # rad, floor of their estimated error
+    shape_window: 0.03              # m, distance their error is estimated over
+    shape_prior_distance: 0.01      # m, rolling the start-up guess (chord_sigma) is worth
     # what counts as observed
     observed_sigma: 0.05236         # rad (3 deg), largest 1-sigma flagged observed
     min_speed: 0.01                 # m/s, slower wheels are not observed

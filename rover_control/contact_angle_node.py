@@ -85,6 +85,12 @@ _DOC = {
     'angle_limit': ('physical bound of every estimate, +-', 'rad'),
     'fallback_hold_distance': ('closed form: distance over which the last observed value is '
                                'held before falling back to the chord', 'm'),
+    'shape_sigma_min': ('filter output: floor of the estimated error of the quadratic-ground '
+                        'relations (tilt, curvature)', 'rad'),
+    'shape_window': ('filter output: distance over which that error is estimated from the '
+                     "relations' innovations", 'm'),
+    'shape_prior_distance': ('filter output: rolling the start-up guess of that error '
+                             '(chord_sigma) is worth', 'm'),
 }
 _NUMBERS = tuple(f.name for f in fields(EstimatorConfig) if f.name != 'estimator')
 PARAMS = [

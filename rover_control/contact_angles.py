@@ -136,9 +136,22 @@ predicted speeds, whose noise is independent of the current sample's.
   ``reset_after`` rejections in a row the side restarts from the closed form where it is
   observed (else the chord) with the prior spread ``terrain_slope_sigma`` and tries again,
   still gated (persistent slip is never forced in). Angles are clamped to +-``angle_limit``.
-* Observed: the wheel is rolling, the update was accepted and the 1-sigma is below
-  ``observed_sigma``. Through unobservable stretches the estimate is carried (and its sigma
-  grows only with distance) instead of falling back.
+* Output fusion with the quadratic-ground relations (``_shape_fusion``): the velocity
+  equations measure the side's relative angles (its tilt and zig-zag modes) with about 1 deg
+  of noise per sample at 0.05 m/s, and the random walk lets them wander by about as much;
+  on locally quadratic ground two relations fix them exactly: the tilt relation
+  c_j - c_j+1 = (rho_j - rho_j+2) / 2 (adjacent chord angles c) and the curvature relation
+  rho_j+1 = (1 - f) rho_j + f rho_j+2 (the angle linear along the ground, f the middle
+  centre's fraction of the way). Their error variance is estimated from their own
+  innovations d against the filter by covariance matching (innovation-based adaptive
+  estimation, Mehra 1970; Mohamed & Schwarz 1999): R = max(mean(d^2 - H P H^T), 0) +
+  ``shape_sigma_min``^2 over the last ``shape_window`` rolled, a gated-out innovation
+  raising R at once. The fused angles and sigmas are the output; the filter state is not
+  changed (so the check never sees its own weight). On a plane they pin the relative
+  angles; over an edge, a ditch or rough ground R grows and the output is the filter's.
+* Observed: the wheel is rolling, the update was accepted and the (output) 1-sigma is
+  below ``observed_sigma``. Through unobservable stretches the estimate is carried (and its
+  sigma grows only with distance) instead of falling back.
 
 Seed 002's own numbers for this are not reproducible (the paper shows no estimation results);
 ``rover_bench contact_angles`` compares both estimators against the pybullet truth.
@@ -183,6 +196,10 @@ class EstimatorConfig:
     observed_sigma (rad): largest 1-sigma still reported as observed. min_speed (m/s): below
     it a wheel's speed carries no direction information. angle_limit (rad): physical bound.
     fallback_hold_distance (m): how far the closed form holds its last good value.
+    shape_sigma_min (rad), shape_window (m), shape_prior_distance (m): the filter output's
+    quadratic-ground relations (``_shape_fusion``): floor of their estimated error, distance
+    over which it is estimated from their innovations, and how much rolling the start-up
+    guess of it (``chord_sigma``) is worth.
     """
 
     estimator: str = 'filter'
@@ -206,6 +223,9 @@ class EstimatorConfig:
     speed_average_time: float = 0.2
     angle_limit: float = math.pi / 2.0
     fallback_hold_distance: float = 0.0
+    shape_sigma_min: float = 0.002
+    shape_window: float = 0.03
+    shape_prior_distance: float = 0.01
 
     def validated(self) -> 'EstimatorConfig':
         """Return self, or raise ContactAngleError naming the first bad field."""
@@ -243,6 +263,9 @@ RANGES = {
     'speed_average_time': (1e-3, 100.0),
     'angle_limit': (0.1, math.pi / 2.0),
     'fallback_hold_distance': (0.0, 100.0),
+    'shape_sigma_min': (1e-4, 1.5),
+    'shape_window': (1e-3, 100.0),
+    'shape_prior_distance': (1e-6, 100.0),
 }
 
 
@@ -756,6 +779,13 @@ class _SideFilter:
         self.rejections = 0
         self.mean_speed = [0.0] * n      # recent mean |v| of each wheel, m/s
         self.chord_misfit = None          # running mean square chord inconsistency, rad^2
+        # quadratic-ground output fusion (_shape_fusion), per relation: the weighted sum of
+        # its innovations' d^2 - H P H^T (rad^2 m) and the sum of the weights (m): their
+        # ratio is the estimated error variance of the relation
+        self.shape_sum = None
+        self.shape_weight = None
+        self.shape_held = None            # (rho, variance, filter variance) of the last
+        #                                   output while moving (rad, rad^2, rad^2)
         # constant index sets and matrices of the updates (they depend only on n)
         self.eye = np.eye(2 * n)
         self.diag = (np.arange(2 * n), np.arange(2 * n))
@@ -1110,8 +1140,116 @@ class ContactAngleEstimator:
         filt.x[:n] = rho
         filt.cov = 0.5 * (filt.cov + filt.cov.T)
         sigma = [math.sqrt(max(d, 0.0)) for d in filt.cov.diagonal()[:n].tolist()]
+        if n >= 3:
+            rho, sigma = self._shape_fusion(ps, filt, dt, any(fast))
         observed = [r and s <= cfg.observed_sigma and accepted for r, s in zip(rolling, sigma)]
         return rho, observed, sigma, slip
+
+    def _shape_fusion(self, ps: PlanarSide, filt: _SideFilter, dt: float,
+                      moving: bool) -> tuple:
+        """Output-only update of the side's angles with the quadratic-ground relations, their
+        error variance estimated from their own innovations (covariance matching). Returns
+        (rho, sigma), lists, rad; the filter state is not changed.
+
+        On locally quadratic ground the contact angle is linear in the distance along the
+        ground, which, with the chord relation of ``_chord_update``, gives for each three
+        consecutive wheels j, j+1, j+2 (t_k their centres' positions along the line from
+        centre j to centre j+2, f = (t_j+1 - t_j) / (t_j+2 - t_j)):
+
+            tilt:       c_j - c_j+1 = (rho_j - rho_j+2) / 2        (adjacent chord angles c)
+            curvature:  rho_j+1 = (1 - f) rho_j + f rho_j+2
+
+        These are exactly the relative angles (the side's tilt and zig-zag modes) that the
+        velocity equations measure noisily (about 1 deg per sample at 0.05 m/s) and the
+        random-walk terrain model lets wander. On a plane both are exact up to the
+        joint-angle noise; over a step, a ditch or rough ground they are wrong by
+        degrees. So their error variance is not a constant but estimated: with d_i the
+        innovation of row i against the filter (d = z - H x) and H P H^T its predicted
+        variance, E[d_i^2] = (H P H^T)_ii + R_ii, and
+
+            R_ii = max(mean(d_i^2 - (H P H^T)_ii), 0) + shape_sigma_min^2
+
+        (innovation-based adaptive estimation, Mehra 1970; Mohamed & Schwarz 1999). The mean
+        is an exponentially weighted one over about ``shape_window`` of weighted rolling:
+        a sample that rolled ds weighs w = ds sqrt(R / (H P H^T + R)) (the share of the
+        innovation's 1-sigma that R accounts for, R the current estimate), so while the
+        filter is still uncertain (start-up, restarts: H P H^T >> R) its samples, which
+        cannot tell R from zero, count little. The mean starts from ``chord_sigma``^2 worth
+        ``shape_prior_distance`` of rolling: not trusted before the ground has shown it is
+        locally quadratic. A row whose normalised innovation squared exceeds the gate
+        (chi-square, ``gate_probability``, 1 dof) is not used and raises the mean to
+        d_i^2 - (H P H^T)_ii at once: where the relations stop holding (a wheel reaches an
+        edge) they fall back to the filter within a sample, and come back as the mean
+        decays once they hold again.
+
+        At a standstill the last output is held (as the filter holds its angles).
+
+        The update is applied to the output only, never fed back into the filter (which
+        keeps its own, weakly weighted chord measurement): the innovations d stay
+        independent of the relations' own past weight, so the consistency check cannot
+        lock in on its own output, and where the relations are wrong the estimate is the
+        filter's. Sequential scalar updates (R diagonal).
+        """
+        cfg = self.config
+        n = filt.n
+        var_f = filt.cov.diagonal()[:n].tolist()
+        if not moving and filt.shape_held is not None:
+            # a stop carries no information about the ground: hold the output; its
+            # variance grows as the filter's does (the stall random walk)
+            rho, var, var0 = filt.shape_held
+            return rho, [math.sqrt(max(v + f - f0, 0.0)) for v, f, f0 in zip(var, var_f, var0)]
+        x = filt.x[:n].copy()
+        cov = filt.cov[:n, :n].copy()
+        pos = ps.centres
+        chord = [math.atan2(pos[k][1] - pos[k + 1][1], pos[k][0] - pos[k + 1][0])
+                 for k in range(n - 1)]
+        rows = []
+        for j in range(n - 2):
+            h = np.zeros(n)
+            h[j], h[j + 2] = 0.5, -0.5
+            rows.append((h, chord[j] - chord[j + 1]))
+            (ax, az), (bx, bz), (cx, cz) = pos[j], pos[j + 1], pos[j + 2]
+            ux, uz = cx - ax, cz - az
+            f = ((bx - ax) * ux + (bz - az) * uz) / (ux * ux + uz * uz)
+            h = np.zeros(n)
+            h[j], h[j + 1], h[j + 2] = -(1.0 - f), 1.0, -f
+            rows.append((h, 0.0))
+        ds = sum(ps.speed) / n * dt if moving else 0.0
+        floor = cfg.shape_sigma_min ** 2
+        gate = self._gate_threshold(1)
+        if filt.shape_sum is None:
+            w0 = cfg.shape_prior_distance
+            filt.shape_weight = [w0] * len(rows)
+            filt.shape_sum = [w0 * cfg.chord_sigma ** 2] * len(rows)
+        x0, cov0 = filt.x[:n], filt.cov[:n, :n]
+        for i, (h, z) in enumerate(rows):
+            # covariance matching against the filter (not the partly fused output)
+            d = z - float(h @ x0)
+            hph = float(h @ cov0 @ h)
+            mean = filt.shape_sum[i] / filt.shape_weight[i]
+            r_var = max(mean, 0.0) + floor
+            use = d * d <= gate * (hph + r_var)
+            sample = d * d - hph
+            if not use and sample > mean:           # gated out: R rises at once
+                filt.shape_sum[i] = sample * filt.shape_weight[i]
+            w = ds * math.sqrt(r_var / (hph + r_var))
+            keep = math.exp(-w / cfg.shape_window)
+            filt.shape_sum[i] = keep * filt.shape_sum[i] + w * sample
+            filt.shape_weight[i] = keep * filt.shape_weight[i] + w
+            if not use:
+                continue
+            r_var = max(filt.shape_sum[i] / filt.shape_weight[i], 0.0) + floor
+            ph = cov @ h
+            s_var = float(h @ ph) + r_var
+            gain = ph / s_var
+            x = x + gain * (z - float(h @ x))
+            cov = cov - np.outer(gain, ph)
+        lim = cfg.angle_limit
+        rho = [min(max(r, -lim), lim) for r in x.tolist()]
+        var = [max(v, 0.0) for v in cov.diagonal().tolist()]
+        if moving:
+            filt.shape_held = (rho, var, var_f)
+        return rho, [math.sqrt(v) for v in var]
 
     def _speed_update(self, ps: PlanarSide, filt: _SideFilter):
         """At standstill: only the speed states see their measurement. The angles are held
