@@ -290,7 +290,7 @@ def test_with_the_plant_on_a_20_degree_slope(processes, ros, config_dir):
     angles = np.array([m.position for m in late])
     observed = np.array([m.velocity for m in late])
     err = np.degrees(np.abs(angles - math.radians(20.0)))
-    assert np.sqrt(np.mean(err ** 2)) < 1.0 and err.max() < 2.5
+    assert np.sqrt(np.mean(err ** 2)) < 0.5 and err.max() < 1.0     # the issue: within 1 deg
     assert observed.mean() > 0.5
     gt = np.array([m.position for m in truth.messages if stamp(m) > t0 + 2.0])
     assert np.degrees(np.abs(gt - math.radians(20.0))).max() < 0.5   # the truth agrees

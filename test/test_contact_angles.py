@@ -637,11 +637,12 @@ def test_link_pitch_signs_match_the_plant():
 
 def test_on_a_20_degree_slope_the_estimates_stay_near_the_slope():
     """The issue asks every estimate within 1 deg. The closed form (singular on a plane, so
-    its chord fallback, exact there) meets that at every sample. The filter does on average
-    (RMS < 1 deg once the speed loop has engaged) but not at every sample: its relative
-    angles carry the per-sample noise its random-walk terrain model admits (worst sample
-    about 1.6 deg at terrain_slope_rate 0.4, which rough ground needs), and the first second
-    holds the speed loop's start-up transient (the rover rolls back 3 cm before the torque
+    its chord fallback, exact there) meets that at every sample. The filter meets it at every
+    sample once the speed loop has engaged: its own relative angles carry the per-sample
+    noise its random-walk terrain model admits (about 1.6 deg worst at terrain_slope_rate
+    0.4, which rough ground needs), and its output's quadratic-ground relations, whose
+    error it estimates from their innovations, pin them on the plane. The first second holds
+    the speed loop's start-up transient (the rover rolls back 3 cm before the torque
     builds)."""
     log = plant_run('slope:20:6', 3.0, start_x=3.0)
     assert np.all(log['in_contact'])
@@ -650,8 +651,8 @@ def test_on_a_20_degree_slope_the_estimates_stay_near_the_slope():
     assert err_cf.max() < 1.0
     err_kf = np.degrees(np.abs(log['kf'] - math.radians(20.0)))
     steady = log['t'] > 1.0
-    assert np.sqrt(np.mean(err_kf[steady] ** 2)) < 1.0
-    assert err_kf[steady].max() < 2.5 and err_kf.max() < 6.0
+    assert np.sqrt(np.mean(err_kf[steady] ** 2)) < 0.5
+    assert err_kf[steady].max() < 1.0 and err_kf.max() < 6.0
 
 
 def _stats(log, key, obs_key, mask=None):
