@@ -30,6 +30,7 @@ contact_angle_estimator:
     shape_sigma_min: 0.002          # rad, floor of their estimated error
     shape_window: 0.03              # m, distance their error is estimated over
     shape_prior_distance: 0.01      # m, rolling the start-up guess (chord_sigma) is worth
+    shape_raise_probability: 0.99   # chi-square: a larger innovation raises their error at once
     # what counts as observed
     observed_sigma: 0.05236         # rad (3 deg), largest 1-sigma flagged observed
     min_speed: 0.01                 # m/s, slower wheels are not observed

@@ -91,6 +91,8 @@ _DOC = {
                      "relations' innovations", 'm'),
     'shape_prior_distance': ('filter output: rolling the start-up guess of that error '
                              '(chord_sigma) is worth', 'm'),
+    'shape_raise_probability': ('filter output: chi-square probability beyond which an '
+                                'innovation raises that error at once', ''),
 }
 _NUMBERS = tuple(f.name for f in fields(EstimatorConfig) if f.name != 'estimator')
 PARAMS = [

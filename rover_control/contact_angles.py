@@ -196,10 +196,11 @@ class EstimatorConfig:
     observed_sigma (rad): largest 1-sigma still reported as observed. min_speed (m/s): below
     it a wheel's speed carries no direction information. angle_limit (rad): physical bound.
     fallback_hold_distance (m): how far the closed form holds its last good value.
-    shape_sigma_min (rad), shape_window (m), shape_prior_distance (m): the filter output's
-    quadratic-ground relations (``_shape_fusion``): floor of their estimated error, distance
-    over which it is estimated from their innovations, and how much rolling the start-up
-    guess of it (``chord_sigma``) is worth.
+    shape_sigma_min (rad), shape_window (m), shape_prior_distance (m),
+    shape_raise_probability: the filter output's quadratic-ground relations
+    (``_shape_fusion``): floor of their estimated error, distance over which it is estimated
+    from their innovations, how much rolling the start-up guess of it (``chord_sigma``) is
+    worth, and the chi-square probability beyond which an innovation raises it at once.
     """
 
     estimator: str = 'filter'
@@ -226,6 +227,7 @@ class EstimatorConfig:
     shape_sigma_min: float = 0.002
     shape_window: float = 0.03
     shape_prior_distance: float = 0.01
+    shape_raise_probability: float = 0.99
 
     def validated(self) -> 'EstimatorConfig':
         """Return self, or raise ContactAngleError naming the first bad field."""
@@ -266,6 +268,7 @@ RANGES = {
     'shape_sigma_min': (1e-4, 1.5),
     'shape_window': (1e-3, 100.0),
     'shape_prior_distance': (1e-6, 100.0),
+    'shape_raise_probability': (0.5, 0.999999999),
 }
 
 
@@ -862,9 +865,14 @@ class ContactAngleEstimator:
         self._last = None
 
     def _gate_threshold(self, dof: int) -> float:
-        if dof not in self._gate:
-            self._gate[dof] = float(chi2.ppf(self.config.gate_probability, dof))
-        return self._gate[dof]
+        return self._chi2_quantile(self.config.gate_probability, dof)
+
+    def _chi2_quantile(self, probability: float, dof: int) -> float:
+        """Chi-square quantile, cached (the cache is cleared when the settings change)."""
+        key = (probability, dof)
+        if key not in self._gate:
+            self._gate[key] = float(chi2.ppf(probability, dof))
+        return self._gate[key]
 
     # -- input --------------------------------------------------------------------------------
     def held(self, status: str, message: str) -> Estimate:
@@ -1176,11 +1184,12 @@ class ContactAngleEstimator:
         filter is still uncertain (start-up, restarts: H P H^T >> R) its samples, which
         cannot tell R from zero, count little. The mean starts from ``chord_sigma``^2 worth
         ``shape_prior_distance`` of rolling: not trusted before the ground has shown it is
-        locally quadratic. A row whose normalised innovation squared exceeds the gate
-        (chi-square, ``gate_probability``, 1 dof) is not used and raises the mean to
-        d_i^2 - (H P H^T)_ii at once: where the relations stop holding (a wheel reaches an
-        edge) they fall back to the filter within a sample, and come back as the mean
-        decays once they hold again.
+        locally quadratic. A row whose normalised innovation squared exceeds the chi-square
+        quantile (1 dof) of ``shape_raise_probability`` raises the mean to
+        d_i^2 - (H P H^T)_ii at once, and beyond that of ``gate_probability`` it is not
+        used: where the relations stop holding (a wheel reaches an edge) they fall back to
+        the filter within a sample or two, and come back as the mean decays once they hold
+        again.
 
         At a standstill the last output is held (as the filter holds its angles).
 
@@ -1217,6 +1226,7 @@ class ContactAngleEstimator:
         ds = sum(ps.speed) / n * dt if moving else 0.0
         floor = cfg.shape_sigma_min ** 2
         gate = self._gate_threshold(1)
+        raise_at = self._chi2_quantile(cfg.shape_raise_probability, 1)
         if filt.shape_sum is None:
             w0 = cfg.shape_prior_distance
             filt.shape_weight = [w0] * len(rows)
@@ -1230,7 +1240,7 @@ class ContactAngleEstimator:
             r_var = max(mean, 0.0) + floor
             use = d * d <= gate * (hph + r_var)
             sample = d * d - hph
-            if not use and sample > mean:           # gated out: R rises at once
+            if sample > mean and d * d > raise_at * (hph + r_var):     # R rises at once
                 filt.shape_sum[i] = sample * filt.shape_weight[i]
             w = ds * math.sqrt(r_var / (hph + r_var))
             keep = math.exp(-w / cfg.shape_window)
