@@ -1185,11 +1185,13 @@ class ContactAngleEstimator:
         cannot tell R from zero, count little. The mean starts from ``chord_sigma``^2 worth
         ``shape_prior_distance`` of rolling: not trusted before the ground has shown it is
         locally quadratic. A row whose normalised innovation squared exceeds the chi-square
-        quantile (1 dof) of ``shape_raise_probability`` raises the mean to
-        d_i^2 - (H P H^T)_ii at once, and beyond that of ``gate_probability`` it is not
-        used: where the relations stop holding (a wheel reaches an edge) they fall back to
-        the filter within a sample or two, and come back as the mean decays once they hold
-        again.
+        quantile g (1 dof) of ``shape_raise_probability`` raises the mean at once to the
+        least value at which it would not, d_i^2 / g - (H P H^T)_ii - shape_sigma_min^2
+        (a single 2.6-sigma excursion of the filter's own error on a plane raises it a
+        little, an edge under the wheelbase a lot), and beyond the quantile of
+        ``gate_probability`` the row is not used: where the relations stop holding (a
+        wheel reaches an edge) they fall back to the filter within a sample or two, and
+        come back as the mean decays once they hold again.
 
         At a standstill the last output is held (as the filter holds its angles).
 
@@ -1240,8 +1242,10 @@ class ContactAngleEstimator:
             r_var = max(mean, 0.0) + floor
             use = d * d <= gate * (hph + r_var)
             sample = d * d - hph
-            if sample > mean and d * d > raise_at * (hph + r_var):     # R rises at once
-                filt.shape_sum[i] = sample * filt.shape_weight[i]
+            if d * d > raise_at * (hph + r_var):
+                # an outlier at shape_raise_probability: R rises at once, to the least
+                # value at which this innovation is no longer one
+                filt.shape_sum[i] = (d * d / raise_at - hph - floor) * filt.shape_weight[i]
             w = ds * math.sqrt(r_var / (hph + r_var))
             keep = math.exp(-w / cfg.shape_window)
             filt.shape_sum[i] = keep * filt.shape_sum[i] + w * sample
