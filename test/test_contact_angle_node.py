@@ -262,20 +262,23 @@ def test_with_the_plant_on_a_20_degree_slope(processes, ros, config_dir):
     wheel_idx = None
     integral = np.zeros(6)
     seen = 0
+    driven_from = None      # stamp of the first joint_states this speed loop answered
 
     def drive():
-        nonlocal wheel_idx, integral, seen
+        nonlocal wheel_idx, integral, seen, driven_from
         if len(js) > seen:
             seen = len(js)
             m = js.last
             if wheel_idx is None:
                 wheel_idx = [list(m.name).index(w.joint) for w in MODEL.wheels]
+                driven_from = stamp(m)
             err = 0.05 / MODEL.wheel_radius - np.array(m.velocity)[wheel_idx]
             integral = np.clip(integral + 0.5 * err * 0.01, -3.0, 3.0)
             cmd.publish(wheel_array(WHEELS, m.header.stamp,
                                     effort=np.clip(0.1 * err + integral, -3.0, 3.0)))
         started = [stamp(m) for m in out.messages if any(m.position)]   # first estimate
-        return bool(started) and stamp(out.last) > started[0] + 5.0
+        return (bool(started) and driven_from is not None
+                and stamp(out.last) > max(started[0], driven_from) + 5.0)
 
     assert ros.wait_for(drive, 60.0), processes.logs()
     # every output carries a joint_states stamp (from when this test's recorder was matched:
@@ -285,8 +288,11 @@ def test_with_the_plant_on_a_20_degree_slope(processes, ros, config_dir):
     assert len(recorded) > 300
     assert all(round(stamp(m), 6) in stamps for m in recorded)
     assert all(np.all(np.isfinite(m.position)) for m in out.messages)
-    t0 = min(stamp(m) for m in out.messages if any(m.position))
-    late = [m for m in out.messages if stamp(m) > t0 + 2.0]   # the speed loop has engaged
+    # the speed loop has engaged: 2 s after both the first estimate and the first torque
+    # command (the estimator may discover the plant before this test does: until then the
+    # rover rolls down the slope unbraked, and the speed loop's catch is a transient)
+    t0 = max(min(stamp(m) for m in out.messages if any(m.position)), driven_from)
+    late = [m for m in out.messages if stamp(m) > t0 + 2.0]
     angles = np.array([m.position for m in late])
     observed = np.array([m.velocity for m in late])
     err = np.degrees(np.abs(angles - math.radians(20.0)))
