@@ -14,11 +14,12 @@ path the rover actually took in the lowest-friction crossing (sampled every 0.1 
 maximum over the path). Reported: climb / bound per obstacle and mode.
 
 Only the samples of a quasi-static climb that model describes count: all six wheels on the
-ground (the rocker-bogie climbs with every wheel down; a wheel in the air is a bounce, a
-transient the rover passes through rather than a configuration it must be held in), each at
-one place (the plant's ``normal_coherence`` >= ``COHERENCE_MIN``; a wheel pressed against a
-tall step's wall while still on the floor touches at two, and its averaged contact angle
-describes neither), and no other link on the ground. The bound over a subset of the path is at
+ground (the rocker-bogie is built to keep them there; on the tall steps the configurations
+with a wheel off the ground were transients the rover passed through: the model says they
+need a friction of 1.0 to 425, and the rover crossed at 0.65 to 0.97), each at one place
+(the plant's ``normal_coherence`` >= ``COHERENCE_MIN``; a wheel pressed against a tall step's
+wall while still on the floor touches at two, and its averaged contact angle describes
+neither), and no other link on the ground. The bound over a subset of the path is at
 most the bound over all of it, so climb / bound can only overstate the ratio. How many samples
 were set aside, and the maximum over every sample, are reported per obstacle.
 
@@ -209,6 +210,7 @@ def run(args):
     for w in workers:
         w.start()
     results, errors, done = [], [], 0
+    finished = False
     try:
         while done < len(workers):
             kind, payload = queue.get()
@@ -220,11 +222,18 @@ def run(args):
                 errors.append(payload)
             else:
                 done += 1
+        finished = True
     finally:
+        # Interrupted (Ctrl-C): stop the workers at once; SIGTERM reaches rclpy's handler in a
+        # worker's in-process stack, which may only end the attempt in progress, so a worker
+        # still alive after that is killed: nothing is left behind.
         for w in workers:
-            w.join(timeout=10)
-            if w.is_alive():
+            if not finished:
                 w.terminate()
+            w.join(timeout=10 if finished else 3)
+            if w.is_alive():
+                w.kill()
+                w.join(timeout=3)
     if errors and not results:
         raise RuntimeError('; '.join(errors))
     # The bound of an obstacle: from the lowest-friction crossing of any mode (the path that
