@@ -148,7 +148,11 @@ predicted speeds, whose noise is independent of the current sample's.
   ``shape_sigma_min``^2 over the last ``shape_window`` rolled, a gated-out innovation
   raising R at once. The fused angles and sigmas are the output; the filter state is not
   changed (so the check never sees its own weight). On a plane they pin the relative
-  angles; over an edge, a ditch or rough ground R grows and the output is the filter's.
+  angles; over an edge, a ditch or rough ground R grows and the output is the filter's. A
+  relation involving a stalled wheel (one that ran into an edge or a wall) is not used and
+  its R restarts from the prior (without this the relations held a wheel pressed against an
+  18 cm step near its neighbours' angles: the stack then stuck at the step with `lq` and
+  feedforward even at friction 1.6, contact-angle RMS 3.05 deg against 1.64 deg with it).
 * Observed: the wheel is rolling, the update was accepted and the (output) 1-sigma is
   below ``observed_sigma``. Through unobservable stretches the estimate is carried (and its
   sigma grows only with distance) instead of falling back.
@@ -1149,12 +1153,12 @@ class ContactAngleEstimator:
         filt.cov = 0.5 * (filt.cov + filt.cov.T)
         sigma = [math.sqrt(max(d, 0.0)) for d in filt.cov.diagonal()[:n].tolist()]
         if n >= 3:
-            rho, sigma = self._shape_fusion(ps, filt, dt, any(fast))
+            rho, sigma = self._shape_fusion(ps, filt, dt, any(fast), rolling)
         observed = [r and s <= cfg.observed_sigma and accepted for r, s in zip(rolling, sigma)]
         return rho, observed, sigma, slip
 
     def _shape_fusion(self, ps: PlanarSide, filt: _SideFilter, dt: float,
-                      moving: bool) -> tuple:
+                      moving: bool, rolling: Sequence[bool]) -> tuple:
         """Output-only update of the side's angles with the quadratic-ground relations, their
         error variance estimated from their own innovations (covariance matching). Returns
         (rho, sigma), lists, rad; the filter state is not changed.
@@ -1193,7 +1197,11 @@ class ContactAngleEstimator:
         wheel reaches an edge) they fall back to the filter within a sample or two, and
         come back as the mean decays once they hold again.
 
-        At a standstill the last output is held (as the filter holds its angles).
+        A row involving a wheel that is not rolling (``rolling``: the filter's stall test, a
+        wheel that ran into an edge or a wall) is not used while it stalls, and its error
+        estimate restarts from the prior: the wall or edge it met is where the ground stops
+        being locally quadratic. At a standstill the last output is held (as the filter
+        holds its angles).
 
         The update is applied to the output only, never fed back into the filter (which
         keeps its own, weakly weighted chord measurement): the innovations d stay
@@ -1234,7 +1242,15 @@ class ContactAngleEstimator:
             filt.shape_weight = [w0] * len(rows)
             filt.shape_sum = [w0 * cfg.chord_sigma ** 2] * len(rows)
         x0, cov0 = filt.x[:n], filt.cov[:n, :n]
+        w0 = cfg.shape_prior_distance
         for i, (h, z) in enumerate(rows):
+            if moving and not all(rolling[k] for k in np.flatnonzero(h)):
+                # a stalled wheel (it ran into something: an edge, a wall) is where the ground
+                # stops being locally quadratic: the row is not used, and its error estimate
+                # starts again from the prior, to be relearnt over rolling once it holds
+                filt.shape_weight[i] = w0
+                filt.shape_sum[i] = w0 * cfg.chord_sigma ** 2
+                continue
             # covariance matching against the filter (not the partly fused output)
             d = z - float(h @ x0)
             hph = float(h @ cov0 @ h)
