@@ -285,12 +285,19 @@ def run(args):
               if e.get('bound_valid') and e.get('lq_ff', {}).get('ratio') is not None]
     unverifiable = [n for n, e in table.items() if e.get('lq_ff', {}).get('lowest') is not None
                     and not e.get('bound_valid')]
-    goal_met = bool(ratios) and not errors and not unverifiable and all(r <= 1.15 for r in ratios)
+    # crossable geometrically: some mode gets the rover across; lq_ff must cross it too
+    not_crossed = [n for n, e in table.items() if 'lq_ff' in e and e['lq_ff']['lowest'] is None
+                   and any(e[m]['lowest'] is not None for m in modes if m in e)]
+    goal_met = (bool(ratios) and not errors and not unverifiable and not not_crossed
+                and all(r <= 1.15 for r in ratios))
     lines.append(f'goal: lq_ff within 1.15 of the bound on every obstacle it can cross: '
                  f'{goal_met}' + (f' (worst valid ratio {max(ratios):.3f})' if ratios else '')
-                 + (f'; no valid bound for {", ".join(unverifiable)}' if unverifiable else ''))
+                 + (f'; no valid bound for {", ".join(unverifiable)}' if unverifiable else '')
+                 + (f'; lq_ff does not cross {", ".join(not_crossed)}, which another mode '
+                    'crosses' if not_crossed else ''))
     for e in errors:
         lines.append(f'ERROR {e}')
     return '\n'.join(lines), {'speed_mps': args.speed, 'tolerance': args.tolerance,
                               'obstacles': table, 'goal_ratio': 1.15, 'goal_met': goal_met,
+                              'lq_ff_not_crossed': not_crossed,
                               'errors': errors}
