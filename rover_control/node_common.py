@@ -226,9 +226,8 @@ REALTIME_PRIORITY = Param(
     'realtime_priority', 50, 'SCHED_FIFO priority of every thread of the process, set once at '
     "start-up (the control loop's nodes, as ros2_control's thread_priority: their callbacks "
     "then preempt the other nodes' computation instead of queueing for a core); 0: normal "
-    'scheduling. Needs root, '
-    'CAP_SYS_NICE or an rtprio limit (/etc/security/limits.conf); refused: a warning and normal '
-    'scheduling', '', 0, 99, read_only=True)
+    'scheduling. Needs root, CAP_SYS_NICE or an rtprio limit (/etc/security/limits.conf); '
+    'refused: a warning and normal scheduling', '', 0, 99, read_only=True)
 
 
 def set_realtime_priority(priority: int) -> Optional[str]:

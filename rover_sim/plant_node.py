@@ -236,7 +236,7 @@ class PlantNode(Node):
             return 'batch run, real_time_factor 0: no deadline'
         return None
 
-    # -- commands (executor thread): validate and store --------------------------------------
+    # -- commands (executor callbacks, run while the loop waits): validate and store ---------
     def _on_torque(self, msg: JointState):
         try:
             if not len(msg.effort) and len(msg.velocity):
