@@ -149,10 +149,11 @@ predicted speeds, whose noise is independent of the current sample's.
   raising R at once. The fused angles and sigmas are the output; the filter state is not
   changed (so the check never sees its own weight). On a plane they pin the relative
   angles; over an edge, a ditch or rough ground R grows and the output is the filter's. A
-  relation involving a stalled wheel (one that ran into an edge or a wall) is not used and
-  its R restarts from the prior (without this the relations held a wheel pressed against an
-  18 cm step near its neighbours' angles: the stack then stuck at the step with `lq` and
-  feedforward even at friction 1.6, contact-angle RMS 3.05 deg against 1.64 deg with it).
+  relation involving a stalled wheel (one that ran into an edge or a wall) is not used while
+  the wheel stalls, its R still learning from the innovations (without this the relations
+  held a wheel pressed against an 18 cm step near its neighbours' angles: the stack then
+  stuck at the step with `lq` and feedforward even at friction 1.6, contact-angle RMS
+  3.05 deg; with it, it crosses, 2.46 deg).
 * Observed: the wheel is rolling, the update was accepted and the (output) 1-sigma is
   below ``observed_sigma``. Through unobservable stretches the estimate is carried (and its
   sigma grows only with distance) instead of falling back.
@@ -1198,10 +1199,13 @@ class ContactAngleEstimator:
         come back as the mean decays once they hold again.
 
         A row involving a wheel that is not rolling (``rolling``: the filter's stall test, a
-        wheel that ran into an edge or a wall) is not used while it stalls, and its error
-        estimate restarts from the prior: the wall or edge it met is where the ground stops
-        being locally quadratic. At a standstill the last output is held (as the filter
-        holds its angles).
+        wheel that ran into an edge or a wall) is not used while it stalls (the wall or edge
+        it met may be where the ground stops being locally quadratic), but its error
+        estimate goes on learning from the innovations, so it has risen if the ground did
+        change by the time the wheel rolls again. (Restarting it from the prior instead cost
+        the 20 deg slope its 1 deg bound: brief stalls while the speed loop engages left the
+        output to the filter, 0.89-1.35 deg worst over four seeds, against 0.20-0.55 deg.)
+        At a standstill the last output is held (as the filter holds its angles).
 
         The update is applied to the output only, never fed back into the filter (which
         keeps its own, weakly weighted chord measurement): the innovations d stay
@@ -1242,15 +1246,11 @@ class ContactAngleEstimator:
             filt.shape_weight = [w0] * len(rows)
             filt.shape_sum = [w0 * cfg.chord_sigma ** 2] * len(rows)
         x0, cov0 = filt.x[:n], filt.cov[:n, :n]
-        w0 = cfg.shape_prior_distance
         for i, (h, z) in enumerate(rows):
-            if moving and not all(rolling[k] for k in np.flatnonzero(h)):
-                # a stalled wheel (it ran into something: an edge, a wall) is where the ground
-                # stops being locally quadratic: the row is not used, and its error estimate
-                # starts again from the prior, to be relearnt over rolling once it holds
-                filt.shape_weight[i] = w0
-                filt.shape_sum[i] = w0 * cfg.chord_sigma ** 2
-                continue
+            # a stalled wheel (it ran into something: an edge, a wall) may be where the ground
+            # stops being locally quadratic: its rows are not used while it stalls, but their
+            # error estimate goes on learning (and rising) from their innovations
+            stalled = moving and not all(rolling[k] for k in np.flatnonzero(h))
             # covariance matching against the filter (not the partly fused output)
             d = z - float(h @ x0)
             hph = float(h @ cov0 @ h)
@@ -1266,7 +1266,7 @@ class ContactAngleEstimator:
             keep = math.exp(-w / cfg.shape_window)
             filt.shape_sum[i] = keep * filt.shape_sum[i] + w * sample
             filt.shape_weight[i] = keep * filt.shape_weight[i] + w
-            if not use:
+            if not use or stalled:
                 continue
             r_var = max(filt.shape_sum[i] / filt.shape_weight[i], 0.0) + floor
             ph = cov @ h
