@@ -259,9 +259,11 @@ def test_outputs_carry_the_joint_states_stamp_and_names(processes, ros, config_d
         pub.publish(cmd(0.3, 0.5))
         ros.spin_for(0.02)
     js_stamps = {stamp(m) for m in js.messages}
-    first = min(js_stamps)     # (this recorder may have missed the plant's first messages)
-    assert {stamp(m) for m in sp.messages if stamp(m) >= first} <= js_stamps
-    assert {stamp(m) for m in st.messages if stamp(m) >= first} <= js_stamps
+    # this recorder may have missed the plant's first messages, and may not yet have taken
+    # the last state whose answer it already holds: compare within the states it recorded
+    first, last = min(js_stamps), max(js_stamps)
+    assert {stamp(m) for m in sp.messages if first <= stamp(m) <= last} <= js_stamps
+    assert {stamp(m) for m in st.messages if first <= stamp(m) <= last} <= js_stamps
     assert len(sp) > 20
     assert list(sp.last.name) == list(WHEELS) and list(st.last.name) == list(STEERED)
     assert (od.last.header.frame_id, od.last.child_frame_id) == ('odom', 'base_link')
