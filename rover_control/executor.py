@@ -64,7 +64,7 @@ class LeanExecutor(Executor):
         self._clients = {}
         self._guards = {}            # handle pointer -> node GuardCondition
         self._waitables = []
-        self._handles = ()           # (add method name, handle) in wait-set order
+        self._handles = ()           # (wait set's add method, handle) in wait-set order
 
     # ---- wait-set cache -------------------------------------------------------------------
     def _entities(self):
@@ -91,7 +91,6 @@ class LeanExecutor(Executor):
         stack = ExitStack()
         own_guards = [g for g in (self._guard, self._sigint_gc) if g is not None]
         handles = []
-        n_events = 0
         try:
             for kind, group, table in (('add_subscription', subs, self._subs),
                                        ('add_timer', timers, self._timers),
@@ -108,8 +107,6 @@ class LeanExecutor(Executor):
                 handles.append(('add_guard_condition', gc.handle))
             for waitable in waitables:
                 stack.enter_context(waitable)
-                counts = waitable.get_num_entities()
-                n_events += counts.num_events
             stack.enter_context(self._context.handle)
             extra = [waitable.get_num_entities() for waitable in waitables]
             self._wait_set = _rclpy.WaitSet(
@@ -118,7 +115,7 @@ class LeanExecutor(Executor):
                 len(timers) + sum(c.num_timers for c in extra),
                 len(clients) + sum(c.num_clients for c in extra),
                 len(services) + sum(c.num_services for c in extra),
-                n_events,
+                sum(c.num_events for c in extra),
                 self._context.handle)
         except BaseException:
             stack.close()
