@@ -226,6 +226,7 @@ class PlantNode(Node):
             f'step {v.time_step:g} s, {v.control_rate:g} Hz, real-time factor '
             f'{v.real_time_factor:g}{", lockstep" if v.lockstep else ""}')
         self._executor = None        # the executor run_loop spins while it waits
+        self._reported_holding = None   # the holding state diagnostics last said at once
         self._publish_state()
 
     def realtime_priority_waived(self):
@@ -465,12 +466,20 @@ class PlantNode(Node):
             level, message = WARN, 'running; some torques clamped to the motor limit'
         else:
             level, message = OK, 'running'
+        level_before = self.diag.level
         self.diag.update(level, message, sim_time=p.time, holding=p.holding,
                          torque_clamped_commands=self.clamped,
                          brake_requests=self.brake_requests,
                          lockstep_missed=self.missed_lockstep, **self.loop_figures(),
                          wheels_in_contact=int(contacts.in_contact.sum()),
                          body_contacts=contacts.body_contacts, friction=p.config.friction)
+        # Holding or releasing is reported at once, also when the level stays the same (WARN
+        # for clamped torques earlier, WARN while holding): update() publishes at once only
+        # on a change of level, and the 1 Hz status would say it up to a second late.
+        if p.holding != self._reported_holding:
+            self._reported_holding = p.holding
+            if self.diag.level == level_before:
+                self.diag.publish()
 
     def loop_figures(self) -> dict:
         """Control-loop timing for diagnostics and benchmarks: loop rate over the last 200
