@@ -226,15 +226,21 @@ class RoverPlant:
         self.config = config.validated()
         self.client = BulletClient(connection_mode=pb.DIRECT)
         self._cid = self.client._client
-        self._urdf_path = self._write_urdf()
+        self._urdf = rover_urdf(self.model)
         self.reset()
 
     # -- set-up -------------------------------------------------------------------------------
-    def _write_urdf(self) -> str:
+    def _load_urdf(self, **kwargs) -> int:
+        """Load the rover's URDF (generated from the geometry file) through a temporary file,
+        removed at once: pybullet reads it only while loading, and a process killed later
+        leaves nothing behind in the temporary directory."""
         fd, path = tempfile.mkstemp(prefix=f'{self.model.name}_', suffix='.urdf')
-        with os.fdopen(fd, 'w') as f:
-            f.write(rover_urdf(self.model))
-        return path
+        try:
+            with os.fdopen(fd, 'w') as f:
+                f.write(self._urdf)
+            return self.client.loadURDF(path, **kwargs)
+        finally:
+            os.unlink(path)
 
     def reset(self, config: Optional[PlantConfig] = None):
         """Rebuild the world from scratch (same seed -> same noise), optionally new settings."""
@@ -252,8 +258,8 @@ class RoverPlant:
         self.rng = np.random.default_rng(cfg.seed)
         self.ground = self.terrain.build(c, friction=1.0)
         self._ground_set = set(self.ground)
-        self.body = c.loadURDF(self._urdf_path, useFixedBase=False,
-                               flags=c.URDF_USE_INERTIA_FROM_FILE)
+        self.body = self._load_urdf(useFixedBase=False,
+                                    flags=c.URDF_USE_INERTIA_FROM_FILE)
         self._index = {}
         for i in range(c.getNumJoints(self.body)):
             self._index[c.getJointInfo(self.body, i)[1].decode()] = i
@@ -641,13 +647,11 @@ class RoverPlant:
         self.config = replace(self.config, friction=friction)
 
     def close(self):
-        """Disconnect pybullet and remove the temporary URDF."""
+        """Disconnect pybullet."""
         try:
             self.client.disconnect()
         except Exception:  # noqa: BLE001 - already disconnected
             pass
-        if os.path.exists(self._urdf_path):
-            os.unlink(self._urdf_path)
 
     def __enter__(self):
         return self
