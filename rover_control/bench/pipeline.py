@@ -27,7 +27,9 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shutil
 import sys
+import tempfile
 import time
 
 RATES = (100.0, 150.0, 200.0, 250.0, 300.0, 400.0)
@@ -86,7 +88,8 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
         for s in msg.status:
             diag[s.name] = {kv.key: kv.value for kv in s.values}
             diag[s.name]['_stamp'] = stamp_seconds(msg.header.stamp)  # publisher's wall clock
-    logdir = f'/tmp/rover_bench_pipeline_{os.getpid()}' + ('/baseline' if relays else '')
+    # The nodes' logs: in any error raised below, and removed with the directory after the run.
+    logdir = tempfile.mkdtemp(prefix='rover_bench_pipeline_')
     client = RosClient(f'bench_pipeline_{os.getpid()}')
     try:
         with ProcessGroup(logdir, os.environ) as group:
@@ -120,6 +123,7 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
             v1 = _plant_values(diag)
     finally:
         client.close()
+        shutil.rmtree(logdir, ignore_errors=True)
     cycles = int(v1.get('cycles', 0)) - int(v0.get('cycles', 0))
     missed = int(v1.get('missed_cycles', 0)) - int(v0.get('missed_cycles', 0))
     overruns = int(v1.get('overruns', 0)) - int(v0.get('overruns', 0))
