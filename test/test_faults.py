@@ -82,23 +82,31 @@ def test_killing_a_node_the_wheels_need_brakes_them_within_0p3_s(processes, ros,
     diag = ros.record('diagnostics', DiagnosticArray)
     stack.drive(4.0)
     assert stack.speed_now() > 0.05, processes.logs()
+    n_truth = len(stack.truth)
     kill_wall = time.monotonic()
     os.kill(processes.procs[victim].pid, signal.SIGKILL)
     processes.procs[victim].proc.wait(5)
     stack.drive(1.0)
-    # the plant publishes its diagnostics at once when it starts holding (a change of level)
+    # the plant publishes its diagnostics at once when it starts holding or releasing
     held_at = None
+    seen = []      # what the plant said after the kill: the evidence when this fails
     for t_wall, msg in zip(diag.times, diag.messages):
         for s in msg.status:
             values = {kv.key: kv.value for kv in s.values}
-            if s.name == 'plant' and t_wall > kill_wall and values.get('holding') == 'True':
-                held_at = t_wall
-                break
+            if s.name == 'plant' and t_wall > kill_wall:
+                seen.append((round(t_wall - kill_wall, 3), values.get('sim_time'),
+                             values.get('holding'), s.message))
+                if values.get('holding') == 'True':
+                    held_at = t_wall
+                    break
         if held_at is not None:
             break
-    assert held_at is not None, f'the plant never held after {victim} died'
+    evidence = f'plant statuses after the kill (wall s, sim s, holding, message): {seen}; ' + \
+        _truth_flow(stack.truth, n_truth, kill_wall)
+    assert held_at is not None, f'the plant never held after {victim} died; {evidence}'
     print(f'{victim} killed: the plant held {held_at - kill_wall:.3f} s later (wall)')
-    assert held_at - kill_wall < 0.3, f'held {held_at - kill_wall:.2f} s after {victim} died'
+    assert held_at - kill_wall < 0.3, \
+        f'held {held_at - kill_wall:.2f} s after {victim} died; {evidence}'
     assert abs(stack.speed_now()) < 0.01, 'the rover still moves while held'
     assert sorted(stack.alive()) == sorted(n for n in NODES if n != victim)
     processes.start_node(victim, params_files=[_config(victim)])
@@ -138,6 +146,19 @@ def test_killing_a_refining_node_degrades_without_runaway(processes, ros, victim
         stack.drive(0.2)
     print(f'{topic}: {len(out)} messages {time.monotonic() - back:.2f} s after the restart')
     assert len(out) > 10, f'{topic} did not come back after the restart'
+
+
+def _truth_flow(truth, start, t0):
+    """How the plant's ground truth flowed since record index ``start`` (wall time ``t0``):
+    the longest gap between messages and the sim time advanced against the wall time."""
+    times, msgs = truth.times[start:], truth.messages[start:]
+    if len(times) < 2:
+        return f'{len(times)} ground-truth messages since the kill'
+    gaps = np.diff(times)
+    i = int(np.argmax(gaps))
+    return (f'ground truth: longest gap {gaps[i]:.3f} s (wall) at {times[i] - t0:.3f} s, '
+            f'sim time advanced {stamp(msgs[-1]) - stamp(msgs[0]):.2f} s in '
+            f'{times[-1] - times[0]:.2f} s of wall time')
 
 
 def _config(node):
@@ -235,12 +256,14 @@ def _numbers(msg):
 def test_a_live_parameter_change_changes_the_loop_and_a_bad_one_is_refused(processes, ros):
     """speed_pi on a 15 degree slope: the climb needs about 0.32 N m per wheel (m g sin 15 deg
     r / 6). A torque limit of 0.15 N m set live (what ``ros2 param set`` does) takes effect at
-    once and the rover can no longer climb; setting 3 N m back, it climbs at the commanded
-    speed again. An out-of-range value is refused with the reason and the old value kept.
+    once: the rover can no longer hold the slope and rolls back down. Setting 3 N m back before
+    it reaches the flat, it climbs at the commanded speed again. An out-of-range value is
+    refused with the reason and the old value kept.
 
-    (speed_ki is not used for this: the speed integral is kept in torque units, so setting the
-    gain to 0 freezes the integral torque where it is, which is bumpless by design and holds
-    the speed on a constant slope.)"""
+    (The limited window is the first second: left longer, the rover rolls back onto the flat,
+    where 0.15 N m drives it at the commanded speed again. speed_ki is not used for this: the
+    speed integral is kept in torque units, so setting the gain to 0 freezes the integral torque
+    where it is, which is bumpless by design and holds the speed on a constant slope.)"""
     stack = Stack(processes, ros, course='flat:0.3,slope:15:6')
     assert ros.set_parameters('traction_controller', mode='speed_pi',
                               use_feedforward=False)['mode'].successful
@@ -249,15 +272,19 @@ def test_a_live_parameter_change_changes_the_loop_and_a_bad_one_is_refused(proce
     res = ros.set_parameters('traction_controller', speed_ki=-1.0)['speed_ki']
     assert not res.successful and res.reason
     assert ros.get_parameters('traction_controller', 'speed_ki')['speed_ki'] > 0
+    z_high = stack.truth.last.pose.pose.position.z
     assert ros.set_parameters('traction_controller', torque_limit=0.15)['torque_limit'].successful
-    stack.drive(2.0)
-    limited = _mean_speed(stack, 2.0)
+    limited = _mean_speed(stack, 1.0)
+    z_low = stack.truth.last.pose.pose.position.z
     assert ros.set_parameters('traction_controller', torque_limit=3.0)['torque_limit'].successful
     stack.drive(3.0)
     restored = _mean_speed(stack, 2.0)
+    z_end = stack.truth.last.pose.pose.position.z
     assert before == pytest.approx(0.1, abs=0.015)
-    assert limited < 0.03, (before, limited)
+    assert limited < 0.0, (before, limited)               # rolls back down the slope
+    assert z_low < z_high - 0.02, (z_high, z_low)
     assert restored == pytest.approx(0.1, abs=0.015), (before, limited, restored)
+    assert z_end > z_low + 0.05, (z_low, z_end)            # and climbs again, on the slope
 
 
 def _mean_speed(stack, seconds):
