@@ -2,7 +2,8 @@
 
 * A controller node dies (SIGKILL) mid-run. Nodes whose output the wheels cannot do without
   (traction_controller, kinematics) leave the plant without fresh torque commands: it must brake
-  the wheels within 0.3 s, and the rover resumes when the node is restarted. Nodes that only
+  the wheels within 0.3 s (of the plant's own time, which it keeps in step with the wall clock),
+  and the rover resumes when the node is restarted. Nodes that only
   refine the control (contact_angle_estimator, torque_optimizer) leave it under control with
   their inputs marked stale: no runaway, and their output is used again after a restart. No
   other node crashes either way.
@@ -83,30 +84,35 @@ def test_killing_a_node_the_wheels_need_brakes_them_within_0p3_s(processes, ros,
     stack.drive(4.0)
     assert stack.speed_now() > 0.05, processes.logs()
     n_truth = len(stack.truth)
+    kill_sim = stamp(stack.truth.last)    # the plant's time at the kill, or a little before
     kill_wall = time.monotonic()
     os.kill(processes.procs[victim].pid, signal.SIGKILL)
     processes.procs[victim].proc.wait(5)
-    stack.drive(1.0)
-    # the plant publishes its diagnostics at once when it starts holding or releasing
-    held_at = None
-    seen = []      # what the plant said after the kill: the evidence when this fails
-    for t_wall, msg in zip(diag.times, diag.messages):
-        for s in msg.status:
-            values = {kv.key: kv.value for kv in s.values}
-            if s.name == 'plant' and t_wall > kill_wall:
-                seen.append((round(t_wall - kill_wall, 3), values.get('sim_time'),
-                             values.get('holding'), s.message))
-                if values.get('holding') == 'True':
-                    held_at = t_wall
-                    break
-        if held_at is not None:
-            break
-    evidence = f'plant statuses after the kill (wall s, sim s, holding, message): {seen}; ' + \
-        _truth_flow(stack.truth, n_truth, kill_wall)
-    assert held_at is not None, f'the plant never held after {victim} died; {evidence}'
-    print(f'{victim} killed: the plant held {held_at - kill_wall:.3f} s later (wall)')
-    assert held_at - kill_wall < 0.3, \
-        f'held {held_at - kill_wall:.2f} s after {victim} died; {evidence}'
+    # The plant says at once when it starts holding, with its own time (sim_time, which it keeps
+    # in step with the wall clock). The 0.3 s is about that time: the brake is the plant's, and
+    # its report can reach an observer late. Here a SIGKILLed node once held up every delivery
+    # from the plant to the other processes for 1.0 s (Fast DDS shared-memory transport) while
+    # the plant ran, and held, on time.
+    held, seen = None, []    # seen: what the plant said after the kill, the evidence on failure
+    deadline = time.monotonic() + 5.0
+    while held is None and time.monotonic() < deadline:
+        stack.drive(0.1)
+        seen = _plant_statuses_since(diag, kill_wall)
+        held = next(((w, sim) for w, sim, holding, _ in seen if holding == 'True'), None)
+    evidence = (f'plant statuses after the kill at sim {kill_sim:.2f} s (wall s after the kill, '
+                f'sim s, holding, message): {seen}; '
+                + _truth_flow(stack.truth, n_truth, kill_wall))
+    assert held is not None, f'the plant never held after {victim} died; {evidence}'
+    held_wall, held_sim = held
+    print(f'{victim} killed: the plant held {held_sim - kill_sim:.3f} s later (its time); '
+          f'the report arrived {held_wall:.3f} s after the kill (wall)')
+    assert held_sim - kill_sim < 0.3, \
+        f'held {held_sim - kill_sim:.2f} s after {victim} died; {evidence}'
+    # and the rover stands still: ground truth 0.2 s (plant time) into the hold
+    deadline = time.monotonic() + 5.0
+    while stamp(stack.truth.last) < held_sim + 0.2 and time.monotonic() < deadline:
+        stack.drive(0.1)
+    assert stamp(stack.truth.last) >= held_sim + 0.2, 'no ground truth after the hold'
     assert abs(stack.speed_now()) < 0.01, 'the rover still moves while held'
     assert sorted(stack.alive()) == sorted(n for n in NODES if n != victim)
     processes.start_node(victim, params_files=[_config(victim)])
@@ -146,6 +152,19 @@ def test_killing_a_refining_node_degrades_without_runaway(processes, ros, victim
         stack.drive(0.2)
     print(f'{topic}: {len(out)} messages {time.monotonic() - back:.2f} s after the restart')
     assert len(out) > 10, f'{topic} did not come back after the restart'
+
+
+def _plant_statuses_since(diag, t0):
+    """(wall s after ``t0``, sim_time s, holding, message) of each plant status received since
+    wall time ``t0``."""
+    out = []
+    for t_wall, msg in zip(diag.times, diag.messages):
+        for s in msg.status:
+            if s.name == 'plant' and t_wall > t0:
+                values = {kv.key: kv.value for kv in s.values}
+                out.append((round(t_wall - t0, 3), float(values.get('sim_time', 'nan')),
+                            values.get('holding'), s.message))
+    return out
 
 
 def _truth_flow(truth, start, t0):
