@@ -36,6 +36,22 @@ def test_settles_on_flat_ground_with_the_weight_on_six_wheels(model):
         assert c.body_contacts == 0
 
 
+def test_no_temporary_urdf_outlives_loading(model, tmp_path, monkeypatch):
+    """The URDF goes through a temporary file only while pybullet loads it (also on reset), so a
+    plant killed mid-run leaves nothing in the temporary directory."""
+    import tempfile
+    monkeypatch.setattr(tempfile, 'tempdir', str(tmp_path))
+    plant = make(model)
+    try:
+        assert plant.body >= 0 and list(tmp_path.iterdir()) == []
+        plant.reset()
+        plant.advance(0.1)
+        assert plant.contacts().in_contact.all()
+        assert list(tmp_path.iterdir()) == []
+    finally:
+        plant.close()
+
+
 def test_normal_coherence_tells_one_contact_from_two(model):
     """A wheel on the floor touches at one place (coherence 1); pushed against a wall taller
     than its radius it touches the floor and the wall (normals 90 deg apart: about 0.71),
