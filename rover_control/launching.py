@@ -58,10 +58,19 @@ def claim_ros_domain(lo: int = 1, hi: int = 100) -> DomainClaim:
 
 
 def ros_env(domain_id: int, base: Optional[Mapping[str, str]] = None) -> dict:
-    """Environment for a child: the domain, localhost-only discovery, unbuffered output."""
+    """Environment for a child: the domain, localhost-only discovery, Fast DDS over UDP,
+    unbuffered output.
+
+    UDP over the loopback, not Fast DDS's shared-memory transport, unless the caller's
+    environment sets ``FASTDDS_BUILTIN_TRANSPORTS``: with shared memory (Fast DDS 2.14, as in
+    these wheels) a SIGKILLed process can leave the others unable to talk to the node restarted
+    in its place (eProsima/Fast-DDS#5053, #5469). A fault test saw it here: a restarted
+    torque_optimizer joined the graph but got no input for 30 s. UDP cost 0.1 ms of median
+    latency and 7% more CPU in ``rover_bench pipeline`` at 100 Hz."""
     env = dict(os.environ if base is None else base)
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
     env['PYTHONUNBUFFERED'] = '1'
     env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
     return env
