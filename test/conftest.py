@@ -1,7 +1,15 @@
 """Shared fixtures. DDS hygiene: this test session holds a ROS_DOMAIN_ID no other run on the
 machine holds, discovery stays on localhost, and every process a test starts is stopped by PID
-in a finally block (the ``processes`` fixture)."""
+in a finally block (the ``processes`` fixture).
 
+No full garbage collection during a test, one after each test that talks to nodes instead: the
+tests record thousands of messages, and a full collection over them stopped this process, the
+observer, for 0.26 s in a 150 s probe (beside a 100 Hz ticker process, whose messages stopped
+arriving for exactly as long); a 1 s stall in a CI run was most likely the same. The nodes ran
+on time and their messages arrived late, which timed tests took for late nodes. Young objects
+are still collected as usual."""
+
+import gc
 import os
 
 import pytest
@@ -11,6 +19,9 @@ from rover_control.launching import claim_ros_domain, ProcessGroup, ros_env
 # Before anything initialises rclpy: the whole session (and its children) use this domain.
 _DOMAIN = claim_ros_domain()
 os.environ.update(ros_env(_DOMAIN.domain_id))
+
+_threshold0, _threshold1, _ = gc.get_threshold()
+gc.set_threshold(_threshold0, _threshold1, 1_000_000)   # no automatic full collection
 
 
 @pytest.fixture(scope='session')
@@ -39,6 +50,7 @@ def ros(rclpy_session):
         yield client
     finally:
         client.close()
+        gc.collect()    # the full collection held back during the test (module docstring)
 
 
 @pytest.fixture

@@ -90,9 +90,9 @@ def test_killing_a_node_the_wheels_need_brakes_them_within_0p3_s(processes, ros,
     processes.procs[victim].proc.wait(5)
     # The plant says at once when it starts holding, with its own time (sim_time, which it keeps
     # in step with the wall clock). The 0.3 s is about that time: the brake is the plant's, and
-    # its report can reach an observer late. Here, now and then, this test's recorders got the
-    # plant's messages 1-2.4 s late, after a kill (README, "The plant"), while the plant ran
-    # and held on time.
+    # its report can reach an observer late: this process once got it 1 s late while the plant
+    # held on time, most likely stopped by its own garbage collection (conftest.py, README
+    # "The plant").
     held, seen = None, []    # seen: what the plant said after the kill, the evidence on failure
     deadline = time.monotonic() + 5.0
     while held is None and time.monotonic() < deadline:
