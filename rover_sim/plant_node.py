@@ -135,6 +135,13 @@ def sim_time_msg(t: float):
     return Time(nanoseconds=int(round(t * 1e9))).to_msg()
 
 
+def fitting_time_step(control_rate: float, time_step: float) -> float:
+    """The largest physics step (s) at most ``time_step`` (s) of which one control period
+    (1 / ``control_rate``, Hz) is a whole number."""
+    period = 1.0 / control_rate
+    return period / max(1, math.ceil(period / time_step - 1e-6))
+
+
 def check_period(v) -> Optional[str]:
     """Why ``control_rate`` and ``time_step`` don't fit, or None: each control period must be a
     whole number of physics steps, else periods alternate between n and n + 1 steps and the
@@ -143,10 +150,10 @@ def check_period(v) -> Optional[str]:
     steps = period / v.time_step
     if round(steps) >= 1 and abs(steps - round(steps)) <= 1e-6 * steps:
         return None
-    n = max(1, math.ceil(steps - 1e-6))
+    fit = fitting_time_step(v.control_rate, v.time_step)
     return (f'the control period 1/control_rate = {1e3 * period:g} ms is not a whole number '
             f'of time_step = {1e3 * v.time_step:g} ms physics steps ({steps:.3g}): use '
-            f'time_step {period / n:.6g} s (the period / {n})')
+            f'time_step {fit:.6g} s (the period / {round(period / fit)})')
 
 
 def make_terrain(v) -> Terrain:

@@ -13,6 +13,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from rover_control.geometry import load_rover
 from rover_control.wheel_msgs import wheel_array
+from rover_sim.plant_node import fitting_time_step
 
 MODEL = load_rover('rover_6w.yaml')
 WHEELS = MODEL.wheel_names
@@ -138,6 +139,13 @@ def test_bad_start_up_parameters_exit_with_a_reason(processes, ros, config_dir):
     proc.proc.wait(30)
     assert proc.returncode == 2
     assert 'unknown feature' in proc.log_text()
+
+
+def test_fitting_time_step_is_the_largest_that_divides_the_period():
+    assert fitting_time_step(100.0, 0.0025) == pytest.approx(0.0025)
+    assert fitting_time_step(250.0, 0.0025) == pytest.approx(0.002)
+    assert fitting_time_step(150.0, 0.0025) == pytest.approx(1.0 / 450.0)
+    assert fitting_time_step(400.0, 0.01) == pytest.approx(0.0025)   # never above the period
 
 
 def test_a_control_period_of_uneven_steps_is_refused(processes, ros, config_dir):

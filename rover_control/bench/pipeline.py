@@ -76,8 +76,9 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
     from rover_control.ros_client import RosClient
     from rover_control.scenario import NODES, start_stack
 
+    from rover_sim.plant_node import fitting_time_step
     # the plant's default step or the next smaller one that divides the control period
-    time_step = (1.0 / rate) / math.ceil((1.0 / rate) / 0.0025 - 1e-9)
+    time_step = fitting_time_step(rate, 0.0025)
     overrides = {'plant': {'terrain': 'course', 'terrain_course': COURSE,
                            'control_rate': float(rate), 'time_step': time_step,
                            'real_time_factor': 0.0 if lockstep else 1.0,
