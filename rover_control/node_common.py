@@ -135,10 +135,14 @@ class Diagnostics:
     ``update(level, message, **values)`` sets the current status; ``reject(kind, reason)``
     counts a rejected input, logs it (throttled) and keeps the last reason; both publish at once
     when the level changes, otherwise ``publish()`` runs at ``period`` s on the node's clock.
+    ``refresh``, if given, returns values (a dict) that are costly to compute every control
+    period; they are computed only when a status is published.
     """
 
-    def __init__(self, node: Node, hardware_id: str = 'rover', period: float = 1.0):
+    def __init__(self, node: Node, hardware_id: str = 'rover', period: float = 1.0,
+                 refresh=None):
         self._node = node
+        self._refresh = refresh
         self._pub = node.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.name = f'{node.get_name()}'
         self.hardware_id = hardware_id
@@ -163,6 +167,8 @@ class Diagnostics:
                                         throttle_duration_sec=1.0)
 
     def status(self) -> DiagnosticStatus:
+        if self._refresh is not None:
+            self.values.update(self._refresh())
         s = DiagnosticStatus(level=self.level, name=self.name, message=self.message,
                              hardware_id=self.hardware_id)
         kv = [KeyValue(key=k, value=_fmt(v)) for k, v in self.values.items()]

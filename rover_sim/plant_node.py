@@ -205,7 +205,8 @@ class PlantNode(Node):
         self.pub_imu = self.create_publisher(Imu, 'imu', 10)
         self.pub_odom = self.create_publisher(Odometry, 'ground_truth/odom', 10)
         self.pub_contacts = self.create_publisher(JointState, 'ground_truth/contacts', 10)
-        self.diag = Diagnostics(self)
+        # the loop figures sort 2000 latencies: only for a status that goes out
+        self.diag = Diagnostics(self, refresh=self.loop_figures)
         self.create_subscription(JointState, 'wheel_torque_cmd', self._on_torque, 10)
         self.create_subscription(JointState, 'steering_cmd', self._on_steering, 10)
 
@@ -234,6 +235,7 @@ class PlantNode(Node):
             f'{v.real_time_factor:g}{", lockstep" if v.lockstep else ""}')
         self._executor = None        # the executor run_loop spins while it waits
         self._reported_holding = None   # the holding state diagnostics last said at once
+        self._imu_cov = None            # (config, covariances) of the last imu
         self._publish_state()
 
     def realtime_priority_waived(self):
@@ -398,12 +400,13 @@ class PlantNode(Node):
             pub.publish(msg)
 
     def _publish_state(self):
+        """This period's state. The two messages the traction controller's tick waits for,
+        joint_states and then imu, go first; /clock and the ground truth after them, off the
+        loop's critical path (``rover_bench pipeline`` times it from the joint_states)."""
         p = self.plant
         t = p.time
         stamp = sim_time_msg(t)
         v = self.params.values
-        clock = Clock(clock=stamp)
-        self.pub_clock.publish(clock)
 
         js = p.joint_state()
         msg = JointState()
@@ -415,21 +418,20 @@ class PlantNode(Node):
         self.pub_joints.publish(msg)
 
         imu = p.imu()
-        cfg = p.config
         im = Imu()
         im.header.stamp = stamp
         im.header.frame_id = v.base_frame
-        im.orientation = Quaternion(x=imu.orientation[0], y=imu.orientation[1],
-                                    z=imu.orientation[2], w=imu.orientation[3])
-        im.angular_velocity = Vector3(x=imu.angular_velocity[0], y=imu.angular_velocity[1],
-                                      z=imu.angular_velocity[2])
-        im.linear_acceleration = Vector3(x=imu.linear_acceleration[0],
-                                         y=imu.linear_acceleration[1],
-                                         z=imu.linear_acceleration[2])
-        im.orientation_covariance = _diag3(cfg.orientation_noise ** 2)
-        im.angular_velocity_covariance = _diag3(cfg.gyro_noise ** 2 + cfg.gyro_bias ** 2)
-        im.linear_acceleration_covariance = _diag3(cfg.accel_noise ** 2 + cfg.accel_bias ** 2)
+        q, w, a = (imu.orientation.tolist(), imu.angular_velocity.tolist(),
+                   imu.linear_acceleration.tolist())
+        im.orientation = Quaternion(x=q[0], y=q[1], z=q[2], w=q[3])
+        im.angular_velocity = Vector3(x=w[0], y=w[1], z=w[2])
+        im.linear_acceleration = Vector3(x=a[0], y=a[1], z=a[2])
+        (im.orientation_covariance, im.angular_velocity_covariance,
+         im.linear_acceleration_covariance) = self._imu_covariances(p.config)
         self.pub_imu.publish(im)
+
+        clock = Clock(clock=stamp)
+        self.pub_clock.publish(clock)
 
         base = p.base_state()
         od = Odometry()
@@ -450,7 +452,7 @@ class PlantNode(Node):
         contacts = wheel_array(self.wheel_names, stamp, v.world_frame, position=c.angle,
                                velocity=c.in_contact.astype(float), effort=c.normal_force)
         self.pub_contacts.publish(contacts)
-        self._last_msgs = ((self.pub_clock, clock), (self.pub_joints, msg), (self.pub_imu, im),
+        self._last_msgs = ((self.pub_joints, msg), (self.pub_imu, im), (self.pub_clock, clock),
                            (self.pub_odom, od), (self.pub_contacts, contacts))
         self._published_stamp = t
         self._sent_wall[round(t, 6)] = sent
@@ -458,6 +460,15 @@ class PlantNode(Node):
             for key in sorted(self._sent_wall)[:250]:
                 del self._sent_wall[key]
         self._update_diagnostics(v, c)
+
+    def _imu_covariances(self, cfg) -> tuple:
+        """The imu's three covariance matrices (row-major 3x3) from the noise settings,
+        computed again only when the plant's config changes (a live noise parameter)."""
+        if self._imu_cov is None or self._imu_cov[0] is not cfg:
+            self._imu_cov = (cfg, (_diag3(cfg.orientation_noise ** 2),
+                                   _diag3(cfg.gyro_noise ** 2 + cfg.gyro_bias ** 2),
+                                   _diag3(cfg.accel_noise ** 2 + cfg.accel_bias ** 2)))
+        return self._imu_cov[1]
 
     def _update_diagnostics(self, v, contacts):
         p = self.plant
@@ -477,7 +488,7 @@ class PlantNode(Node):
         self.diag.update(level, message, sim_time=p.time, holding=p.holding,
                          torque_clamped_commands=self.clamped,
                          brake_requests=self.brake_requests,
-                         lockstep_missed=self.missed_lockstep, **self.loop_figures(),
+                         lockstep_missed=self.missed_lockstep,
                          wheels_in_contact=int(contacts.in_contact.sum()),
                          body_contacts=contacts.body_contacts, friction=p.config.friction)
         # Holding or releasing is reported at once, also when the level stays the same (WARN
