@@ -557,13 +557,60 @@ class QuasiStaticModel:
         matrix[:3] = dirs.T
         matrix[3:6] = moments.T
         matrix[6:] = basis_t @ g_cols
-        rhs = np.empty(matrix.shape[0])
+        return Equilibrium(matrix=matrix, rhs=self._load_rhs(geo, load), rows=self.rows,
+                           pattern=self._pattern, frames=frames, load=load, up=up,
+                           total_mass=self.total_mass, wheel_radius=self.radius)
+
+    def _load_rhs(self, geo, load: np.ndarray) -> np.ndarray:
+        """The equilibrium's right-hand side: minus the load's wrench (about base_link) and
+        minus its generalised forces on the independent passive freedoms."""
+        basis_t = geo['basis_t']
+        rhs = np.empty(6 + basis_t.shape[0])
         rhs[:3] = -self.total_mass * load
         rhs[3:6] = -_cross(geo['m_com_sum'], load)
         rhs[6:] = -(basis_t @ (geo['axis_x_arm'] @ load))
-        return Equilibrium(matrix=matrix, rhs=rhs, rows=self.rows, pattern=self._pattern,
-                           frames=frames, load=load, up=up, total_mass=self.total_mass,
-                           wheel_radius=self.radius)
+        return rhs
+
+    def point_equilibrium(self, q: Mapping[str, float], links: Sequence[str], points,
+                          directions, up: Sequence[float] = (0.0, 0.0, 1.0),
+                          load: Optional[Sequence[float]] = None) -> tuple:
+        """The same equilibrium rows for unit forces anywhere on the rover: column k is a unit
+        force along ``directions[k]`` applied at ``points[k]`` (base_link, m) on link
+        ``links[k]``, any link (a wheel touching at two places, a bogie resting on a step
+        edge). Its passive rows are ``a_j . ((c - o_j) x d)`` for each passive joint j above
+        the link, as in ``equilibrium``, whose matrix this gives for the wheels' own contact
+        points and frames (tested).
+
+        Returns (matrix (6 + passive freedoms, k), rhs): ``matrix @ f = rhs`` for the force
+        magnitudes f (N) along the columns, with the load (default gravity along -up) on the
+        right.
+        """
+        up = _unit(up, 'up')
+        load = -GRAVITY * up if load is None else np.asarray(load, dtype=float).reshape(3)
+        if not np.isfinite(load).all():
+            raise QuasiStaticError(f'load {load!r} is not finite')
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        dirs = np.asarray(directions, dtype=float).reshape(-1, 3)
+        if not (len(links) == len(points) == len(dirs)):
+            raise QuasiStaticError(f'{len(links)} links, {len(points)} points and '
+                                   f'{len(dirs)} directions: need one of each per column')
+        if not (np.isfinite(points).all() and np.isfinite(dirs).all()):
+            raise QuasiStaticError('points and directions must be finite')
+        unknown = sorted({name for name in links if name not in self._link_index})
+        if unknown:
+            raise QuasiStaticError(f'unknown links {unknown}')
+        geo = self._q_geometry(self._poses(q))
+        cols = np.array([self._link_index[name] for name in links], dtype=int)
+        moments = _cross(points, dirs)
+        moves = self._below_passive[:, cols]
+        g_cols = (geo['axes'] @ moments.T - geo['axis_x_origin'] @ dirs.T) * moves
+        matrix = np.vstack([dirs.T, moments.T, geo['basis_t'] @ g_cols])
+        return matrix, self._load_rhs(geo, load)
+
+    def wheel_axles_and_centres(self, q: Mapping[str, float]) -> tuple:
+        """Wheel axles (unit) and centres (m), (n, 3) each, base_link, at joint angles q."""
+        geo = self._q_geometry(self._poses(q))
+        return geo['axle'], geo['centre']
 
     def equilibrium_by_point_jacobian(self, q: Mapping[str, float],
                                       contact_angles: Sequence[float],

@@ -180,9 +180,10 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str],
     """Run ``sc``; returns the summary dict (and writes ``<name>.csv``, ``<name>.png`` unless
     ``outputs`` is false; the recorded table is then in ``summary['table']``).
 
-    ``contacts_hook(stamp, sample)``, in-process only: called every period with the state's
-    stamp (s) and the plant's full truth ``rover_sim.plant.ContactSample`` of that period
-    (more than ``ground_truth/contacts`` carries, e.g. ``normal_coherence``).
+    ``contacts_hook(stamp, plant)``, in-process only: called every period with the state's
+    stamp (s) and the ``rover_sim.plant.RoverPlant`` just stepped, for the truth
+    ``ground_truth/contacts`` does not carry (``plant.contacts()``, e.g. ``normal_coherence``;
+    ``plant.contact_points()``).
 
     With ``sc.transport == 'processes'`` rclpy must be initialised and ROS_DOMAIN_ID set by the
     caller (``client``, a RosClient, and ``group``, a ProcessGroup, may be given to reuse them);
@@ -249,7 +250,7 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str],
             if sc.transport != 'inprocess':
                 raise ValueError('contacts_hook needs the inprocess transport')
             io.subscribe('ground_truth/contacts', JointState,
-                         lambda m: contacts_hook(_stamp(m), io.stack.plant.plant.contacts()))
+                         lambda m: contacts_hook(_stamp(m), io.stack.plant.plant))
 
         io.start(overrides, sc.nodes)
         if not io.wait_for(lambda: rec['truth'].last is not None, 90.0):

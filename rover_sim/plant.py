@@ -161,6 +161,27 @@ class ContactSample:
     normal_coherence: Optional[np.ndarray] = None
 
 
+@dataclass(frozen=True)
+class ContactPoint:
+    """One of pybullet's contact points between a rover link and the ground, after the last
+    physics step, in base_link (m; unit normal from the ground into the rover).
+
+    link: the rover link's name; wheel: its wheel index (wheel order), or -1 for any other
+    link; normal_force: N, pybullet's, of that step; distance: m, pybullet's contact distance
+    (negative: penetrating; positive: a point within the collision margin, not yet touching);
+    velocity: (3,) m/s, the rover's material point there relative to the (fixed) ground, in
+    base_link axes (its part along the ground is how fast the link slides over it).
+    """
+
+    link: str
+    wheel: int
+    point: np.ndarray
+    normal: np.ndarray
+    normal_force: float
+    distance: float
+    velocity: np.ndarray
+
+
 @dataclass
 class CommandReport:
     """What became of a command: the values applied and which were clamped."""
@@ -275,6 +296,9 @@ class RoverPlant:
         self._steer_lo = np.array([m.joints[w.steering].lower for w in self._steer_wheels])
         self._steer_hi = np.array([m.joints[w.steering].upper for w in self._steer_wheels])
         self._link_wheel = {self._index[w.joint]: k for k, w in enumerate(m.wheels)}
+        self._link_names = {i: m.joints[name].child if name in m.joints else name
+                            for name, i in self._index.items()}
+        self._link_names[-1] = m.root
         self._wheel_axes = np.array([m.joints[w.joint].axis for w in m.wheels])
         dyn = c.getDynamicsInfo(self.body, -1)
         self._base_com_local = np.array(dyn[3])
@@ -606,6 +630,39 @@ class RoverPlant:
         first call after the period (ask every period for the last-in-contact angles to
         track)."""
         return self._contacts_from_acc()
+
+    def contact_points(self) -> list:
+        """Every contact point of the rover with the ground after the last physics step
+        (``ContactPoint``, base_link frame): what a quasi-static model of more than one
+        contact per wheel, or of links other than wheels on the ground, needs. Asked for on
+        demand (one pybullet query), never by the control loop."""
+        base = self.base_state()
+        rot_t, origin = base.rotation.T, base.position
+        motion = {}       # link index -> (centre of mass, its velocity, angular velocity), world
+        out = []
+        for cp in pb.getContactPoints(bodyA=self.body, physicsClientId=self._cid):
+            if cp[2] not in self._ground_set:
+                continue
+            link = cp[3]
+            if link not in motion:
+                if link < 0:
+                    com = pb.getBasePositionAndOrientation(self.body,
+                                                           physicsClientId=self._cid)[0]
+                    v, w = pb.getBaseVelocity(self.body, physicsClientId=self._cid)
+                else:
+                    st = pb.getLinkState(self.body, link, computeLinkVelocity=1,
+                                         computeForwardKinematics=1, physicsClientId=self._cid)
+                    com, v, w = st[0], st[6], st[7]
+                motion[link] = (np.array(com), np.array(v), np.array(w))
+            com, v, w = motion[link]
+            on_rover = np.array(cp[5])
+            out.append(ContactPoint(link=self._link_names[link],
+                                    wheel=self._link_wheel.get(link, -1),
+                                    point=rot_t @ (np.array(cp[6]) - origin),
+                                    normal=rot_t @ np.array(cp[7]), normal_force=float(cp[9]),
+                                    distance=float(cp[8]),
+                                    velocity=rot_t @ (v + np.cross(w, on_rover - com))))
+        return out
 
     def joint_positions(self) -> dict:
         """Noise-free joint angles by name, rad (for tests and truth)."""

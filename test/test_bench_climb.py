@@ -1,13 +1,13 @@
-"""rover_bench climb's bound: computed over the samples the quasi-static one-contact-per-wheel
-model describes, and never above the bound over every sample."""
+"""rover_bench climb's bound: the contact-point model over the path, transients and joint
+limits set aside; the previous one-contact bound beside it."""
 
 import math
 
-import numpy as np
 import pytest
 
 from rover_control.bench import climb
 from rover_control.geometry import load_rover
+from rover_control.quasi_static import QuasiStaticModel, up_from_quaternion
 
 NAN = float('nan')
 
@@ -19,22 +19,47 @@ def test_modelled_needs_every_wheel_down_at_one_place_and_no_body_on_the_ground(
     assert not climb.modelled([1.0] * 6, 1)                           # a link touches
 
 
-def _sample(slope_deg: float, single: bool) -> dict:
+def test_a_passive_joint_near_its_stop_is_at_a_limit():
     model = load_rover()
+    upper = model.joints['left_bogie_joint'].upper
+    assert climb.at_joint_limit({'left_bogie_joint': 0.0}, model) == []
+    assert climb.at_joint_limit({'left_bogie_joint': upper - 0.01},
+                                model) == ['left_bogie_joint']
+    # steering joints have stops too, but servos hold them: not a passive reaction
+    steer = model.joints['front_left_steering_joint'].upper
+    assert climb.at_joint_limit({'front_left_steering_joint': steer}, model) == []
+
+
+def _sample(slope_deg: float, single: bool, t: float, q=None) -> dict:
+    """A path sample on a uniform slope: one contact per wheel where the model puts it."""
+    model = load_rover()
+    qs = QuasiStaticModel(model)
     half = math.radians(slope_deg) / 2
-    return {'q': {j: 0.0 for j in model.movable_joints},
-            'angles': [math.radians(slope_deg)] * 6, 'in_contact': [True] * 6,
-            # REP 103: nose up on an upslope is a negative pitch about y
-            'orientation': [0.0, -math.sin(half), 0.0, math.cos(half)],
-            'modelled': single}
+    q = q or {j: 0.0 for j in model.movable_joints}
+    # REP 103: nose up on an upslope is a negative pitch about y
+    quat = [0.0, -math.sin(half), 0.0, math.cos(half)]
+    angles = [math.radians(slope_deg)] * 6
+    fr = qs.contact_frames(q, angles, up_from_quaternion(quat))
+    points = [{'link': w.link, 'wheel': i, 'point': fr.point[i].tolist(),
+               'normal': fr.normal[i].tolist()} for i, w in enumerate(model.wheels)]
+    return {'t': t, 'q': q, 'angles': angles, 'in_contact': [True] * 6, 'orientation': quat,
+            'modelled': single, 'points': points, 'body_friction': 0.3}
 
 
-def test_the_bound_leaves_out_two_contact_samples():
-    path = [_sample(0.0, True), _sample(20.0, True), _sample(30.0, False)]
-    bound, bound_all, used, aside = climb._bound(path)
-    assert (used, aside) == (2, 1)
-    # the quasi-static limit of a planar slope is tan(slope) (every wheel on it)
-    assert bound == pytest.approx(math.tan(math.radians(20.0)), rel=0.02)
-    assert bound_all == pytest.approx(math.tan(math.radians(30.0)), rel=0.02)
-    assert bound <= bound_all
-    assert np.isfinite(bound)
+def test_the_bound_is_the_path_maximum_without_transients_and_joint_limits():
+    model = load_rover()
+    at_stop = {j: 0.0 for j in model.movable_joints}
+    at_stop['left_bogie_joint'] = model.joints['left_bogie_joint'].upper
+    path = [_sample(0.0, True, 0.0), _sample(20.0, True, 1.0), _sample(25.0, False, 2.0),
+            _sample(30.0, True, 3.0, q=at_stop), _sample(35.0, True, 4.0)]
+    b = climb._bound(path, friction=0.55)
+    # 35 deg needs tan(35) = 0.70 > 0.55, the friction the path was driven at: a transient
+    assert (b['used'], b['transient'], b['at_limit']) == (3, 1, 1)
+    assert b['bound'] == pytest.approx(math.tan(math.radians(25.0)), abs=3e-3)
+    assert b['worst_t'] == 2.0
+    assert b['with_transients'] == pytest.approx(math.tan(math.radians(35.0)), abs=3e-3)
+    assert b['worst_links'] == sorted(w.link for w in model.wheels)
+    # the one-contact bound uses only the samples that model describes (not the 25 deg one)
+    one, used, aside = b['one_contact']
+    assert (used, aside) == (4, 1)
+    assert one == pytest.approx(math.tan(math.radians(35.0)), rel=0.02)

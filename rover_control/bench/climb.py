@@ -6,22 +6,26 @@ feedforward), a bisection over the wheel-ground friction finds the lowest at whi
 stack (the five node classes, rover_control.inprocess: the same code as the processes, wired
 without DDS, lock-step) gets the rover across at ``--speed``.
 
-The quasi-static bound of an obstacle is the lowest friction at which ANY torque distribution
-could hold the rover at every configuration of the climb: the torque optimiser's
-``min_friction_ratio`` (required friction s*, zero acceleration, motor limits included, wheels
-in the air carrying nothing) evaluated with the TRUE contact angles and contact flags along the
-path the rover actually took in the lowest-friction crossing (sampled every 0.1 s; the
-maximum over the path). Reported: climb / bound per obstacle and mode.
+The quasi-static bound of an obstacle is the lowest friction at which ANY contact forces and
+torque distribution could hold the rover at every configuration of the climb, taken along the
+path the rover actually took in the lowest-friction crossing (sampled every 0.1 s; the maximum
+over the path): ``rover_control.contact_bound``, the torque optimiser's ``min_friction_ratio``
+question (zero acceleration, motor limits included) asked of the contacts the plant reports,
+every pybullet contact point of every link (``RoverPlant.contact_points``), not one contact
+per wheel at a contact angle. So a wheel on the floor and against a tall step's wall at once
+touches at two places, a wheel in the air at none, and a bogie resting on the step's edge
+carries force at the plant's body friction. Reported: climb / bound per obstacle and mode.
 
-Only the samples of a quasi-static climb that model describes count: all six wheels on the
-ground (the rocker-bogie is built to keep them there; on the tall steps the configurations
-with a wheel off the ground were transients the rover passed through: the model says they
-need a friction of 1.0 to 425, and the rover crossed at 0.65 to 0.97), each at one place
-(the plant's ``normal_coherence`` >= ``COHERENCE_MIN``; a wheel pressed against a tall step's
-wall while still on the floor touches at two, and its averaged contact angle describes
-neither), and no other link on the ground. The bound over a subset of the path is at
-most the bound over all of it, so climb / bound can only overstate the ratio. How many samples
-were set aside, and the maximum over every sample, are reported per obstacle.
+Set aside, and counted: samples with a passive joint within ``LIMIT_MARGIN`` of its limit (the
+stop's reaction is not modelled), and transients, samples that need more friction than the
+path was driven at: the rover passed through them at that friction, so it was not standing in
+equilibrium there (momentum carried it; a rover rocking onto four wheels on a tall step). The
+maximum with them is printed beside the bound.
+Beside it, for comparison, the previous bound: the optimiser's own one-contact model over
+the samples it describes (all six wheels down, each at one place, the plant's
+``normal_coherence`` >= ``COHERENCE_MIN``, no other link on the ground). On the tall steps
+that model leaves out exactly the hard part of the climb (the two-contact and three-wheel
+phases), so its maximum is far below the friction any controller needs there.
 
 A physically impossible climb (no crossing at the top of the bracket) is reported as such. A
 crossing at a friction below the bound proves that the quasi-static model does not describe
@@ -39,6 +43,10 @@ import time
 
 DIAMETER = 0.12    # m, this rover's wheel diameter (checked against the rover config)
 COHERENCE_MIN = 0.99   # a wheel's |sum Fn n| / sum Fn at or above this: one contact
+TOUCHING = 1e-3        # m: contact points at most this far apart count as touching
+LIMIT_MARGIN = 0.02    # rad: a passive joint this close to a limit may rest on its stop
+BOUND_HIGH = 5.0       # the bound's bisection bracket top (friction)
+BOUND_TOLERANCE = 1e-3  # the bound's bisection resolution (friction)
 OBSTACLES = {
     'step_0.5D': 'flat:0.45,step:0.06,flat:1.0',
     'step_1.0D': 'flat:0.45,step:0.12,flat:1.0',
@@ -70,8 +78,13 @@ def _attempt(course: str, mode: str, feedforward: bool, friction: float, speed: 
                   max_time=120.0, transport='inprocess')
     contacts = {}
 
-    def hook(stamp, sample):
-        contacts[round(stamp, 4)] = (sample.normal_coherence, sample.body_contacts)
+    def hook(stamp, plant):
+        sample = plant.contacts()
+        points = [{'link': c.link, 'wheel': c.wheel, 'point': c.point.tolist(),
+                   'normal': c.normal.tolist(), 'velocity': c.velocity.tolist()}
+                  for c in plant.contact_points() if c.distance <= TOUCHING]
+        contacts[round(stamp, 4)] = (sample.normal_coherence, sample.body_contacts, points,
+                                     plant.config.body_friction)
     summary = run_scenario(sc, '/tmp/rover_bench_climb', outputs=False,
                            contacts_hook=hook if keep_path else None)
     table = summary.pop('table')
@@ -88,10 +101,25 @@ def modelled(coherence, body_contacts: int) -> bool:
     return body_contacts == 0 and all(c >= COHERENCE_MIN for c in coherence)   # NaN: False
 
 
+def at_joint_limit(q: dict, model) -> list:
+    """The passive joints within ``LIMIT_MARGIN`` of a limit in ``q`` (their stops can carry a
+    torque the quasi-static models leave out)."""
+    out = []
+    for name, joint in model.joints.items():
+        if joint.kind != 'passive' or name not in q:
+            continue
+        lo = joint.lower if joint.lower is not None else -math.inf
+        hi = joint.upper if joint.upper is not None else math.inf
+        if q[name] <= lo + LIMIT_MARGIN or q[name] >= hi - LIMIT_MARGIN:
+            out.append(name)
+    return out
+
+
 def _path(table, contacts: dict, every: float = 0.1) -> list:
-    """Samples of the climb for the bound: joint angles, true contact angles and flags,
-    attitude quaternion (ground truth), whether the model describes it (``contacts``:
-    {stamp: (normal_coherence, body_contacts)} from the plant), every ``every`` s."""
+    """Samples of the climb for the bound: time, joint angles, true contact angles and flags,
+    attitude quaternion (ground truth), whether the one-contact model describes it, the
+    contact points and the body friction (``contacts``: {stamp: (normal_coherence,
+    body_contacts, points, body_friction)} from the plant), every ``every`` s."""
     import numpy as np
 
     from rover_control.geometry import load_rover
@@ -106,18 +134,20 @@ def _path(table, contacts: dict, every: float = 0.1) -> list:
     out = []
     for i in keep:
         seen = contacts.get(round(float(t[i]), 4))
-        out.append({'q': dict(zip(joints, table['joint_pos'][i].tolist())),
+        out.append({'t': float(t[i]), 'q': dict(zip(joints, table['joint_pos'][i].tolist())),
                     'angles': table['angle_true'][i].tolist(),
                     'in_contact': (table['in_contact'][i] > 0.5).tolist(),
                     'orientation': table['orientation'][i].tolist(),
-                    'modelled': seen is not None and modelled(*seen)})
+                    'modelled': seen is not None and modelled(*seen[:2]),
+                    'points': None if seen is None else seen[2],
+                    'body_friction': None if seen is None else seen[3]})
     return out
 
 
-def _bound(path: list) -> tuple:
-    """Max over the path's modelled samples of the least friction any torque
-    distribution needs (s*); also the max over all samples, and how many were set aside.
-    Returns (bound, bound over every sample, samples used, samples set aside)."""
+def one_contact_bound(path: list) -> tuple:
+    """The torque optimiser's ``min_friction_ratio`` (one contact per wheel, true contact
+    angles) over the path's samples that model describes (``modelled``): the bound before the
+    contact-point model, kept beside it. Returns (max, samples used, samples set aside)."""
     import numpy as np
 
     from rover_control.geometry import load_rover
@@ -125,22 +155,64 @@ def _bound(path: list) -> tuple:
     model = load_rover()
     ff = TorqueFeedforward(model, OptimizerSettings(objective='min_friction_ratio',
                                                     friction=5.0), acceleration_weight=0.0)
-    worst, worst_all, used, aside = 0.0, 0.0, 0, 0
+    worst, used, aside = 0.0, 0, 0
     for sample in path:
+        if not sample['modelled']:
+            aside += 1
+            continue
         # pybullet's contact point of a wheel pressed against a vertical wall can sit a hair
         # below the wheel centre (angle just past pi/2): that is the wall, pi/2.
         angles = np.clip(sample['angles'], -0.5 * math.pi, 0.5 * math.pi)
         sol = ff(sample['q'], angles, sample['orientation'], None,
                  in_contact=sample['in_contact'])
-        if not math.isfinite(sol.required_friction):
-            continue
-        worst_all = max(worst_all, sol.required_friction)
-        if sample['modelled']:
+        if math.isfinite(sol.required_friction):
             worst = max(worst, sol.required_friction)
             used += 1
-        else:
-            aside += 1
-    return worst, worst_all, used, aside
+    return worst, used, aside
+
+
+def _bound(path: list, friction: float) -> dict:
+    """The quasi-static bound along a path driven at wheel friction ``friction``: the max over
+    its samples of the least wheel friction at which any contact forces hold the rover with
+    the contacts the plant reported (``rover_control.contact_bound``: every contact point of
+    every link, body links at the plant's body friction, motor limits, gravity only).
+
+    Set aside, and counted: samples with a passive joint at a limit (the stop's reaction is
+    not modelled), and transients, samples that need more than ``friction`` (the rover passed
+    through them at ``friction``, so it was not standing in equilibrium there: momentum
+    carried it; infinite when nothing can hold it). Returns {'bound', 'worst_t' (s),
+    'worst_links', 'used', 'at_limit', 'transient', 'with_transients' (the max over those
+    too, inf when one cannot be held at all), 'one_contact': (max, used, set aside)}."""
+    from types import SimpleNamespace
+
+    from rover_control.contact_bound import least_wheel_friction
+    from rover_control.geometry import load_rover
+    from rover_control.quasi_static import QuasiStaticModel, up_from_quaternion
+    model = load_rover()
+    qs = QuasiStaticModel(model)
+    out = {'bound': 0.0, 'worst_t': None, 'worst_links': [], 'used': 0, 'at_limit': 0,
+           'transient': 0, 'with_transients': 0.0}
+    for sample in path:
+        if not sample.get('points'):
+            continue
+        if at_joint_limit(sample['q'], model):
+            out['at_limit'] += 1
+            continue
+        points = [SimpleNamespace(**p) for p in sample['points']]
+        mu = least_wheel_friction(qs, sample['q'], points,
+                                  up_from_quaternion(sample['orientation']),
+                                  model.wheel_torque_limit, sample['body_friction'],
+                                  high=BOUND_HIGH, tolerance=BOUND_TOLERANCE)
+        out['with_transients'] = max(out['with_transients'], mu)
+        if mu > friction + BOUND_TOLERANCE:
+            out['transient'] += 1
+            continue
+        out['used'] += 1
+        if mu > out['bound']:
+            out.update(bound=mu, worst_t=sample.get('t'),
+                       worst_links=sorted({p.link for p in points}))
+    out['one_contact'] = one_contact_bound(path)
+    return out
 
 
 def _bisect(name: str, course: str, mode_name: str, args, report) -> dict:
@@ -183,10 +255,18 @@ def _worker(mode_name: str, names: list, args, queue):
                 res = _bisect(name, OBSTACLES[name], mode_name, args,
                               lambda text: queue.put(('progress', text)))
                 if res['crossable']:
-                    bound, bound_all, used, aside = _bound(res['path'])
-                    res['bound_from_path'] = round(bound, 4)
-                    res['bound_all_samples'] = round(bound_all, 4)
-                    res['samples_used'], res['samples_set_aside'] = used, aside
+                    b = _bound(res['path'], res['lowest'])
+                    res['bound_from_path'] = round(b['bound'], 4)
+                    res['bound_detail'] = {
+                        'path_friction': res['lowest'],
+                        'worst_t_s': b['worst_t'], 'worst_links': b['worst_links'],
+                        'samples_used': b['used'], 'samples_at_joint_limit': b['at_limit'],
+                        'samples_transient': b['transient'],
+                        'bound_with_transients': round(b['with_transients'], 4)
+                        if math.isfinite(b['with_transients']) else None,
+                        'one_contact_bound': round(b['one_contact'][0], 4),
+                        'one_contact_samples_used': b['one_contact'][1],
+                        'one_contact_samples_set_aside': b['one_contact'][2]}
                 res.pop('path', None)
                 queue.put(('result', res))
             except Exception as exc:  # noqa: BLE001 - surface it in the parent
@@ -253,9 +333,7 @@ def run(args):
         b = bounds.get(name)
         row += f'{b:>8.3f}' if b is not None else f'{"-":>8}'
         src = provenance.get(name, {})
-        entry = {'bound': b, 'bound_all_samples': src.get('bound_all_samples'),
-                 'samples_used': src.get('samples_used'),
-                 'samples_set_aside': src.get('samples_set_aside')}
+        entry = {'bound': b, **src.get('bound_detail', {})}
         for m in modes:
             r = next((x for x in results if x['obstacle'] == name and x['mode'] == m), None)
             if r is None or not r['crossable']:
@@ -275,10 +353,16 @@ def run(args):
                                 and min(crossed) >= b - args.tolerance)
         if b is not None and crossed and not entry['bound_valid']:
             row += '   bound invalid: crossed below it'
-        if src.get('samples_set_aside'):
-            row += (f'   ({src["samples_set_aside"]} of '
-                    f'{src["samples_set_aside"] + src["samples_used"]} samples set aside; '
-                    f'with them {src["bound_all_samples"]:.3f})')
+        if 'one_contact_bound' in entry and entry['worst_t_s'] is not None:
+            with_t = entry['bound_with_transients']
+            one_total = (entry['one_contact_samples_used']
+                         + entry['one_contact_samples_set_aside'])
+            row += (f'   (worst at {entry["worst_t_s"]:.1f} s of the path at '
+                    f'{entry["path_friction"]:.3f}; {entry["samples_transient"]} transients'
+                    f' set aside, with them {"inf" if with_t is None else f"{with_t:.3f}"}; '
+                    f'{entry["samples_at_joint_limit"]} at a joint limit; one-contact model '
+                    f'{entry["one_contact_bound"]:.3f} over {entry["one_contact_samples_used"]}'
+                    f' of {one_total} samples)')
         table[name] = entry
         lines.append(row)
     ratios = [e['lq_ff']['ratio'] for e in table.values()
