@@ -63,3 +63,42 @@ def test_the_bound_is_the_path_maximum_without_transients_and_joint_limits():
     one, used, aside = b['one_contact']
     assert (used, aside) == (4, 1)
     assert one == pytest.approx(math.tan(math.radians(35.0)), rel=0.02)
+
+
+_END_TO_END = '''
+import json
+from rover_control.bench import climb
+res = climb._attempt(climb.OBSTACLES['step_0.5D'], 'lq', True, 0.8, 0.1, 10.0, True)
+path = res['path']
+b = climb._bound(path, friction=0.8)
+print(json.dumps({'crossed': res['crossed'], 'samples': len(path),
+                  'with_points': sum(1 for s in path if s['points']),
+                  'body_friction': sorted({s['body_friction'] for s in path if s['points']}),
+                  'links': sorted({p['link'] for s in path if s['points'] for p in s['points']}),
+                  'bound': b['bound'], 'transient': b['transient'], 'at_limit': b['at_limit'],
+                  'one_contact': b['one_contact'][0]}))
+'''
+
+
+def test_a_crossing_of_the_6cm_step_gives_its_bound_from_the_plants_contact_points():
+    """End to end, in-process (in a subprocess: the stack owns rclpy there): one crossing at
+    friction 0.8 records the plant's contact points along the path, and the bound from them
+    is the 6 cm step's (the bench finds the stack crossing from 0.639), below 0.8, and the
+    optimiser's one-contact bound agrees with it (only wheels touch a 6 cm step)."""
+    import json
+    import os
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, '-c', _END_TO_END], capture_output=True, text=True,
+                         timeout=300, env=os.environ)
+    assert out.returncode == 0, out.stderr[-3000:]
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    assert r['crossed']
+    assert r['with_points'] >= 0.95 * r['samples'] > 100
+    assert r['body_friction'] == [pytest.approx(0.3)]
+    assert r['links'] == sorted(w.link for w in load_rover().wheels)   # only wheels touch
+    assert 0.58 < r['bound'] < 0.7
+    # the middle wheels meeting the wall can lift the rear ones for an instant (nothing
+    # holds that: a transient); one sample or two
+    assert r['transient'] <= 2 and r['at_limit'] == 0
+    assert r['one_contact'] == pytest.approx(r['bound'], abs=0.02)
