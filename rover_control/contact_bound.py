@@ -125,7 +125,6 @@ class ContactProgram:
             tangential[rows, 3 * k + 2] = np.sin(theta)
             normal_part[rows, 3 * k] = -1.0
         wheel_rows = np.repeat(on_wheel, facets)
-        self._tangential = tangential
         self._wheel_normal = normal_part * wheel_rows[:, None]
         self._body_part = tangential + body_friction * normal_part * (~wheel_rows)[:, None]
         # motor torque rows: Gamma_i = -a_i . sum (p_c - centre_i) x F_c

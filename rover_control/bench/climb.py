@@ -9,28 +9,32 @@ without DDS, lock-step) gets the rover across at ``--speed``.
 The quasi-static bound of an obstacle is the lowest friction at which ANY contact forces and
 torque distribution could hold the rover at every configuration of the climb, taken along the
 path the rover actually took in the lowest-friction crossing (sampled every 0.1 s; the maximum
-over the path): ``rover_control.contact_bound``, the torque optimiser's ``min_friction_ratio``
-question (zero acceleration, motor limits included) asked of the contacts the plant reports,
-every pybullet contact point of every link (``RoverPlant.contact_points``), not one contact
-per wheel at a contact angle. So a wheel on the floor and against a tall step's wall at once
-touches at two places, a wheel in the air at none, and a bogie resting on the step's edge
-carries force at the plant's body friction. Reported: climb / bound per obstacle and mode.
+over the path; with several modes crossing, the path that needs least):
+``rover_control.contact_bound``, the torque optimiser's ``min_friction_ratio`` question (zero
+acceleration, motor limits included) asked of the contacts the plant reports, every pybullet
+contact point of every link (``RoverPlant.contact_points``), not one contact per wheel at a
+contact angle. So a wheel on the floor and against a tall step's wall at once touches at two
+places, a wheel in the air at none, and a bogie on the step's edge carries force at the
+plant's body friction, kinetic (against its motion) while it slides. Reported: climb / bound
+per obstacle and mode.
 
 Set aside, and counted: samples with a passive joint within ``LIMIT_MARGIN`` of its limit (the
 stop's reaction is not modelled), and transients, samples that need more friction than the
 path was driven at: the rover passed through them at that friction, so it was not standing in
 equilibrium there (momentum carried it; a rover rocking onto four wheels on a tall step). The
 maximum with them is printed beside the bound.
-Beside it, for comparison, the previous bound: the optimiser's own one-contact model over
-the samples it describes (all six wheels down, each at one place, the plant's
+
+Beside it, for comparison, the previous bound: the optimiser's own one-contact model over the
+samples it describes (all six wheels down, each at one place, the plant's
 ``normal_coherence`` >= ``COHERENCE_MIN``, no other link on the ground). On the tall steps
-that model leaves out exactly the hard part of the climb (the two-contact and three-wheel
-phases), so its maximum is far below the friction any controller needs there.
+that model leaves out exactly the hard part of the climb (a wheel at two places, wheels in the
+air, the bogies dragged over the edge), so its maximum is far below what any controller
+needs there.
 
 A physically impossible climb (no crossing at the top of the bracket) is reported as such. A
-crossing at a friction below the bound proves that the quasi-static model does not describe
-that climb (e.g. a wheel touching the wall and the top of a tall step at once, links touching
-the step, momentum): the bound is reported invalid there and the goal cannot be claimed.
+crossing at a friction below the bound (beyond the bisection's resolution) proves that the
+quasi-static model does not describe that climb: the bound is reported invalid there and the
+goal cannot be claimed.
 The modes run in two worker processes (two cores), each in its own ROS domain.
 """
 
