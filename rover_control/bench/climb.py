@@ -47,7 +47,7 @@ import time
 
 DIAMETER = 0.12    # m, this rover's wheel diameter (checked against the rover config)
 COHERENCE_MIN = 0.99   # a wheel's |sum Fn n| / sum Fn at or above this: one contact
-TOUCHING = 1e-3        # m: contact points at most this far apart count as touching
+TOUCHING = 1e-3        # m: a contact point at most this far from the ground counts as touching
 LIMIT_MARGIN = 0.02    # rad: a passive joint this close to a limit may rest on its stop
 BOUND_HIGH = 5.0       # the bound's bisection bracket top (friction)
 BOUND_TOLERANCE = 1e-3  # the bound's bisection resolution (friction)
