@@ -6,6 +6,7 @@ message; bad input gives reasons and defined output; parameters are ranged and l
 the plant node (sim time) on a 20 degree slope it follows the ground truth.
 """
 
+import bisect
 import importlib
 import math
 from pathlib import Path
@@ -286,11 +287,26 @@ def test_with_the_plant_on_a_20_degree_slope(processes, ros, config_dir):
 
     assert ros.wait_for(drive, 60.0), processes.logs()
     # every output carries a joint_states stamp (from when this test's recorder was matched:
-    # the estimator may discover the plant first)
+    # the estimator may discover the plant first). Under load this process can also miss a
+    # state the estimator got (one CI run: over UDP a lost datagram is repaired only while
+    # the plant's 10-deep history still holds it; a 0.4 s stall of this process's thread
+    # alone loses nothing, tried): an output stamp this recorder lacks must then lie inside a
+    # gap of its recording, on the plant's period grid.
     stamps = {round(stamp(m), 6) for m in js.messages}
-    recorded = [m for m in out.messages if stamp(m) >= min(stamps) - 1e-9]
+    ordered = sorted(stamps)
+    period = float(np.median(np.diff(ordered)))
+    recorded = [m for m in out.messages if stamp(m) >= ordered[0] - 1e-9]
     assert len(recorded) > 300
-    assert all(round(stamp(m), 6) in stamps for m in recorded)
+    unmatched = [round(stamp(m), 6) for m in recorded if round(stamp(m), 6) not in stamps]
+    for t in unmatched:
+        k = bisect.bisect(ordered, t)
+        assert 0 < k < len(ordered), f'output stamp {t} outside the recording'
+        before, after = ordered[k - 1], ordered[k]
+        assert after - before > 1.5 * period, (f'output stamp {t} is no joint_states stamp '
+                                               f'(recorded {before} and {after})')
+        steps = (t - before) / period
+        assert abs(steps - round(steps)) < 1e-3, f'output stamp {t} is off the period grid'
+    assert len(unmatched) <= 0.02 * len(recorded), f'{len(unmatched)} outputs unmatched'
     assert all(np.all(np.isfinite(m.position)) for m in out.messages)
     # the speed loop has engaged: 2 s after both the first estimate and the first torque
     # command (the estimator may discover the plant before this test does: until then the
