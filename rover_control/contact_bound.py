@@ -102,10 +102,9 @@ class ContactProgram:
             links += [c.link] * 3
             points += [c.point] * 3
             dirs += [n, u, v]
-        self.n_contacts = len(contacts)
         self.sliding = tuple(sliding)
         a_eq, b_eq = qs.point_equilibrium(q, links, points, dirs, up)
-        m = self.n_contacts
+        m = len(contacts)
         # kinetic friction of the sliding contacts: S_c + mu_b N_c = 0, W_c = 0
         kinetic = np.zeros((2 * len(sliding), 3 * m))
         for r, k in enumerate(sliding):
@@ -141,7 +140,6 @@ class ContactProgram:
         self._torque_rows = np.vstack([torque, -torque])
         self._torque_rhs = np.full(2 * torque.shape[0], float(torque_limit))
         self._bounds = [(0.0, None), (None, None), (None, None)] * m
-        self.solves = 0
 
     def feasible(self, mu: float) -> bool:
         """Whether some contact forces and motor torques hold the rover at wheel friction mu."""
@@ -150,7 +148,6 @@ class ContactProgram:
         b_ub = np.concatenate([np.zeros(a_fric.shape[0]), self._torque_rhs])
         res = linprog(np.zeros(a_ub.shape[1]), A_ub=a_ub, b_ub=b_ub, A_eq=self.a_eq,
                       b_eq=self.b_eq, bounds=self._bounds, method='highs')
-        self.solves += 1
         return res.status == 0
 
     def least_friction(self, high: float = 5.0, tolerance: float = 1e-3) -> float:

@@ -638,30 +638,26 @@ class RoverPlant:
         demand (one pybullet query), never by the control loop."""
         base = self.base_state()
         rot_t, origin = base.rotation.T, base.position
-        motion = {}       # link index -> (centre of mass, its velocity, angular velocity), world
+        # link index -> (a point of the link, its velocity, the link's angular velocity), world;
+        # the base's from base_state (its origin), the others' at their centre of mass
+        motion = {-1: (origin, base.linear_velocity, base.angular_velocity)}
         out = []
         for cp in pb.getContactPoints(bodyA=self.body, physicsClientId=self._cid):
             if cp[2] not in self._ground_set:
                 continue
             link = cp[3]
             if link not in motion:
-                if link < 0:
-                    com = pb.getBasePositionAndOrientation(self.body,
-                                                           physicsClientId=self._cid)[0]
-                    v, w = pb.getBaseVelocity(self.body, physicsClientId=self._cid)
-                else:
-                    st = pb.getLinkState(self.body, link, computeLinkVelocity=1,
-                                         computeForwardKinematics=1, physicsClientId=self._cid)
-                    com, v, w = st[0], st[6], st[7]
-                motion[link] = (np.array(com), np.array(v), np.array(w))
-            com, v, w = motion[link]
+                st = pb.getLinkState(self.body, link, computeLinkVelocity=1,
+                                     computeForwardKinematics=1, physicsClientId=self._cid)
+                motion[link] = (np.array(st[0]), np.array(st[6]), np.array(st[7]))
+            ref, v, w = motion[link]
             on_rover = np.array(cp[5])
             out.append(ContactPoint(link=self._link_names[link],
                                     wheel=self._link_wheel.get(link, -1),
                                     point=rot_t @ (np.array(cp[6]) - origin),
                                     normal=rot_t @ np.array(cp[7]), normal_force=float(cp[9]),
                                     distance=float(cp[8]),
-                                    velocity=rot_t @ (v + np.cross(w, on_rover - com))))
+                                    velocity=rot_t @ (v + np.cross(w, on_rover - ref))))
         return out
 
     def joint_positions(self) -> dict:
