@@ -24,6 +24,20 @@ _threshold0, _threshold1, _ = gc.get_threshold()
 gc.set_threshold(_threshold0, _threshold1, 1_000_000)   # no automatic full collection
 
 
+@pytest.fixture(scope='module')
+def model():
+    """The six-wheel rover description (config/rover_6w.yaml)."""
+    from rover_control.geometry import load_rover
+    return load_rover('rover_6w.yaml')
+
+
+@pytest.fixture(scope='module')
+def qs(model):
+    """Its quasi-static model (rover_control.quasi_static)."""
+    from rover_control.quasi_static import QuasiStaticModel
+    return QuasiStaticModel(model)
+
+
 @pytest.fixture(scope='session')
 def ros_domain():
     """The ROS_DOMAIN_ID of this test session."""

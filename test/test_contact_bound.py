@@ -9,24 +9,10 @@ import numpy as np
 import pytest
 
 from rover_control.contact_bound import ContactProgram, least_wheel_friction
-from rover_control.geometry import load_rover
-from rover_control.quasi_static import QuasiStaticError, QuasiStaticModel, up_from_quaternion
+from rover_control.quasi_static import QuasiStaticError, up_from_quaternion
 from rover_control.torque_optimizer import OptimizerSettings, TorqueFeedforward
 from rover_sim.plant import PlantConfig, RoverPlant
 from rover_sim.terrain import Terrain
-
-QUIET = dict(gyro_noise=0.0, gyro_bias=0.0, accel_noise=0.0, accel_bias=0.0,
-             orientation_noise=0.0, joint_position_noise=0.0, joint_velocity_noise=0.0)
-
-
-@pytest.fixture(scope='module')
-def model():
-    return load_rover('rover_6w.yaml')
-
-
-@pytest.fixture(scope='module')
-def qs(model):
-    return QuasiStaticModel(model)
 
 
 def _pitched_up(pitch: float) -> np.ndarray:
@@ -173,7 +159,7 @@ def test_motor_limits_and_an_unholdable_stance(qs, model):
 
 
 def test_plant_contact_points_are_in_base_link_on_each_wheel(model, qs):
-    with RoverPlant(model, Terrain('flat:30'), PlantConfig(**QUIET)) as plant:
+    with RoverPlant(model, Terrain('flat:30'), PlantConfig()) as plant:
         plant.hold()
         plant.advance(1.0)
         points = [c for c in plant.contact_points() if c.distance <= 1e-3]

@@ -10,11 +10,6 @@ from rover_control.geometry import load_rover, rover_from_dict, RoverConfigError
 from rover_control.urdf import rover_urdf
 
 
-@pytest.fixture(scope='module')
-def model():
-    return load_rover('rover_6w.yaml')
-
-
 def test_six_wheels_named_in_config_order(model):
     assert model.wheel_names == ('front_left', 'middle_left', 'rear_left',
                                  'front_right', 'middle_right', 'rear_right')

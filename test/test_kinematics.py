@@ -11,7 +11,6 @@ import math
 import numpy as np
 import pytest
 
-from rover_control.geometry import load_rover
 from rover_control.kinematics import (CommandLimits, CommandShaper, FKNoise, KinematicsError,
                                       Odometry, rotation_from_attitude, RoverKinematics,
                                       steering_settled, wheel_ground_speeds, yaw_of)
@@ -20,11 +19,6 @@ X, Y, R_W = 0.26, 0.215, 0.06     # rover_6w.yaml: corner x, half track, wheel r
 TOL = 1e-6
 # steered-wheel order: front_left, rear_left, front_right, rear_right
 # wheel order: front_left, middle_left, rear_left, front_right, middle_right, rear_right
-
-
-@pytest.fixture(scope='module')
-def model():
-    return load_rover('rover_6w.yaml')
 
 
 @pytest.fixture(scope='module')

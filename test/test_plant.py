@@ -5,17 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from rover_control.geometry import load_rover
 from rover_sim.plant import euler_from_quat, GRAVITY, PlantConfig, PlantError, RoverPlant
 from rover_sim.terrain import Terrain
 
 QUIET = dict(gyro_noise=0.0, gyro_bias=0.0, accel_noise=0.0, accel_bias=0.0,
              orientation_noise=0.0, joint_position_noise=0.0, joint_velocity_noise=0.0)
-
-
-@pytest.fixture(scope='module')
-def model():
-    return load_rover('rover_6w.yaml')
 
 
 def make(model, course='flat:30', **kw):

@@ -19,7 +19,7 @@ import pytest
 from scipy.optimize import linprog
 import yaml
 
-from rover_control.geometry import load_rover, rover_from_dict
+from rover_control.geometry import rover_from_dict
 from rover_control.quasi_static import (load_per_unit_mass, QuasiStaticError, QuasiStaticModel,
                                         up_from_quaternion)
 from rover_control.resources import config_path
@@ -52,16 +52,6 @@ def _variant(scale_x: float, scale_z: float, body_mass: float, com_x: float):
                 box = shape['box']
                 box['xyz'] = [box['xyz'][0] + com_x, box['xyz'][1], box['xyz'][2]]
     return rover_from_dict(cfg, source='variant')
-
-
-@pytest.fixture(scope='module')
-def model():
-    return load_rover('rover_6w.yaml')
-
-
-@pytest.fixture(scope='module')
-def qs(model):
-    return QuasiStaticModel(model)
 
 
 @pytest.fixture(scope='module')

@@ -6,7 +6,6 @@ import math
 import numpy as np
 import pytest
 
-from rover_control.geometry import load_rover
 from rover_control.kinematics import RoverKinematics
 from rover_control.traction import (augmented_system, body_projection, BodyVelocityEstimator,
                                     GainSchedule, ImuReading, lq_gains, lq_gains_closed_form,
@@ -15,11 +14,6 @@ from rover_control.traction import (augmented_system, body_projection, BodyVeloc
                                     TractionParams, WheelGeometry, WheelLoop, WheelSlipModel)
 
 DT = 0.01   # s, the plant's control period
-
-
-@pytest.fixture(scope='module')
-def model():
-    return load_rover('rover_6w.yaml')
 
 
 @pytest.fixture(scope='module')
