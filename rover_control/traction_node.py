@@ -166,11 +166,14 @@ class TractionNode(Node):
         self.pub_cmd = self.create_publisher(JointState, 'wheel_torque_cmd', 10)
         self.pub_slip = self.create_publisher(JointState, 'slip', 10)
         self.diag = Diagnostics(self)
+        # joint_states and imu first: the executor runs the ready callbacks in the order the
+        # subscriptions were made, so the tick (on the second of the two) comes before the
+        # other inputs that arrived in the same wake-up
         self.create_subscription(JointState, 'joint_states', self._on_joints, 10)
+        self.create_subscription(Imu, 'imu', self._on_imu, 10)
         # Depth 1 for the refining inputs: only the newest set-point / angles matter, and a
         # backlog would be a lag.
         self.create_subscription(JointState, 'wheel_setpoints', self._on_setpoints, 1)
-        self.create_subscription(Imu, 'imu', self._on_imu, 10)
         self.create_subscription(JointState, 'contact_angles', self._on_contact_angles, 1)
         self.create_subscription(JointState, 'wheel_torque_feedforward', self._on_feedforward,
                                  1)
@@ -344,8 +347,11 @@ class TractionNode(Node):
         ff = self._fresh(self._ff, v.input_timeout) if v.use_feedforward else None
         ff, normal = (None, None) if ff is None else ff
         try:
+            # the torque goes out before the velocity filter's correction of this tick (the
+            # controller's prediction-estimator order): that work is off the loop's path
             out = self.ctl.step(t, js['position'], js['velocity'], imu, setpoints,
-                                feedforward=ff, contact_angles=contact, normal_forces=normal)
+                                feedforward=ff, contact_angles=contact, normal_forces=normal,
+                                correct=False)
         except TractionError as exc:
             self.diag.reject('tick', str(exc))
             self._stop(msg.header.stamp, f'no output: {exc}')
@@ -362,6 +368,7 @@ class TractionNode(Node):
         slip.velocity = out.ground_speed.tolist()
         slip.effort = out.rim_speed.tolist()
         self.pub_slip.publish(slip)
+        self.ctl.correct()
         self._commanding = True
         self._stale_reason = ''
         self._ticks += 1
