@@ -223,6 +223,7 @@ observed traction torque (measured, so better than any prediction of the frictio
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass, field
 import math
 from typing import Mapping, Optional
@@ -497,6 +498,8 @@ class GainSchedule:
         design = lq_gains if solver == 'care' else lq_gains_closed_form
         self.table = np.array([self._design(v, design) for v in self.speeds])  # k1 k2 k1b k2b
         self._columns = tuple(self.table[:, c].copy() for c in range(4))
+        self._speed_list = self.speeds.tolist()
+        self._rows = [tuple(row) for row in self.table.tolist()]
         if solver == 'closed_form':
             check = self._design(p.reference_speed, lq_gains)
             ours = self._design(p.reference_speed, lq_gains_closed_form)
@@ -517,6 +520,22 @@ class GainSchedule:
         """(n, 4) gains (k1, k2, k1b, k2b) at ground speeds ``speed`` (m/s, any sign)."""
         return np.stack(self.gain_columns(np.atleast_1d(np.asarray(speed, dtype=float))),
                         axis=-1)
+
+    def gains_at(self, speed: float) -> tuple:
+        """(k1, k2, k1b, k2b) at one ground speed (m/s, any sign), as ``gain_columns``
+        (np.interp's formula, the same floats) for a plain float: the wheel loop's path."""
+        x = abs(speed)
+        xs, rows = self._speed_list, self._rows
+        if x <= xs[0]:
+            return rows[0]
+        if x >= xs[-1]:
+            return rows[-1]
+        j = bisect_right(xs, x) - 1          # xs[j] <= x < xs[j + 1]
+        x0 = xs[j]
+        if x0 == x:
+            return rows[j]
+        dx = xs[j + 1] - x0
+        return tuple((hi - lo) / dx * (x - x0) + lo for lo, hi in zip(rows[j], rows[j + 1]))
 
     def gain_columns(self, speed: np.ndarray) -> tuple:
         """(k1, k2, k1b, k2b), each (n,), at ground speeds ``speed`` (m/s array, any sign);
@@ -674,69 +693,93 @@ class WheelLoop:
                      ff: Optional[np.ndarray], speed_uncertainty: float,
                      body_map: Optional[np.ndarray] = None,
                      load: Optional[np.ndarray] = None) -> WheelLoopOutput:
-        """``step`` on inputs already validated ((n,) finite float arrays, dt >= 0)."""
+        """``step`` on inputs already validated ((n,) finite float arrays, dt >= 0).
+
+        Wheel by wheel on plain floats (the same IEEE operations as the array form, a few
+        times faster for six wheels: this is on the loop's path); only the speed integral's
+        body projection couples the wheels."""
         p = self.params
         n = self.n
         self._observe(dt, w)
         r = self.wheel.radius
         floor = p.speed_floor + 2.0 * max(speed_uncertainty, 0.0)
-        slip, d = _slip_and_direction(r * w, v, floor)
-        flipped = d != self._direction
-        self._active_hi &= ~flipped
-        self._active_lo &= ~flipped
-        self._direction = d
-
-        e_w = w_sp - w
-        tau_spd = p.speed_kp * e_w + self._i_common + self._i_wheel
-        if ff is not None:
-            tau_spd += ff
-        tau_d = d * tau_spd
-        limited = np.zeros(n, dtype=int)
         lq = p.mode == 'lq'
-        if lq:
-            k1, k2, k1b, k2b = self.schedule.gain_columns(np.maximum(np.abs(v), p.speed_floor))
-            # tau*: the observed traction torque, once the observer has settled (until then
-            # the torque applied the tick before, which makes engaging bumpless)
-            ready = self._observed >= OBSERVER_WARMUP
-            star_d = d * (self.traction_torque if ready else self._applied)
-            e_hi = slip - p.slip_setpoint
-            e_lo = slip + p.brake_slip_setpoint
-            on = ~self._active_hi & (e_hi >= 0.0)
-            self._z_hi[on] = 0.0
-            self._active_hi |= on
-            on = ~self._active_lo & (e_lo <= 0.0)
-            self._z_lo[on] = 0.0
-            self._active_lo |= on
-            # A wheel that grips again (slip back below half its set-point) is the speed PI's
-            # once more: a sticking wheel's slip says nothing about its torque.
-            self._active_hi &= slip > RELEASE_FRACTION * p.slip_setpoint
-            self._active_lo &= slip < -RELEASE_FRACTION * p.brake_slip_setpoint
-            tau_hi = star_d - k1 * e_hi - k2 * self._z_hi
-            tau_lo = star_d - k1b * e_lo - k2b * self._z_lo
-            # Release a limiter once the speed PI asks for less than it allows.
-            self._active_hi &= tau_d > tau_hi
-            self._active_lo &= tau_d < tau_lo
-            tau_d = np.where(self._active_hi, np.minimum(tau_d, tau_hi), tau_d)
-            tau_d = np.where(self._active_lo, np.maximum(tau_d, tau_lo), tau_d)
-            limited[self._active_hi] = 1
-            limited[self._active_lo] = -1
-        request = d * tau_d
-        limit = p.torque_limit
-        applied = np.clip(request, -limit, limit)
-        saturated = np.abs(request) > limit
-
-        if dt > 0.0:
-            tt = max(p.tracking_time, dt)
-            self._integrate(dt, dt * (p.speed_ki * e_w + (applied - tau_spd) / tt), body_map,
-                            load)
+        ready = self._observed >= OBSERVER_WARMUP
+        star_src = (self.traction_torque if ready else self._applied).tolist()
+        kp, ki, limit = p.speed_kp, p.speed_ki, p.torque_limit
+        s_hi, s_lo = p.slip_setpoint, p.brake_slip_setpoint
+        release_hi, release_lo = RELEASE_FRACTION * s_hi, -RELEASE_FRACTION * s_lo
+        tt = max(p.tracking_time, dt)
+        active_hi, active_lo = self._active_hi.tolist(), self._active_lo.tolist()
+        z_hi, z_lo = self._z_hi.tolist(), self._z_lo.tolist()
+        direction = self._direction.tolist()
+        i_common, i_wheel = self._i_common.tolist(), self._i_wheel.tolist()
+        ffl = ff.tolist() if ff is not None else None
+        gains_at = self.schedule.gains_at
+        slip, request, applied, limited, saturated, u = ([0.0] * n for _ in range(6))
+        for i, (w_i, v_i, sp_i) in enumerate(zip(w.tolist(), v.tolist(), w_sp.tolist())):
+            # slip_ratio in the direction of travel (_slip_and_direction)
+            rim = r * w_i
+            ax, av = abs(rim), abs(v_i)
+            d = -1.0 if (rim if ax >= av else v_i) < 0.0 else 1.0
+            s_i = min(max(d * (rim - v_i) / max(max(ax, av), floor), -1.0), 1.0)
+            if d != direction[i]:
+                active_hi[i] = active_lo[i] = False
+                direction[i] = d
+            e_w = sp_i - w_i
+            tau_spd = kp * e_w + i_common[i] + i_wheel[i]
+            if ffl is not None:
+                tau_spd += ffl[i]
+            tau_d = d * tau_spd
+            lim = 0
             if lq:
-                a_d = d * applied
-                hi, lo = self._active_hi, self._active_lo
-                self._z_hi[hi] += dt * (e_hi[hi] - (a_d[hi] - tau_hi[hi]) / (k2[hi] * tt))
-                self._z_lo[lo] += dt * (e_lo[lo] - (a_d[lo] - tau_lo[lo]) / (k2b[lo] * tt))
+                k1, k2, k1b, k2b = gains_at(max(av, p.speed_floor))
+                # tau*: the observed traction torque, once the observer has settled (until
+                # then the torque applied the tick before, which makes engaging bumpless)
+                star_d = d * star_src[i]
+                e_hi = s_i - s_hi
+                e_lo = s_i + s_lo
+                if not active_hi[i] and e_hi >= 0.0:
+                    z_hi[i], active_hi[i] = 0.0, True
+                if not active_lo[i] and e_lo <= 0.0:
+                    z_lo[i], active_lo[i] = 0.0, True
+                # A wheel that grips again (slip back below half its set-point) is the speed
+                # PI's once more: a sticking wheel's slip says nothing about its torque.
+                hi = active_hi[i] and s_i > release_hi
+                lo = active_lo[i] and s_i < release_lo
+                tau_hi = star_d - k1 * e_hi - k2 * z_hi[i]
+                tau_lo = star_d - k1b * e_lo - k2b * z_lo[i]
+                # Release a limiter once the speed PI asks for less than it allows.
+                hi = hi and tau_d > tau_hi
+                lo = lo and tau_d < tau_lo
+                if hi:
+                    tau_d = min(tau_d, tau_hi)
+                if lo:
+                    tau_d = max(tau_d, tau_lo)
+                active_hi[i], active_lo[i] = hi, lo
+                lim = -1 if lo else (1 if hi else 0)
+            req = d * tau_d
+            a_i = min(max(req, -limit), limit)
+            if dt > 0.0:
+                u[i] = dt * (ki * e_w + (a_i - tau_spd) / tt)
+                if lq:
+                    a_d = d * a_i
+                    if hi:
+                        z_hi[i] += dt * (e_hi - (a_d - tau_hi) / (k2 * tt))
+                    if lo:
+                        z_lo[i] += dt * (e_lo - (a_d - tau_lo) / (k2b * tt))
+            slip[i], request[i], applied[i] = s_i, req, a_i
+            limited[i], saturated[i] = lim, abs(req) > limit
+        self._active_hi, self._active_lo = np.array(active_hi), np.array(active_lo)
+        self._z_hi, self._z_lo = np.array(z_hi), np.array(z_lo)
+        self._direction = np.array(direction)
+        applied = np.array(applied)
+        if dt > 0.0:
+            self._integrate(dt, np.array(u), body_map, load)
         self._applied = applied
-        return WheelLoopOutput(torque=applied.copy(), request=request, slip=slip,
-                               limited=limited, saturated=saturated, direction=d.copy())
+        return WheelLoopOutput(torque=applied.copy(), request=np.array(request),
+                               slip=np.array(slip), limited=np.array(limited),
+                               saturated=np.array(saturated), direction=self._direction.copy())
 
     def _integrate(self, dt: float, u: np.ndarray, body_map, load):
         """Add the speed integral's increment u (N m per wheel): body-space part by the

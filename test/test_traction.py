@@ -115,6 +115,34 @@ def test_gain_schedule_closed_form_equals_scipy_care_at_every_speed(wheel):
         assert np.allclose(fast.table, care.table, rtol=1e-7, atol=1e-12)
 
 
+def test_scalar_gain_lookup_is_the_interpolation_of_the_table(wheel):
+    """gains_at (the wheel loop's per-wheel lookup) gives np.interp's numbers exactly: at and
+    between the grid speeds, below and beyond it, either sign."""
+    sched = GainSchedule(TractionParams(), wheel)
+    grid = sched.speeds
+    speeds = np.concatenate([grid, np.sqrt(grid[1:] * grid[:-1]), [0.0, grid[0] / 2,
+                                                                   grid[-1] * 3]])
+    speeds = np.concatenate([speeds, -speeds])
+    columns = sched.gain_columns(speeds)
+    for k, v in enumerate(speeds):
+        assert sched.gains_at(float(v)) == tuple(float(c[k]) for c in columns)
+
+
+def test_wheel_loop_slip_is_the_slip_ratio(wheel):
+    """The loop's per-wheel slip is slip_ratio of its rim and ground speeds (with the floor
+    widened by twice the speed uncertainty), driving, braking and reversing."""
+    rng = np.random.default_rng(3)
+    loop = WheelLoop(6, TractionParams(), wheel)
+    r = wheel.radius
+    for _ in range(200):
+        w = rng.uniform(-8.0, 8.0, 6)
+        v = rng.uniform(-0.6, 0.6, 6)
+        sigma = rng.uniform(0.0, 0.02)
+        out = loop.step(0.01, np.zeros(6), w, v, speed_uncertainty=sigma)
+        floor = TractionParams().speed_floor + 2.0 * sigma
+        assert np.array_equal(out.slip, slip_ratio(r * w, v, floor))
+
+
 def test_bad_weights_are_refused():
     with pytest.raises(TractionError):
         lq_gains(0.0, 100.0, 1.0, 0.0, 1.0)
