@@ -117,12 +117,13 @@ def node_command(exe: str, params_files: Iterable[str] = (), params: Optional[Ma
     return cmd
 
 
-def _die_with_parent():
-    """In the child, before exec: SIGTERM it if the parent dies (even by SIGKILL), so no
-    node outlives the script that started it (Linux prctl PR_SET_PDEATHSIG)."""
+def _die_with_parent(sig: int = signal.SIGTERM):
+    """In the child (before exec, or first thing in a worker process): send it ``sig`` if the
+    parent dies (even by SIGKILL), so nothing outlives the script that started it (Linux prctl
+    PR_SET_PDEATHSIG)."""
     try:
         import ctypes
-        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, sig)
     except OSError:
         pass
 

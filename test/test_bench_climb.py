@@ -102,3 +102,56 @@ def test_a_crossing_of_the_6cm_step_gives_its_bound_from_the_plants_contact_poin
     # holds that: a transient); one sample or two
     assert r['transient'] <= 2 and r['at_limit'] == 0
     assert r['one_contact'] == pytest.approx(r['bound'], abs=0.02)
+
+
+def _children(pid: int) -> list:
+    """PIDs whose parent is ``pid`` (from /proc)."""
+    import os
+    out = []
+    for entry in os.listdir('/proc'):
+        if entry.isdigit():
+            try:
+                with open(f'/proc/{entry}/stat') as f:
+                    fields = f.read().rsplit(')', 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                out.append(int(entry))
+    return out
+
+
+def test_killing_the_climb_bench_leaves_no_worker_behind():
+    """A SIGKILL to the bench (no clean-up runs in it) still ends its worker processes."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    proc = subprocess.Popen([sys.executable, '-m', 'rover_control.bench', 'climb', '--obstacles',
+                             'step_0.5D', '--modes', 'speed_pi,lq_ff'],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers = []
+    try:
+        deadline = time.monotonic() + 60.0
+        while len(workers) < 2 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+            workers = _children(proc.pid)
+        assert len(workers) >= 2, 'the bench never started its two workers'
+        proc.kill()
+        proc.wait(timeout=10)
+        deadline = time.monotonic() + 10.0
+        alive = workers
+        while alive and time.monotonic() < deadline:
+            time.sleep(0.1)
+            alive = [w for w in workers if os.path.exists(f'/proc/{w}')
+                     and open(f'/proc/{w}/stat').read().rsplit(')', 1)[1].split()[0] != 'Z']
+        assert not alive, f'workers {alive} outlived the bench'
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+        for w in workers:      # only this test's own workers, by PID
+            try:
+                os.kill(w, signal.SIGKILL)
+            except ProcessLookupError:
+                pass

@@ -43,6 +43,7 @@ from __future__ import annotations
 import math
 import multiprocessing as mp
 import os
+import signal
 import time
 
 DIAMETER = 0.12    # m, this rover's wheel diameter (checked against the rover config)
@@ -249,8 +250,13 @@ def _bisect(name: str, course: str, mode_name: str, args, report) -> dict:
             'runs': runs, 'wall_s': round(time.monotonic() - t0, 1)}
 
 
-def _worker(mode_name: str, names: list, args, queue):
-    from rover_control.launching import claim_ros_domain, ros_env
+def _worker(mode_name: str, names: list, args, queue, parent: int):
+    from rover_control.launching import _die_with_parent, claim_ros_domain, ros_env
+    # killed with the parent however it ends (a SIGTERM or SIGKILL to it skips its clean-up in
+    # main); the worker's stack is in-process, so that leaves nothing behind
+    _die_with_parent(signal.SIGKILL)
+    if os.getppid() != parent:
+        return        # the parent was gone before the line above
     claim = claim_ros_domain()
     os.environ.update(ros_env(claim.domain_id))
     try:
@@ -290,7 +296,8 @@ def run(args):
     modes = name_list(args.modes, MODES, 'mode')
     ctx = mp.get_context('spawn')
     queue = ctx.Queue()
-    workers = [ctx.Process(target=_worker, args=(m, names, args, queue)) for m in modes]
+    workers = [ctx.Process(target=_worker, args=(m, names, args, queue, os.getpid()))
+               for m in modes]
     for w in workers:
         w.start()
     results, errors, done = [], [], 0
