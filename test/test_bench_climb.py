@@ -104,20 +104,21 @@ def test_a_crossing_of_the_6cm_step_gives_its_bound_from_the_plants_contact_poin
     assert r['one_contact'] == pytest.approx(r['bound'], abs=0.02)
 
 
+def _stat(pid) -> list:
+    """/proc/<pid>/stat's fields after the command name (state first, then the parent's PID),
+    or [] when the process is gone."""
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            return f.read().rsplit(')', 1)[1].split()
+    except OSError:
+        return []
+
+
 def _children(pid: int) -> list:
     """PIDs whose parent is ``pid`` (from /proc)."""
     import os
-    out = []
-    for entry in os.listdir('/proc'):
-        if entry.isdigit():
-            try:
-                with open(f'/proc/{entry}/stat') as f:
-                    fields = f.read().rsplit(')', 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid:
-                out.append(int(entry))
-    return out
+    return [int(e) for e in os.listdir('/proc')
+            if e.isdigit() and (_stat(e) or [None, None])[1] == str(pid)]
 
 
 def test_killing_the_climb_bench_leaves_no_worker_behind():
@@ -143,8 +144,7 @@ def test_killing_the_climb_bench_leaves_no_worker_behind():
         alive = workers
         while alive and time.monotonic() < deadline:
             time.sleep(0.1)
-            alive = [w for w in workers if os.path.exists(f'/proc/{w}')
-                     and open(f'/proc/{w}/stat').read().rsplit(')', 1)[1].split()[0] != 'Z']
+            alive = [w for w in workers if _stat(w) and _stat(w)[0] != 'Z']
         assert not alive, f'workers {alive} outlived the bench'
     finally:
         if proc.poll() is None:
