@@ -420,6 +420,62 @@ def test_estimate_rides_the_imu_when_every_wheel_spins(model):
     assert out.velocity_sigma < 0.01
 
 
+def _spinning_inputs(model, k):
+    """Tick k of a rover at 0.05 m/s whose front-left wheel spins up from tick 30."""
+    r = model.wheel_radius
+    omega = np.full(6, 0.05 / r)
+    setpoints = np.full(6, 0.05 / r)
+    if k >= 30:
+        omega[0] = min(0.05 + 0.002 * (k - 30), 0.1) / r
+        setpoints[0] = 0.15 / r
+    return dict(zip([w.joint for w in model.wheels], omega)), setpoints
+
+
+def test_a_deferred_correction_gives_the_same_controller(model):
+    """step(correct=False) then correct(), or the next step running it, is step(): same
+    torques, slip, velocity and trusted wheels, bit for bit; and until correct() runs the
+    output's trusted mask is empty."""
+    ctls = [TractionController(model, TractionParams(mode='speed_pi')) for _ in range(3)]
+    for ctl in ctls:
+        ctl.estimator.reset(velocity=[0.05, 0.0, 0.0])
+    for k in range(120):
+        vel, sp = _spinning_inputs(model, k)
+        a = ctls[0].step(k * DT, {}, vel, _imu_still(), sp)
+        b = ctls[1].step(k * DT, {}, vel, _imu_still(), sp, correct=False)
+        c = ctls[2].step(k * DT, {}, vel, _imu_still(), sp, correct=False)   # never corrected
+        if k > 0:
+            assert not b.trusted.any()
+            assert ctls[1].correct() is b.trusted
+            assert ctls[1].correct() is None                    # nothing pending any more
+        for out in (b, c):
+            assert np.array_equal(out.torque, a.torque) and np.array_equal(out.slip, a.slip)
+            assert np.array_equal(out.body_velocity, a.body_velocity)
+        assert np.array_equal(b.trusted, a.trusted)
+    assert not a.trusted[0] and a.trusted[1:].all()             # the spinning wheel is out
+
+
+def test_the_torque_comes_from_the_prediction_not_this_ticks_wheels(model):
+    """Prediction-estimator order: a different wheel rate at tick k changes the slip of that
+    wheel at k (its rim speed) but not the velocity estimate the torques use until k+1."""
+    ctls = [TractionController(model) for _ in range(2)]
+    for ctl in ctls:
+        ctl.estimator.reset(velocity=[0.05, 0.0, 0.0])
+    outs = []
+    for k in range(42):
+        vel, sp = _spinning_inputs(model, 0)
+        per = []
+        for i, ctl in enumerate(ctls):
+            v = dict(vel)
+            if i == 1 and k == 40:
+                v[model.wheels[3].joint] *= 0.9        # one wheel reads 10% slow at tick 40
+            per.append(ctl.step(k * DT, {}, v, _imu_still(), sp))
+        outs.append(per)
+    at_40, at_41 = outs[40], outs[41]
+    assert np.array_equal(at_40[0].body_velocity, at_40[1].body_velocity)
+    assert at_40[0].slip[3] != at_40[1].slip[3]
+    assert not np.array_equal(at_41[0].body_velocity, at_41[1].body_velocity)
+
+
 def test_estimator_learns_the_accelerometer_bias_while_the_wheels_agree():
     est = BodyVelocityEstimator(accel_noise=0.01, bias_walk=1e-5)
     bias = np.array([0.02, 0.0, -0.01])
