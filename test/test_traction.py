@@ -454,6 +454,31 @@ def test_a_deferred_correction_gives_the_same_controller(model):
     assert not a.trusted[0] and a.trusted[1:].all()             # the spinning wheel is out
 
 
+def test_the_correction_trusts_wheels_as_before_the_tick(model):
+    """The deferred correction is the correct-then-command one: at the tick where a spinning
+    wheel is first seen slipping, its hold-off has not started for that tick's correction
+    (only from the next tick on), and the observer's sign the correction gates by is the one
+    from before that tick's wheel loop."""
+    ctl = TractionController(model, TractionParams(mode='speed_pi'))
+    ctl.estimator.reset(velocity=[0.05, 0.0, 0.0])
+    first = None
+    for k in range(120):
+        vel, sp = _spinning_inputs(model, k)
+        before = ctl.loop.traction_torque.copy()
+        ctl.step(k * DT, {}, vel, _imu_still(), sp, correct=False)
+        if first is None and np.isfinite(ctl._last_slip_time[0]):
+            first = k
+            _, _, _, _, use, traction, _ = ctl._pending
+            assert use.all()                        # wheel 0 not yet held off at this tick
+            assert np.array_equal(traction, before)
+            assert not np.array_equal(ctl.loop.traction_torque, before)
+        elif first is not None and k == first + 1:
+            use = ctl._pending[4]
+            assert not use[0] and use[1:].all()     # from the next tick on it is held off
+        ctl.correct()
+    assert first is not None and first > 30                # it slipped after the spin-up began
+
+
 def test_the_torque_comes_from_the_prediction_not_this_ticks_wheels(model):
     """Prediction-estimator order: a different wheel rate at tick k changes the slip of that
     wheel at k (its rim speed) but not the velocity estimate the torques use until k+1."""
