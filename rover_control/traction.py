@@ -1251,10 +1251,8 @@ class TractionOutput:
     torque: N m to command (finite, within the limit). slip: S (-). ground_speed: estimated
     travelling speed, m/s. rim_speed: r omega, m/s. limited: +1 / -1 / 0 (driving limiter,
     braking limiter, speed PI in charge). saturated: the request exceeded the limit.
-    trusted: the wheel's rolling constraint corrected the velocity estimate at this tick's
-    correction (all False until it has run: ``TractionController.correct``).
-    body_velocity: (3,) base_link origin velocity in base_link, m/s, and velocity_sigma, m/s:
-    the prediction the slip and torque were computed from (before this tick's correction).
+    trusted: the wheel's rolling constraint corrected the velocity estimate this tick.
+    body_velocity: (3,) base_link origin velocity in base_link, m/s; velocity_sigma: m/s.
     dt: s since the previous tick.
     """
 
@@ -1275,19 +1273,6 @@ class TractionController:
 
     Call ``step`` once per joint_states sample. Args: model (RoverModel), params
     (TractionParams). ``configure`` swaps parameters (gains re-designed at once).
-
-    Order within a tick: the velocity filter's prediction (IMU), then the slip and the torque
-    from that prediction, then the filter's correction by the wheels of this tick (a
-    *prediction estimator*, Franklin, Powell & Workman, Digital Control of Dynamic Systems,
-    3rd ed., section 8.2.2; the correction of tick k reaches the torque at tick k+1). The
-    correction is the one a correct-then-command order would make: the same rows and prior,
-    and which wheels it may trust (slip hold-off, the traction observer's sign) as they stood
-    before this tick's wheel loop. Taking this tick's slip flags instead left the filter with
-    no trusted wheel when the front wheels hit a curb, and the slip limiters then held the
-    rover there (README, the pipeline benchmark). So the correction is off the path from
-    measurement to command: ``step(..., correct=False)`` returns the torque at once and
-    ``correct()``, called after the torque is sent, finishes the tick; the next ``step`` runs
-    a correction still pending first, so the estimate is the same whichever way it is called.
 
     Example::
 
@@ -1310,7 +1295,6 @@ class TractionController:
         self.estimator = self._make_estimator()
         self._t = None
         self._last_slip_time = np.full(self.n, -math.inf)   # s, last tick a wheel slipped
-        self._pending = None      # (rows, rot, gyro, rim, use, traction, output): a correction
 
     def _make_estimator(self) -> BodyVelocityEstimator:
         p = self.params
@@ -1333,13 +1317,11 @@ class TractionController:
         self.estimator.reset()
         self._t = None
         self._last_slip_time[:] = -math.inf
-        self._pending = None
 
     def step(self, t: float, position: Mapping[str, float], velocity: Mapping[str, float],
              imu: ImuReading, setpoints, feedforward=None, contact_angles=None,
-             normal_forces=None, correct: bool = True) -> TractionOutput:
-        """One control tick at time ``t`` (s): prediction, slip, torque, then (with
-        ``correct``) the filter's correction (class docstring, "Order within a tick").
+             normal_forces=None) -> TractionOutput:
+        """One control tick at time ``t`` (s).
 
         Args:
             position, velocity: joint angles (rad) and rates (rad/s) by joint name; must hold
@@ -1351,8 +1333,6 @@ class TractionController:
             normal_forces: (n,) N, the torque optimiser's predicted normal forces, or None;
                 used only with the feedforward, as the load shares the speed integral's body
                 demand is distributed by (else equal shares).
-            correct: run this tick's correction before returning; False leaves it to
-                ``correct()`` (or the next ``step``), for a caller that sends the torque first.
         Raises:
             TractionError for missing or non-finite inputs (nothing is changed then).
         """
@@ -1379,17 +1359,20 @@ class TractionController:
         gyro = _vector('angular_velocity', imu.angular_velocity, 3)
         accel = _vector('linear_acceleration', imu.linear_acceleration, 3)
 
-        rows = self.geometry.rows(position, velocity, rot, contact_angles)
-        self.correct()
         dt = 0.0 if self._t is None else t - self._t
         if dt < 0.0 or dt > self.MAX_GAP:
             self.reset()
             dt = 0.0
         self._t = t
+        rows = self.geometry.rows(position, velocity, rot, contact_angles)
         est = self.estimator
         est.predict(dt, rot, accel)
         r = self.wheel_model.radius
         rim = r * omega
+        if dt > 0.0:
+            trusted = self._correct(rows, rot, gyro, rim)
+        else:
+            trusted = np.zeros(n, dtype=bool)
         v_body = rot.T @ est.x[:3]
         sigma = est.speed_sigma
         ground, _ = rows.travel_speeds(v_body, gyro, rim, self._motion_floor(sigma))
@@ -1399,11 +1382,6 @@ class TractionController:
             body_map = w_sp[:, None]
         else:
             body_map = rows.tangent[:, :1]
-        # what decides which wheels the correction trusts, as it stood before this tick's slip
-        # and observer updates (class docstring: the correction is the one of the current
-        # order, only later)
-        use = t - self._last_slip_time > self.params.trust_holdoff
-        traction = self.loop.traction_torque.copy()
         out = self.loop.step_checked(dt, w_sp, omega, ground, ff, sigma, body_map, load)
         # a wheel slips when its slip has the sign of its traction force (r F_t = tau - J
         # domega/dt, the loop's observer): "braking" slip of a wheel that pushes forward is a
@@ -1416,30 +1394,12 @@ class TractionController:
         if not np.isfinite(torque).all():   # cannot happen with finite inputs; never send NaN
             torque = np.zeros(n)
             self.loop.reset()
-        result = TractionOutput(torque=torque, slip=out.slip, ground_speed=ground,
-                                rim_speed=rim, limited=out.limited, saturated=out.saturated,
-                                trusted=np.zeros(n, dtype=bool), body_velocity=v_body,
-                                velocity_sigma=sigma, dt=dt)
-        if dt > 0.0:
-            self._pending = (rows, rot, gyro, rim, use, traction, result)
-            if correct:
-                self.correct()
-        return result
-
-    def correct(self) -> Optional[np.ndarray]:
-        """Run the velocity filter's correction of the last ``step`` if it is still pending
-        (``step(..., correct=False)``); it fills that step's ``TractionOutput.trusted``.
-        Returns the trusted mask, or None when nothing was pending (the first tick after a
-        reset has no correction: its prediction is the initial state)."""
-        if self._pending is None:
-            return None
-        rows, rot, gyro, rim, use, traction, result = self._pending
-        self._pending = None
-        result.trusted = self._correct(rows, rot, gyro, rim, use, traction)
-        return result.trusted
+        return TractionOutput(torque=torque, slip=out.slip, ground_speed=ground, rim_speed=rim,
+                              limited=out.limited, saturated=out.saturated, trusted=trusted,
+                              body_velocity=v_body, velocity_sigma=sigma, dt=dt)
 
     def _correct(self, rows: ContactRows, rot: np.ndarray, gyro: np.ndarray,
-                 rim: np.ndarray, use: np.ndarray, traction: np.ndarray) -> np.ndarray:
+                 rim: np.ndarray) -> np.ndarray:
         """Kalman corrections from the wheels; returns which wheels' rolling rows were used.
 
         Per wheel, with c_dot_i = v_b + carried_i (base_link) the contact point's velocity:
@@ -1474,8 +1434,8 @@ class TractionController:
         normal_sigma = np.where(rows.known, speed * KNOWN_ANGLE_SIGMA,
                                 max(speed, p.reference_speed) * UNKNOWN_ANGLE_SIGMA)
         noise2 = p.wheel_speed_noise ** 2
-        # use: (n,) no slip within trust_holdoff; traction: (n,) the observer's r F_t, whose
-        # sign is the way a wheel slips; both as they were before the tick's wheel loop
+        use = self._t - self._last_slip_time > p.trust_holdoff
+        traction = self.loop.traction_torque      # r F_t: its sign is the way a wheel slips
         side = np.where(np.abs(traction) > TORQUE_DEADBAND, np.sign(traction), 0.0)
         # candidate rows per wheel: (rolling, side slip, normal), kept by `take`
         h = np.stack([h_roll, rows.axle, rows.normal], axis=1)              # (n, 3, 3)

@@ -347,11 +347,8 @@ class TractionNode(Node):
         ff = self._fresh(self._ff, v.input_timeout) if v.use_feedforward else None
         ff, normal = (None, None) if ff is None else ff
         try:
-            # the torque goes out before the velocity filter's correction of this tick (the
-            # controller's prediction-estimator order): that work is off the loop's path
             out = self.ctl.step(t, js['position'], js['velocity'], imu, setpoints,
-                                feedforward=ff, contact_angles=contact, normal_forces=normal,
-                                correct=False)
+                                feedforward=ff, contact_angles=contact, normal_forces=normal)
         except TractionError as exc:
             self.diag.reject('tick', str(exc))
             self._stop(msg.header.stamp, f'no output: {exc}')
@@ -368,7 +365,6 @@ class TractionNode(Node):
         slip.velocity = out.ground_speed.tolist()
         slip.effort = out.rim_speed.tolist()
         self.pub_slip.publish(slip)
-        self.ctl.correct()
         self._commanding = True
         self._stale_reason = ''
         self._ticks += 1
