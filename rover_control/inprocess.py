@@ -47,6 +47,19 @@ def _node_class(name: str):
     return getattr(importlib.import_module(module), cls)
 
 
+def _message_only(sub) -> Callable:
+    """The subscription's callback as callback(msg); one that also takes rclpy's message info
+    gets one saying the message was sent and received now (no transport here)."""
+    from rclpy.subscription import Subscription
+    if sub._callback_type is Subscription.CallbackType.MessageOnly:
+        return sub.callback
+
+    def with_info(msg, cb=sub.callback):
+        now = time.time_ns()
+        return cb(msg, {'source_timestamp': now, 'received_timestamp': now})
+    return with_info
+
+
 def _topic(name: str) -> str:
     return name if name.startswith('/') else '/' + name
 
@@ -95,7 +108,7 @@ class InProcessStack:
         self._subs = defaultdict(list)
         for name, node in self.nodes.items():
             for sub in node.subscriptions:
-                self._subs[sub.topic_name].append((name, sub.callback))
+                self._subs[sub.topic_name].append((name, _message_only(sub)))
             for pub in node.publishers:
                 if pub.topic_name != '/parameter_events':
                     pub.publish = self._router(pub.topic_name)

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field, replace
 import math
 import os
 import tempfile
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 import pybullet as pb
@@ -469,9 +469,12 @@ class RoverPlant:
         self.time = self.steps * dt
         self._accumulate_contacts()
 
-    def advance(self, duration: float) -> int:
+    def advance(self, duration: float, before_step: Optional[Callable[[], None]] = None) -> int:
         """Step until ``duration`` s more have been simulated (on the time-step grid).
 
+        ``before_step``, if given, is called before each physics step (``self.time`` is then
+        the step's start, s): the real-time plant node waits there for the step's wall time
+        and applies the commands that arrived meanwhile (``command_timing`` 'arrival').
         Returns the number of physics steps taken. Sensor readings then describe this period.
         """
         if not (math.isfinite(duration) and duration >= 0):
@@ -482,6 +485,8 @@ class RoverPlant:
         self._begin_period()
         n = 0
         while self.steps < target:
+            if before_step is not None:
+                before_step()
             self.step()
             n += 1
         self._end_period()

@@ -5,26 +5,45 @@ Subscribes ``wheel_torque_cmd`` and ``steering_cmd``; publishes, once per contro
 ``ground_truth/contacts`` and, at 1 Hz, ``diagnostics``. All stamps are sim time: run the
 other nodes with ``use_sim_time:=true``.
 
-Threads: one. ``main`` runs ``run_loop``: each control period the node applies the stored
-commands, steps, publishes, and then, while it waits for the next period (real time) or for
-the controllers' answer (lock-step), spins the executor, whose callbacks only validate and
-store commands. A command is therefore taken the moment it arrives whenever the plant is idle,
-and never preempts a period in progress. (A physics thread beside an executor thread, as
-before, made the two contend for the GIL: measured in a traced 250 Hz pipeline run, tick start
-to ``joint_states`` 1.2 ms median instead of the ~0.7 ms a period costs alone, and commands
-reaching their callback up to 0.9 ms late at p90.)
+Threads: one. ``main`` runs ``run_loop``: the node steps the physics, publishes, and, while it
+waits for the next physics step or period (real time) or for the controllers' answer
+(lock-step), spins the executor, whose callbacks only validate and store commands. A command is
+therefore taken the moment it arrives whenever the plant is idle, and never preempts a physics
+step in progress. (A physics thread beside an executor thread, as before, made the two contend
+for the GIL: measured in a traced 250 Hz pipeline run, tick start to ``joint_states`` 1.2 ms
+median instead of the ~0.7 ms a period costs alone, and commands reaching their callback up to
+0.9 ms late at p90.)
 
 Pacing: ``real_time_factor`` 1.0 keeps sim time with the wall clock, N runs N times faster,
-0 runs as fast as the CPU allows. A period that ends late (an overrun) starts the next one
-at once and re-anchors the pacing there, as a real-time control loop skips a missed deadline
-(ros2_control's controller manager does the same): it never runs periods back to back to
-catch up, so one slow period costs one late state, not a burst of them, and sim time then
-lags the wall clock by what was lost (``overruns`` in diagnostics; the real-time factor
-over a run says how much). With ``lockstep`` the control loop
+0 runs as fast as the CPU allows. When commands take effect, in real time
+(``command_timing``):
+
+* ``arrival`` (the default), as on hardware: the physics runs on the wall clock. Each physics
+  step starts at its own wall time with the newest command, and a period's state goes out when
+  its sim time is due. A command therefore acts from the first physics step after it arrives:
+  the controllers' computation and transport are an actuation delay, which the plant reports
+  (``actuation_delay_p50_ms``/``_p99_ms`` in diagnostics: sim time from a state's stamp to the
+  step its answer was first applied at). The physics of the next period runs while the
+  controllers compute, so their deadline is the whole period.
+* ``period``: each period is computed ahead of the wall clock. At the period's start the plant
+  applies the answer to the last state, steps the whole period and publishes its state at
+  once, up to a period before its sim time. On time, an answer acts over the whole next period
+  with no delay in sim time, as in lock-step; but the physics is then inside the controllers'
+  deadline (the period minus the plant's step and publication).
+
+Either way a state published, or a period stepped, before the answer to the previous state
+arrived is a missed cycle (``missed_cycles``). A period that ends late (an overrun) starts the
+next one at once and re-anchors the pacing there, as a real-time control loop skips a missed
+deadline (ros2_control's controller manager does the same): it never runs periods back to back
+to catch up, so one slow period costs one late state, not a burst of them, and sim time then
+lags the wall clock by what was lost (``overruns`` in diagnostics; the real-time factor over a
+run says how much). With ``lockstep`` the control loop
 waits (up to ``lockstep_timeout`` s of wall time) for a ``wheel_torque_cmd`` stamped with the
 latest published state (and, once steering commands come, the ``steering_cmd`` answering it)
-before stepping, so a batch run at any speed sees the controllers
-exactly as a real-time one would, and the same seed and commands give the same trajectory.
+before stepping a period as ``period`` does, so a batch run at any speed sees the controllers
+exactly as an on-time real-time run with ``period`` timing would, and the same seed and
+commands give the same trajectory. A batch run without lock-step (real_time_factor 0) also
+steps whole periods.
 
 Safety: a command with NaN/inf, the wrong length or unknown/missing wheel names is rejected
 (diagnostic + throttled log) and never applied; torques beyond the limit are clamped and
@@ -62,6 +81,7 @@ from rover_sim.terrain import named_course, Terrain, TerrainError
 
 _DEFAULT = PlantConfig()
 TERRAINS = ('flat', 'slope', 'step', 'ditch', 'rough', 'hills', 'course')
+TIMINGS = ('arrival', 'period')   # command_timing: see the module docstring, "Pacing"
 
 PARAMS = [
     Param('rover_config', 'rover_6w.yaml', 'rover description file (path or name in config/)',
@@ -98,6 +118,11 @@ PARAMS = [
           0.0, 1000.0),
     Param('lockstep', False, 'wait each period for the wheel_torque_cmd answering the last '
           'joint_states (stamp >= its stamp)', read_only=True),
+    Param('command_timing', 'arrival', "real time: 'arrival' steps the physics on the wall "
+          'clock and applies a command from the first physics step after it arrives, as '
+          "hardware does; 'period' computes each period ahead of the wall clock and applies "
+          'the answer to a state over the whole next period (lock-step and batch runs always '
+          'do)', choices=TIMINGS, read_only=True),
     Param('lockstep_timeout', 0.5, 'longest wall-time wait for that answer', 's', 0.001, 60.0),
     Param('command_timeout', 0.2, 'hold the wheels when wheel_torque_cmd is older', 's',
           0.01, 10.0),
@@ -221,18 +246,22 @@ class PlantNode(Node):
         self.brake_requests = 0
         self.missed_lockstep = 0
         # Loop timing: wall time each state went out, and how long its answer took.
-        self._sent_wall = {}          # state stamp (s) -> time.monotonic() when published
+        self._sent_wall = {}          # state stamp (s) -> time.time_ns() when published
         self._latencies = deque(maxlen=2000)   # s, state published -> its wheel_torque_cmd
         self._answered_stamp = -math.inf
         self.cycles = 0               # periods stepped since the first command
         self.missed_cycles = 0        # of those, stepped without the answer to the last state
         self.overruns = 0             # real-time periods that ended late (pacing re-anchored)
+        # s of sim time from a state's stamp to the physics step its answer was first applied at
+        self._delays = deque(maxlen=2000)
+        self._wall0 = self._sim0 = None   # pacing anchor: wall time (monotonic) of sim time
         self._rate_window = deque(maxlen=200)  # wall times of recent ticks
         self._applied_friction = v.friction
         self.get_logger().info(
             f'plant: {self.model.name} on {terrain.course!r}, friction {v.friction}, '
             f'step {v.time_step:g} s, {v.control_rate:g} Hz, real-time factor '
-            f'{v.real_time_factor:g}{", lockstep" if v.lockstep else ""}')
+            f'{v.real_time_factor:g}'
+            f', commands applied on {self.command_timing(v)}')
         self._executor = None        # the executor run_loop spins while it waits
         self._reported_holding = None   # the holding state diagnostics last said at once
         self._imu_cov = None            # (config, covariances) of the last imu
@@ -247,7 +276,9 @@ class PlantNode(Node):
         return None
 
     # -- commands (executor callbacks, run while the loop waits): validate and store ---------
-    def _on_torque(self, msg: JointState):
+    def _on_torque(self, msg: JointState, info):
+        """``info``: rclpy's message info; its ``received_timestamp`` (ns, system clock) is when
+        the message arrived, which may be before this callback runs (a physics step)."""
         try:
             if not len(msg.effort) and len(msg.velocity):
                 # A brake request: velocity 0 for every wheel, no effort (see the docstring).
@@ -264,7 +295,9 @@ class PlantNode(Node):
         stamp = stamp_seconds(msg.header.stamp)
         sent = self._sent_wall.pop(round(stamp, 6), None)
         if sent is not None:
-            self._latencies.append(time.monotonic() - sent)
+            received = info.get('received_timestamp') or time.time_ns()
+            if received >= sent:          # (a step of the system clock between: skipped)
+                self._latencies.append(1e-9 * (received - sent))
         if stamp > self._answered_stamp:
             self._answered_stamp = stamp
         self._torque = tau
@@ -286,29 +319,32 @@ class PlantNode(Node):
     def run_loop(self, executor):
         """The control loop, in the calling thread, until the node stops or the context shuts
         down: per period, wait (lock-step: for the answer; real time: until the period is due)
-        by spinning ``executor``, whose callbacks only validate and store commands, then
-        ``tick()``. See the module docstring, "Threads" and "Pacing"."""
+        by spinning ``executor``, whose callbacks only validate and store commands, then step.
+        See the module docstring, "Threads" and "Pacing"."""
         self._executor = executor
-        wall0 = time.monotonic()
-        sim0 = self.plant.time
+        self._anchor()
         rtf_seen = self.params.values.real_time_factor
         try:
             while not self._stop.is_set():
                 v = self.params.values
                 if v.real_time_factor != rtf_seen:  # re-anchor pacing on a live change
-                    wall0, sim0, rtf_seen = time.monotonic(), self.plant.time, v.real_time_factor
+                    rtf_seen = v.real_time_factor
+                    self._anchor()
                 if v.lockstep:
                     self._wait_for_answer(v.lockstep_timeout)
                 elif rtf_seen <= 0:
                     executor.spin_once(timeout_sec=0.0)   # take what came during the tick
+                if rtf_seen > 0 and self.command_timing(v) == 'arrival':
+                    self._period_on_the_clock(rtf_seen)
+                    continue
                 self.tick()
                 if rtf_seen > 0:
-                    due = wall0 + (self.plant.time - sim0) / rtf_seen
+                    due = self._due(self.plant.time, rtf_seen)
                     if due > time.monotonic():
                         self._spin_until(due)
                     else:               # overrun: no debt (module docstring, "Pacing")
                         executor.spin_once(timeout_sec=0.0)
-                        wall0, sim0 = time.monotonic(), self.plant.time
+                        self._anchor()
                         self.overruns += 1
         except (ExternalShutdownException, ShutdownException):
             return
@@ -319,6 +355,40 @@ class PlantNode(Node):
             self.get_logger().error(f'control loop stopped: {exc!r}')
             raise
 
+    @staticmethod
+    def command_timing(v) -> str:
+        """When commands take effect under parameters ``v`` (module docstring, "Pacing"):
+        'lockstep', 'period' (also every batch run) or 'arrival'."""
+        if v.lockstep:
+            return 'lockstep'
+        return v.command_timing if v.real_time_factor > 0 else 'period'
+
+    def _anchor(self):
+        """Pace from here: the plant's sim time now is due at the wall time now."""
+        self._wall0, self._sim0 = time.monotonic(), self.plant.time
+
+    def _due(self, sim_time: float, rtf: float) -> float:
+        """Wall time (time.monotonic) at which ``sim_time`` (s) is due at ``rtf`` x real time."""
+        return self._wall0 + (sim_time - self._sim0) / rtf
+
+    def _period_on_the_clock(self, rtf: float):
+        """One control period with ``command_timing`` 'arrival' (module docstring, "Pacing"):
+        each physics step starts at its wall time with the newest command, and the state goes
+        out when its sim time is due."""
+        def before_step():
+            self._spin_until(self._due(self.plant.time, rtf))
+            self._apply_commands(self.params.values)
+        self.plant.advance(self.period, before_step=before_step)
+        due = self._due(self.plant.time, rtf)
+        if due > time.monotonic():
+            self._spin_until(due)
+        else:                           # overrun: no debt
+            self._executor.spin_once(timeout_sec=0.0)
+            self._anchor()
+            self.overruns += 1
+        self._count_cycle()
+        self._publish_state()
+
     def _spin_until(self, deadline: float):
         """Run the executor's callbacks as they come until ``deadline`` (time.monotonic)."""
         while not self._stop.is_set():
@@ -328,15 +398,21 @@ class PlantNode(Node):
             self._executor.spin_once(timeout_sec=remaining)
 
     def tick(self):
-        """One control period: apply the commands received, step the physics, publish."""
+        """One control period as ``command_timing`` 'period' (lock-step, batch and in-process
+        runs): apply the commands received, step the physics, publish."""
+        self._count_cycle()
+        self._apply_commands(self.params.values)
+        self.plant.advance(self.period)
+        self._publish_state()
+
+    def _count_cycle(self):
+        """Before a period's state goes out (arrival) or its physics starts (period): was the
+        last state answered? (Counted from the first command on.)"""
         if self._torque_time is not None:
             self.cycles += 1
             if self._answered_stamp < self._published_stamp - 1e-9:
                 self.missed_cycles += 1
         self._rate_window.append(time.monotonic())
-        self._apply_commands(self.params.values)
-        self.plant.advance(self.period)
-        self._publish_state()
 
     def _wait_for_answer(self, timeout: float):
         """Lock-step: block until the wheel_torque_cmd answering the last state arrives, and,
@@ -388,6 +464,7 @@ class PlantNode(Node):
             self.plant.hold()
             self.brake_requests += 1
         elif torque is not None and not stale:
+            self._delays.append(self.plant.time - self._torque_stamp)
             report = self.plant.command_torques(torque)
             if report.clamped.any():
                 self.clamped += 1
@@ -414,7 +491,7 @@ class PlantNode(Node):
         msg.name = list(js.names)
         msg.position, msg.velocity, msg.effort = (js.position.tolist(), js.velocity.tolist(),
                                                   js.effort.tolist())
-        sent = time.monotonic()
+        sent = time.time_ns()   # the system clock: rmw's received_timestamp is on it
         self.pub_joints.publish(msg)
 
         imu = p.imu()
@@ -489,6 +566,7 @@ class PlantNode(Node):
                          torque_clamped_commands=self.clamped,
                          brake_requests=self.brake_requests,
                          lockstep_missed=self.missed_lockstep,
+                         command_timing=self.command_timing(v),
                          wheels_in_contact=int(contacts.in_contact.sum()),
                          body_contacts=contacts.body_contacts, friction=p.config.friction)
         # Holding or releasing is reported at once, also when the level stays the same (WARN
@@ -501,20 +579,23 @@ class PlantNode(Node):
 
     def loop_figures(self) -> dict:
         """Control-loop timing for diagnostics and benchmarks: loop rate over the last 200
-        periods (Hz, wall), latency from a state's publication to the wheel_torque_cmd stamped
-        with it (ms, median and 99th percentile of the last 2000), missed cycles (periods
-        stepped before the answer to the previous state arrived) since the first command, and
-        overruns (real-time periods that ended late) since the start."""
+        periods (Hz, wall), latency from a state's publication to the arrival (rmw's received
+        timestamp, system clock) of the wheel_torque_cmd stamped with it (ms, median and 99th
+        percentile of the last 2000), the actuation delay (ms of sim time from a state's stamp
+        to the physics step its answer was first applied at, the same percentiles), missed
+        cycles (states published, or periods stepped, before the answer to the previous state
+        arrived) since the first command, and overruns (real-time periods that ended late)
+        since the start."""
         out = {'cycles': self.cycles, 'missed_cycles': self.missed_cycles,
                'overruns': self.overruns}
         w = self._rate_window
         if len(w) > 1 and w[-1] > w[0]:
             out['loop_rate_hz'] = round((len(w) - 1) / (w[-1] - w[0]), 2)
-        if self._latencies:
-            lat = sorted(self._latencies)
-            out['latency_p50_ms'] = round(1000 * lat[len(lat) // 2], 3)
-            out['latency_p99_ms'] = round(1000 * lat[min(len(lat) - 1,
-                                                         int(0.99 * len(lat)))], 3)
+        for key, values in (('latency', self._latencies), ('actuation_delay', self._delays)):
+            if values:
+                x = sorted(values)
+                out[f'{key}_p50_ms'] = round(1000 * x[len(x) // 2], 3)
+                out[f'{key}_p99_ms'] = round(1000 * x[min(len(x) - 1, int(0.99 * len(x)))], 3)
         return out
 
     def destroy_node(self):

@@ -183,3 +183,26 @@ def test_bad_settings_are_refused_with_a_reason(model):
         PlantConfig(friction=-0.1).validated()
     with pytest.raises(PlantError, match='gyro_noise'):
         PlantConfig(gyro_noise=math.nan).validated()
+
+
+def test_before_step_runs_before_every_physics_step_and_its_commands_act_at_once(model):
+    """``advance(..., before_step)`` (the real-time plant node's 'arrival' timing): the hook
+    sees each step's start time, and a torque it sets drives from that step on."""
+    with make(model) as plant:
+        starts = []
+
+        def hook():
+            starts.append(plant.time)
+            if len(starts) == 3:          # a command arriving before the period's third step
+                plant.command_torques([1.0] * 6)
+        dt = plant.config.time_step
+        assert plant.advance(4 * dt, before_step=hook) == 4
+        assert starts == pytest.approx([0.0, dt, 2 * dt, 3 * dt], abs=1e-12)
+        late = plant.joint_state(noisy=False)
+    with make(model) as plant:   # the same command from the period's start: more wheel speed
+        plant.command_torques([1.0] * 6)
+        plant.advance(4 * dt)
+        early = plant.joint_state(noisy=False)
+    idx = [list(late.names).index(w.joint) for w in model.wheels]
+    assert np.all(late.velocity[idx] > 0.0)
+    assert np.all(early.velocity[idx] > 1.5 * late.velocity[idx])   # 4 steps of torque vs 2

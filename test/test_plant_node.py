@@ -156,6 +156,42 @@ def test_a_control_period_of_uneven_steps_is_refused(processes, ros, config_dir)
     assert 'not a whole number' in proc.log_text() and 'use time_step 0.002 s' in proc.log_text()
 
 
+@pytest.mark.parametrize('timing', ['arrival', 'period'])
+def test_a_late_answer_acts_when_the_command_timing_says(processes, ros, config_dir, timing):
+    """A controller that answers each state 30 ms late, at 10 Hz (100 ms periods of forty
+    2.5 ms steps). 'arrival': the plant applies each answer from the first physics step after
+    it arrives, so the actuation delay it reports is the 30 ms plus transport, rounded up to a
+    step. 'period': the answer waits for the next period's start and acts over the whole
+    period, with no delay in sim time. Either way the answer beat the next period: no missed
+    cycles (a few allowed for a loaded machine)."""
+    start_plant(processes, config_dir, control_rate=10.0, time_step=0.0025,
+                command_timing=timing)
+    pub = ros.publisher('wheel_torque_cmd', JointState)
+    diag = ros.record('diagnostics', DiagnosticArray)
+    pending = []
+
+    def on_state(msg):
+        pending.append((time.monotonic() + 0.030, msg.header.stamp))
+    ros.node.create_subscription(JointState, 'joint_states', on_state, 10)
+    assert ros.wait_for(lambda: len(pending) > 0, 30.0), processes.logs()
+    end = time.monotonic() + 4.0
+    while time.monotonic() < end:
+        ros.spin_for(0.001)
+        while pending and pending[0][0] <= time.monotonic():
+            pub.publish(wheel_array(WHEELS, pending.pop(0)[1], effort=[0.2] * 6))
+    diag.clear()
+    assert ros.wait_for(lambda: 'actuation_delay_p50_ms' in plant_status(diag)[1], 3.0)
+    values = plant_status(diag)[1]
+    delay = float(values['actuation_delay_p50_ms'])     # ms of sim time
+    if timing == 'arrival':
+        assert 30.0 <= delay <= 60.0
+        assert delay / 2.5 == pytest.approx(round(delay / 2.5), abs=1e-3)   # on the step grid
+    else:
+        assert delay == 0.0
+    cycles, missed = int(values['cycles']), int(values['missed_cycles'])
+    assert cycles >= 30 and missed <= 0.1 * cycles
+
+
 def test_lockstep_runs_are_reproducible(processes, ros, config_dir):
     """Same seed, same command policy -> the same trajectory, at any speed."""
     pub = ros.publisher('wheel_torque_cmd', JointState)

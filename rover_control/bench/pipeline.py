@@ -45,6 +45,9 @@ def add_arguments(parser):
                         help='rates to sweep, Hz')
     parser.add_argument('--batch-seconds', type=float, default=10.0,
                         help='simulated seconds of run 3 (0: skip it)')
+    parser.add_argument('--command-timing', choices=('arrival', 'period'), default='arrival',
+                        help="the plant's command_timing in the real-time runs (README, "
+                        '"Closed-loop performance")')
     parser.add_argument('--baseline', action=argparse.BooleanOptionalAction, default=True,
                         help='also run the plant with messaging-only relays instead of the '
                         'controllers (same rate and duration as run 1)')
@@ -65,7 +68,7 @@ def _start_relays(group):
 
 
 def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
-         relays: bool = False) -> dict:
+         relays: bool = False, timing: str = 'arrival') -> dict:
     """One run of the five nodes (``relays``: the plant and the four relays); returns plant
     loop figures, CPU shares, the sim time and the nodes heard on ``diagnostics``."""
     from diagnostic_msgs.msg import DiagnosticArray
@@ -82,7 +85,8 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
     overrides = {'plant': {'terrain': 'course', 'terrain_course': COURSE,
                            'control_rate': float(rate), 'time_step': time_step,
                            'real_time_factor': 0.0 if lockstep else 1.0,
-                           'lockstep': lockstep, 'lockstep_timeout': 2.0}}
+                           'lockstep': lockstep, 'lockstep_timeout': 2.0,
+                           'command_timing': timing}}
     diag = {}
 
     def on_diag(msg):
@@ -137,6 +141,8 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
         'sustained_rate_hz': round(cycles / window, 2) if window > 0 else None,
         'latency_p50_ms': float(v1.get('latency_p50_ms', 'nan')),
         'latency_p99_ms': float(v1.get('latency_p99_ms', 'nan')),
+        'actuation_delay_p50_ms': float(v1.get('actuation_delay_p50_ms', 'nan')),
+        'actuation_delay_p99_ms': float(v1.get('actuation_delay_p99_ms', 'nan')),
         'cycles': cycles, 'missed_cycles': missed, 'overruns': overruns,
         'missed_fraction': round(missed / cycles, 4) if cycles else None,
         'cpu_share': {n: round((cpu1[n] - cpu0[n]) / wall, 3) for n in NODES
@@ -205,13 +211,14 @@ def run(args):
     rclpy.init()
     lines = []
     try:
-        main = _run(args.rate, args.seconds, lockstep=False)
-        base = _run(args.rate, args.seconds, lockstep=False, relays=True) if args.baseline \
-            else None
+        timing = args.command_timing
+        main = _run(args.rate, args.seconds, lockstep=False, timing=timing)
+        base = (_run(args.rate, args.seconds, lockstep=False, relays=True, timing=timing)
+                if args.baseline else None)
         sweep = []
         best = None
         for rate in (float(r) for r in args.rates.split(',') if r):
-            r = _run(rate, args.sweep_seconds, lockstep=False)
+            r = _run(rate, args.sweep_seconds, lockstep=False, timing=timing)
             sweep.append(r)
             print(f'  sweep {rate:g} Hz: loop {r["sustained_rate_hz"]:.1f} Hz, missed '
                   f'{100 * (r["missed_fraction"] or 0):.2f}%, latency p50 '
@@ -224,11 +231,14 @@ def run(args):
         rclpy.try_shutdown()
         claim.release()
     lines.append(f'run 1: {args.rate:g} Hz real time for {main["wall_s"]} s (five nodes, '
-                 'separate processes)')
+                 f'separate processes, commands applied on {args.command_timing})')
     lines.append(f'  sustained loop rate      {main["sustained_rate_hz"]:.1f} Hz '
                  f'({main["overruns"]} overruns)')
     lines.append(f'  latency state -> command p50 {main["latency_p50_ms"]:.2f} ms, '
                  f'p99 {main["latency_p99_ms"]:.2f} ms   (goals: <= 3 ms, <= 10 ms)')
+    lines.append(f'  actuation delay          p50 {main["actuation_delay_p50_ms"]:.2f} ms, p99 '
+                 f'{main["actuation_delay_p99_ms"]:.2f} ms of sim time (state stamp -> the '
+                 'physics step its answer was first applied at)')
     lines.append(f'  missed cycles            {main["missed_cycles"]} of {main["cycles"]}')
     lines.append('  CPU share per node       ' + ', '.join(
         f'{n} {100 * c:.0f}%' for n, c in main['cpu_share'].items()))
@@ -259,6 +269,9 @@ def run(args):
                'sustained_rate_hz': main['sustained_rate_hz'], 'overruns': main['overruns'],
                'latency_p50_ms': main['latency_p50_ms'],
                'latency_p99_ms': main['latency_p99_ms'],
+               'actuation_delay_p50_ms': main['actuation_delay_p50_ms'],
+               'actuation_delay_p99_ms': main['actuation_delay_p99_ms'],
+               'command_timing': args.command_timing,
                'missed_cycles': main['missed_cycles'], 'cycles': main['cycles'],
                'cpu_share': main['cpu_share'], 'sweep': sweep,
                'highest_rate_under_1pct_missed_hz': best,
