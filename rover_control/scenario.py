@@ -18,7 +18,8 @@ distance, mean and peak |slip| (all wheels, while driving), energy per metre (po
 mechanical work of the six motors, sum of max(tau * omega, 0) dt, per metre travelled), peak
 torque, contact-angle RMS error (estimate vs pybullet truth, samples the estimator flags
 observed on wheels in contact), odometry error (final position of ``odom`` vs truth, % of the
-distance travelled).
+distance travelled), states recorded (the share of the plant's states this driver recorded
+with truth and joint_states: under 100 when a real-time run at a high rate outpaced it).
 """
 
 from __future__ import annotations
@@ -371,11 +372,15 @@ def _summary(sc, model, tab, outcome, finish, wall) -> dict:
     if n < 2:
         return {'name': sc.name, 'outcome': 'no data', 'crossed': False}
     dist = float(np.sum(np.hypot(np.diff(x), np.diff(tab['y']))))
-    dt = np.diff(t, prepend=t[0])
     moving = t > t[0] + 1.0   # skip the first second (start-up transients)
     slip = np.abs(tab['slip'][moving])
-    power = np.nansum(np.maximum(tab['torque'] * tab['omega'], 0.0), axis=1)
-    energy = float(np.nansum(power * dt))
+    # Energy over the joint_states recorded: each sample's power until the next one, so a
+    # recorder that missed states (a real-time run at a high rate) bridges the gap with the
+    # last power instead of counting it as none.
+    have = np.isfinite(tab['torque']).all(axis=1) & np.isfinite(tab['omega']).all(axis=1)
+    power = np.sum(np.maximum(tab['torque'][have] * tab['omega'][have], 0.0), axis=1)
+    energy = float(np.sum(power[1:] * np.diff(t[have])))
+    period = float(np.median(np.diff(t)))   # s, the plant's (most stamps are one period apart)
     est, true = tab['angle_est'], tab['angle_true']
     ok = (tab['observed'] > 0.5) & (tab['in_contact'] > 0.5) & np.isfinite(est)
     err = (est - true)[ok]
@@ -401,6 +406,9 @@ def _summary(sc, model, tab, outcome, finish, wall) -> dict:
         'peak_required_friction': _r(float(np.max(req))) if req.size else None,
         'wall_time_s': round(wall, 1),
         'real_time_factor': round(float(t[-1] - t[0]) / max(wall, 1e-6), 2),
+        # of the plant's states over the run, those recorded with ground truth and joint_states
+        'states_recorded_pct': _r(100.0 * np.count_nonzero(have)
+                                  / (round((t[-1] - t[0]) / period) + 1), 1),
     }
 
 
@@ -472,7 +480,8 @@ SUMMARY_ROWS = (('outcome', 'outcome'), ('time_s', 'time (s)'), ('distance_m', '
                 ('contact_angle_rms_deg', 'contact angle RMS (deg)'),
                 ('odometry_error_pct', 'odometry error (% dist)'),
                 ('peak_required_friction', 'peak required mu'),
-                ('real_time_factor', 'x real time'))
+                ('real_time_factor', 'x real time'),
+                ('states_recorded_pct', 'states recorded (%)'))
 
 
 def summary_table(summaries: list) -> str:

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from rover_control.scenario import summary_table
+from rover_control.scenario import _summary, Scenario, summary_table
 
 
 @pytest.fixture(scope='module')
@@ -38,6 +38,7 @@ def test_crosses_and_reports_consistent_figures(short_run):
     assert summary['contact_angle_rms_deg'] < 5.0
     assert summary['odometry_error_pct'] < 5.0
     assert 0.0 < summary['peak_required_friction'] < 0.8
+    assert summary['states_recorded_pct'] == 100.0   # in-process: every state is seen
     nodes = {'plant', 'traction_controller', 'kinematics', 'torque_optimizer',
              'contact_angle_estimator'}
     assert set(summary['cpu_s']) >= nodes
@@ -77,3 +78,25 @@ def test_bad_course_is_refused_with_a_reason(tmp_path):
     result = subprocess.run([str(exe), '--course', 'wobble:1', '--out', str(tmp_path)],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and 'unknown feature' in result.stderr
+
+
+def test_states_the_recorder_missed_neither_lose_energy_nor_go_unsaid(model):
+    """10 s at 100 Hz, 1 N m at 2 rad/s on six wheels (12 W), 1 m travelled: 120 J/m. With
+    every other joint_states lost the energy is the same and the summary says half the states
+    were recorded."""
+    n = 1001
+    t = np.linspace(0.0, 10.0, n)
+    wheels = np.ones((n, 6))
+    tab = {'t': t, 'x': t / 10.0, 'y': np.zeros(n), 'odom_x': t / 10.0, 'odom_y': np.zeros(n),
+           'required_friction': np.full(n, 0.3), 'torque': wheels, 'omega': 2.0 * wheels,
+           'slip': 0.1 * wheels, 'angle_est': 0.0 * wheels, 'angle_true': 0.0 * wheels,
+           'observed': wheels, 'in_contact': wheels}
+    sc = Scenario(name='synthetic')
+    full = _summary(sc, model, tab, 'crossed', 1.0, 10.0)
+    assert full['energy_per_m_J'] == pytest.approx(120.0)
+    assert full['states_recorded_pct'] == 100.0
+    gappy = dict(tab, omega=tab['omega'].copy())
+    gappy['omega'][1::2] = np.nan
+    half = _summary(sc, model, gappy, 'crossed', 1.0, 10.0)
+    assert half['energy_per_m_J'] == pytest.approx(120.0)
+    assert half['states_recorded_pct'] == pytest.approx(50.0, abs=0.1)
