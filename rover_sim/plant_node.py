@@ -245,12 +245,13 @@ class PlantNode(Node):
         self.clamped = 0
         self.brake_requests = 0
         self.missed_lockstep = 0
-        # Loop timing: wall time each state went out, and how long its answer took.
+        # Loop timing: system-clock time each state went out, and how long its answer took.
         self._sent_wall = {}          # state stamp (s) -> time.time_ns() when published
         self._latencies = deque(maxlen=2000)   # s, state published -> its wheel_torque_cmd
         self._answered_stamp = -math.inf
-        self.cycles = 0               # periods stepped since the first command
-        self.missed_cycles = 0        # of those, stepped without the answer to the last state
+        self.cycles = 0               # periods since the first command
+        self.missed_cycles = 0        # of those, published (arrival) or stepped (period)
+        #                               before the answer to the previous state arrived
         self.overruns = 0             # real-time periods that ended late (pacing re-anchored)
         # s of sim time from a state's stamp to the physics step its answer was first applied at
         self._delays = deque(maxlen=2000)
@@ -260,8 +261,7 @@ class PlantNode(Node):
         self.get_logger().info(
             f'plant: {self.model.name} on {terrain.course!r}, friction {v.friction}, '
             f'step {v.time_step:g} s, {v.control_rate:g} Hz, real-time factor '
-            f'{v.real_time_factor:g}'
-            f', commands applied on {self.command_timing(v)}')
+            f'{v.real_time_factor:g}, command timing {self.command_timing(v)}')
         self._executor = None        # the executor run_loop spins while it waits
         self._reported_holding = None   # the holding state diagnostics last said at once
         self._imu_cov = None            # (config, covariances) of the last imu

@@ -24,6 +24,10 @@ def test_baseline_run_closes_the_loop(rclpy_session):
     assert r['cycles'] > 0
     assert math.isfinite(r['latency_p50_ms']) and r['latency_p50_ms'] > 0.0
     assert r['latency_p99_ms'] >= r['latency_p50_ms']
+    # command_timing 'arrival' (the default): the first physics step after a state starts as it
+    # goes out, before any answer can come, so an answer acts one 2.5 ms step later at least
+    assert r['actuation_delay_p50_ms'] >= 2.5 - 1e-6
+    assert r['actuation_delay_p99_ms'] >= r['actuation_delay_p50_ms']
     # cycles over the interval between two plant reports: at most the requested rate (the
     # plant never runs periods back to back to catch up), give or take the stamps' rounding
     assert 0.0 < r['sustained_rate_hz'] <= 100.0 * 1.02
