@@ -1,7 +1,9 @@
 """What ``ros2 topic`` and ``ros2 param`` do, from Python: record topics, set and get parameters.
 
 For tests, benchmarks and users' launch-free scripts. A ``RosClient`` owns one node and a
-single-threaded executor; nothing spins in the background, so every wait is explicit::
+single-threaded executor (``rover_control.executor.LeanExecutor``, as the nodes use: a recorder
+on the stock executor costs about 2.5 times as much CPU per message and falls behind a
+real-time stack at high rates); nothing spins in the background, so every wait is explicit::
 
     client = RosClient()                         # rclpy.init() must have been called
     odom = client.record('odom', Odometry)
@@ -17,9 +19,10 @@ from typing import Callable
 
 from rcl_interfaces.srv import GetParameters, SetParameters
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import QoSProfile
+
+from rover_control.executor import LeanExecutor
 
 
 class Recorder:
@@ -54,7 +57,7 @@ class RosClient:
     def __init__(self, name: str = 'rover_client', use_sim_time: bool = False):
         self.node = rclpy.create_node(
             name, parameter_overrides=[Parameter('use_sim_time', value=use_sim_time)])
-        self.executor = SingleThreadedExecutor()
+        self.executor = LeanExecutor()
         self.executor.add_node(self.node)
 
     def record(self, topic: str, msg_type, keep: int = 100000, depth: int = 100) -> Recorder:
