@@ -339,13 +339,7 @@ class PlantNode(Node):
                     continue
                 self.tick()
                 if rtf_seen > 0:
-                    due = self._due(self.plant.time, rtf_seen)
-                    if due > time.monotonic():
-                        self._spin_until(due)
-                    else:               # overrun: no debt (module docstring, "Pacing")
-                        executor.spin_once(timeout_sec=0.0)
-                        self._anchor()
-                        self.overruns += 1
+                    self._wait_until_due(rtf_seen)
         except (ExternalShutdownException, ShutdownException):
             return
         except Exception as exc:  # noqa: BLE001 - report, never die silently
@@ -371,6 +365,17 @@ class PlantNode(Node):
         """Wall time (time.monotonic) at which ``sim_time`` (s) is due at ``rtf`` x real time."""
         return self._wall0 + (sim_time - self._sim0) / rtf
 
+    def _wait_until_due(self, rtf: float):
+        """Spin until the plant's sim time is due on the wall clock; when it is already past
+        (an overrun), take what came and re-anchor: no debt (module docstring, "Pacing")."""
+        due = self._due(self.plant.time, rtf)
+        if due > time.monotonic():
+            self._spin_until(due)
+        else:
+            self._executor.spin_once(timeout_sec=0.0)
+            self._anchor()
+            self.overruns += 1
+
     def _period_on_the_clock(self, rtf: float):
         """One control period with ``command_timing`` 'arrival' (module docstring, "Pacing"):
         each physics step starts at its wall time with the newest command, and the state goes
@@ -379,13 +384,7 @@ class PlantNode(Node):
             self._spin_until(self._due(self.plant.time, rtf))
             self._apply_commands(self.params.values)
         self.plant.advance(self.period, before_step=before_step)
-        due = self._due(self.plant.time, rtf)
-        if due > time.monotonic():
-            self._spin_until(due)
-        else:                           # overrun: no debt
-            self._executor.spin_once(timeout_sec=0.0)
-            self._anchor()
-            self.overruns += 1
+        self._wait_until_due(rtf)
         self._count_cycle()
         self._publish_state()
 
