@@ -32,12 +32,14 @@ Pacing: ``real_time_factor`` 1.0 keeps sim time with the wall clock, N runs N ti
   deadline (the period minus the plant's step and publication).
 
 Either way a state published, or a period stepped, before the answer to the previous state
-arrived is a missed cycle (``missed_cycles``). A period that ends late (an overrun) starts the
-next one at once and re-anchors the pacing there, as a real-time control loop skips a missed
-deadline (ros2_control's controller manager does the same): it never runs periods back to back
-to catch up, so one slow period costs one late state, not a burst of them, and sim time then
-lags the wall clock by what was lost (``overruns`` in diagnostics; the real-time factor over a
-run says how much). With ``lockstep`` the control loop
+arrived is a missed cycle (``missed_cycles``). A physics step or a period that starts more
+than a physics step late (an overrun: the process was starved or stopped) starts at once and
+re-anchors the pacing there, as a real-time control loop skips a missed deadline
+(ros2_control's controller manager does the same): it never runs steps back to back to catch
+up, so sim time never runs ahead of the wall clock (times ``real_time_factor``) by more than a
+physics step, a command timeout in sim time is never shorter in wall time, and one stall costs
+one late state, not a burst of them. Sim time then lags the wall clock by what was lost
+(``overruns`` and ``overrun_time_s`` in diagnostics). With ``lockstep`` the control loop
 waits (up to ``lockstep_timeout`` s of wall time) for a ``wheel_torque_cmd`` stamped with the
 latest published state (and, once steering commands come, the ``steering_cmd`` answering it)
 before stepping a period as ``period`` does, so a batch run at any speed sees the controllers
@@ -252,7 +254,9 @@ class PlantNode(Node):
         self.cycles = 0               # periods since the first command
         self.missed_cycles = 0        # of those, published (arrival) or stepped (period)
         #                               before the answer to the previous state arrived
-        self.overruns = 0             # real-time periods that ended late (pacing re-anchored)
+        self.overruns = 0             # times real-time pacing fell behind and re-anchored
+        self.overrun_time = 0.0       # sim s those overruns lost (not replayed)
+        self._hold_wall = None        # system-clock time (s) the current hold began
         # s of sim time from a state's stamp to the physics step its answer was first applied at
         self._delays = deque(maxlen=2000)
         self._wall0 = self._sim0 = None   # pacing anchor: wall time (monotonic) of sim time
@@ -366,22 +370,28 @@ class PlantNode(Node):
         return self._wall0 + (sim_time - self._sim0) / rtf
 
     def _wait_until_due(self, rtf: float):
-        """Spin until the plant's sim time is due on the wall clock; when it is already past
-        (an overrun), take what came and re-anchor: no debt (module docstring, "Pacing")."""
+        """Spin until the plant's sim time is due on the wall clock. Late by less than a
+        physics step (jitter), take what came and go on, on the same time grid; later than
+        that (an overrun: the process was stalled or starved), take what came and re-anchor:
+        the lost wall time is not replayed, so sim time never runs ahead of the wall clock
+        times ``rtf`` by more than a physics step (module docstring, "Pacing")."""
         due = self._due(self.plant.time, rtf)
-        if due > time.monotonic():
+        late = time.monotonic() - due
+        if late < 0.0:
             self._spin_until(due)
-        else:
-            self._executor.spin_once(timeout_sec=0.0)
+            return
+        self._executor.spin_once(timeout_sec=0.0)
+        if late > self.plant.config.time_step / rtf:
             self._anchor()
             self.overruns += 1
+            self.overrun_time += late * rtf
 
     def _period_on_the_clock(self, rtf: float):
         """One control period with ``command_timing`` 'arrival' (module docstring, "Pacing"):
         each physics step starts at its wall time with the newest command, and the state goes
         out when its sim time is due."""
         def before_step():
-            self._spin_until(self._due(self.plant.time, rtf))
+            self._wait_until_due(rtf)
             self._apply_commands(self.params.values)
         self.plant.advance(self.period, before_step=before_step)
         self._wait_until_due(rtf)
@@ -469,6 +479,10 @@ class PlantNode(Node):
                 self.clamped += 1
         elif stale and not self.plant.holding:
             self.plant.hold()
+        if not self.plant.holding:
+            self._hold_wall = None
+        elif self._hold_wall is None:
+            self._hold_wall = time.time()
 
     def _republish(self):
         """Send the last state again, unchanged (no new noise drawn)."""
@@ -564,6 +578,8 @@ class PlantNode(Node):
         self.diag.update(level, message, sim_time=p.time, holding=p.holding,
                          torque_clamped_commands=self.clamped,
                          brake_requests=self.brake_requests,
+                         held_since_wall=('' if self._hold_wall is None
+                                          else f'{self._hold_wall:.6f}'),
                          lockstep_missed=self.missed_lockstep,
                          command_timing=self.command_timing(v),
                          wheels_in_contact=int(contacts.in_contact.sum()),
@@ -583,10 +599,11 @@ class PlantNode(Node):
         percentile of the last 2000), the actuation delay (ms of sim time from a state's stamp
         to the physics step its answer was first applied at, the same percentiles), missed
         cycles (states published, or periods stepped, before the answer to the previous state
-        arrived) since the first command, and overruns (real-time periods that ended late)
-        since the start."""
+        arrived) since the first command, and overruns (times the real-time pacing fell
+        more than a physics step behind and re-anchored) since the start, with the sim time
+        they lost (s, not replayed)."""
         out = {'cycles': self.cycles, 'missed_cycles': self.missed_cycles,
-               'overruns': self.overruns}
+               'overruns': self.overruns, 'overrun_time_s': round(self.overrun_time, 4)}
         w = self._rate_window
         if len(w) > 1 and w[-1] > w[0]:
             out['loop_rate_hz'] = round((len(w) - 1) / (w[-1] - w[0]), 2)

@@ -84,30 +84,29 @@ def test_killing_a_node_the_wheels_need_brakes_them_within_0p3_s(processes, ros,
     stack.drive(4.0)
     assert stack.speed_now() > 0.05, processes.logs()
     n_truth = len(stack.truth)
-    kill_sim = stamp(stack.truth.last)    # the plant's time at the kill, or a little before
     kill_wall = time.monotonic()
+    kill_sys = time.time()
     os.kill(processes.procs[victim].pid, signal.SIGKILL)
     processes.procs[victim].proc.wait(5)
-    # The plant says at once when it starts holding, with its own time (sim_time, which it keeps
-    # in step with the wall clock). The 0.3 s is about that time: the brake is the plant's, and
-    # its report can reach an observer late: this process once got it 1 s late while the plant
-    # held on time, most likely stopped by its own garbage collection (conftest.py, README
-    # "The plant").
+    # The plant says at once when it starts holding, and on the system clock when the hold
+    # began (held_since_wall): the test's own clock at the kill is the reference. (The last
+    # ground truth this process had received is not one: under load it lagged the plant by
+    # 0.1-0.2 s.) Sim time cannot stand in for it either way: the plant never runs it ahead
+    # of the wall clock (test_plant_node's stall test), so a late hold is late in both.
     held, seen = None, []    # seen: what the plant said after the kill, the evidence on failure
     deadline = time.monotonic() + 5.0
     while held is None and time.monotonic() < deadline:
         stack.drive(0.1)
-        seen = _plant_statuses_since(diag, kill_wall)
-        held = next(((w, sim) for w, sim, holding, _ in seen if holding == 'True'), None)
-    evidence = (f'plant statuses after the kill at sim {kill_sim:.2f} s (wall s after the kill, '
-                f'sim s, holding, message): {seen}; '
+        seen = _plant_statuses_since(diag, kill_wall, kill_sys)
+        held = next(((since, sim) for _, sim, holding, since, _ in seen if holding == 'True'),
+                    None)
+    evidence = (f'plant statuses after the kill (wall s after the kill, sim s, holding, '
+                f'hold began s after the kill, message): {seen}; '
                 + _truth_flow(stack.truth, n_truth, kill_wall))
     assert held is not None, f'the plant never held after {victim} died; {evidence}'
-    held_wall, held_sim = held
-    print(f'{victim} killed: the plant held {held_sim - kill_sim:.3f} s later (its time); '
-          f'the report arrived {held_wall:.3f} s after the kill (wall)')
-    assert held_sim - kill_sim < 0.3, \
-        f'held {held_sim - kill_sim:.2f} s after {victim} died; {evidence}'
+    held_after, held_sim = held
+    print(f'{victim} killed: the plant held {held_after:.3f} s later')
+    assert held_after < 0.3, f'held {held_after:.2f} s after {victim} died; {evidence}'
     # and the rover stands still: ground truth 0.2 s (plant time) into the hold
     deadline = time.monotonic() + 5.0
     while stamp(stack.truth.last) < held_sim + 0.2 and time.monotonic() < deadline:
@@ -154,16 +153,19 @@ def test_killing_a_refining_node_degrades_without_runaway(processes, ros, victim
     assert len(out) > 10, f'{topic} did not come back after the restart'
 
 
-def _plant_statuses_since(diag, t0):
-    """(wall s after ``t0``, sim_time s, holding, message) of each plant status received since
-    wall time ``t0``."""
+def _plant_statuses_since(diag, t0, t0_sys):
+    """(s after ``t0`` it was received, sim_time s, holding, s after ``t0_sys`` the hold began
+    or nan, message) of each plant status received since ``t0`` (time.monotonic; ``t0_sys``:
+    the same instant on the system clock, time.time)."""
     out = []
     for t_wall, msg in zip(diag.times, diag.messages):
         for s in msg.status:
             if s.name == 'plant' and t_wall > t0:
                 values = {kv.key: kv.value for kv in s.values}
                 out.append((round(t_wall - t0, 3), float(values.get('sim_time', 'nan')),
-                            values.get('holding'), s.message))
+                            values.get('holding'),
+                            round(float(values.get('held_since_wall') or 'nan') - t0_sys, 3),
+                            s.message))
     return out
 
 

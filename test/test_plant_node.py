@@ -2,6 +2,7 @@
 
 import math
 import os
+import signal
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -190,6 +191,46 @@ def test_a_late_answer_acts_when_the_command_timing_says(processes, ros, config_
         assert delay == 0.0
     cycles, missed = int(values['cycles']), int(values['missed_cycles'])
     assert cycles >= 30 and missed <= 0.1 * cycles
+
+
+@pytest.mark.parametrize('timing', ['arrival', 'period'])
+def test_a_stalled_plant_resumes_in_real_time_without_replaying_what_it_lost(
+        processes, ros, config_dir, timing):
+    """The plant's process stopped for 0.3 s (SIGSTOP, then SIGCONT), as a starved or
+    preempted process is: the 0.3 s are lost, not replayed. Sim time resumes at the real-time
+    rate: between any two /clock messages received after the stall it advanced at most as
+    much as the wall clock between their receipts (a replay would advance it 0.3 s in a
+    burst; 0.1 s allowed for this process's own receipt jitter), across the stall by the wall
+    time less the stall, and the plant reports the overrun and the sim time it lost."""
+    proc = start_plant(processes, config_dir, command_timing=timing)
+    clock = ros.record('/clock', Clock)
+    diag = ros.record('diagnostics', DiagnosticArray)
+    assert ros.wait_for(lambda: len(clock) > 0, 30.0), processes.logs()
+    ros.spin_for(1.0)
+
+    def sim(msg):
+        return msg.clock.sec + msg.clock.nanosec * 1e-9
+    wall0, sim0 = clock.times[-1], sim(clock.last)
+    os.kill(proc.pid, signal.SIGSTOP)
+    try:
+        time.sleep(0.3)
+    finally:
+        os.kill(proc.pid, signal.SIGCONT)
+    resumed = time.monotonic()
+    ros.spin_for(3.0)
+    after = [(r, sim(m)) for r, m in zip(clock.times, clock.messages) if r > resumed]
+    assert len(after) > 50, f'{len(after)} /clock messages in the 3 s after the stall'
+    ahead = np.array([s - r for r, s in after])   # sim time less receipt time, s
+    gain = float(np.max(ahead - np.minimum.accumulate(ahead)))
+    assert gain <= 0.1, f'sim time ran {gain:.3f} s ahead of the wall clock after the stall'
+    wall1, sim1 = after[-1]
+    assert sim1 - sim0 <= (wall1 - wall0) - 0.2, (sim1 - sim0, wall1 - wall0)
+    assert sim1 - sim0 >= 0.5 * (wall1 - wall0 - 0.3), 'sim time did not resume'
+
+    def lost():
+        return float(plant_status(diag)[1].get('overrun_time_s', 0.0))
+    assert ros.wait_for(lambda: lost() >= 0.25, 10.0), plant_status(diag)
+    assert int(plant_status(diag)[1]['overruns']) >= 1
 
 
 def test_lockstep_runs_are_reproducible(processes, ros, config_dir):
