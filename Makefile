@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.rover_control-installed
 
-.PHONY: demo test bench venv clean
+.PHONY: demo test test-loaded bench venv clean
 
 $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -19,6 +19,13 @@ demo: $(STAMP)
 	$(PY) -m rover_control.demo
 
 test: $(STAMP)
+	$(PY) -m pytest
+
+# The suite with two CPU-bound processes beside it (a busy 2-core machine); they are stopped
+# by PID when it ends, pass or fail.
+test-loaded: $(STAMP)
+	@pids=""; for i in 1 2; do $(PY) -c 'while True: pass' & pids="$$pids $$!"; done; \
+	trap 'kill $$pids' EXIT; echo "two CPU-bound processes beside the suite: pids$$pids"; \
 	$(PY) -m pytest
 
 bench: $(STAMP)

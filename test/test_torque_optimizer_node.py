@@ -6,6 +6,7 @@ test the node alone; the last test runs it next to the plant node (sim time).
 """
 
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
@@ -90,6 +91,17 @@ class Feeder:
                                    velocity=[0.0] * len(names), effort=[0.0] * len(names)))
         self.ros.spin_for(0.01)
 
+    def until(self, predicate, timeout=60.0, **step):
+        """Feed (``step`` arguments) until ``predicate()`` holds: the node's subscriptions may
+        match this process's publishers late on a loaded machine, and what went out before
+        is lost. False after ``timeout`` s of wall time."""
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                return False
+            self.step(**step)
+        return True
+
 
 def test_feedforward_on_a_slope(processes, ros, config_dir):
     """A body at rest pitched 20 degrees, no contact_angles: the ground is taken parallel to
@@ -100,13 +112,10 @@ def test_feedforward_on_a_slope(processes, ros, config_dir):
     diag = ros.record('diagnostics', DiagnosticArray)
     assert ros.wait_for_node('torque_optimizer', 30.0), processes.logs()
     feed = Feeder(ros, math.radians(20.0))
-    sent = []
-    for _ in range(60):
-        feed.step()
-        sent.append(round(feed.t, 6))
-    assert ros.wait_for(lambda: len(ff) >= 20 and len(req) >= 20, 10.0), processes.logs()
+    assert feed.until(lambda: len(ff) >= 20 and len(req) >= 20), processes.logs()
     msg = ff.last
     assert list(msg.name) == list(WHEELS)
+    sent = {round(0.01 * k, 6) for k in range(1, round(feed.t / 0.01) + 1)}
     assert all(round(stamp(m), 6) in sent for m in ff.messages)       # joint_states stamps
     normal, used, torque = (np.array(msg.position), np.array(msg.velocity),
                             np.array(msg.effort))
@@ -136,19 +145,18 @@ def test_contact_angles_rate_and_live_parameters(processes, ros, config_dir):
     angles = [math.radians(15.0)] * 6
     for _ in range(100):                         # 1 s of data at 100 Hz
         feed.step(contact_angles=angles)
-    assert ros.wait_for(lambda: len(ff) >= 15, 5.0), processes.logs()
+    assert feed.until(lambda: len(ff) >= 15, contact_angles=angles), processes.logs()
     times = [stamp(m) for m in ff.messages]
     assert np.min(np.diff(times)) >= 0.05 - 1e-6              # at most 20 Hz of data time
-    assert len(ff) <= 21            # 1 s of data; the first messages may precede discovery
+    assert len(ff) <= feed.t / 0.05 + 1          # of the data fed; the first may be lost
     assert req.last.data == pytest.approx(math.tan(math.radians(15.0)), abs=1e-3)
     _, values = wait_status(ros, diag, cycled)
     assert '6/6 observed' in values.get('contact_angles', ''), processes.logs()
 
     # too little friction: a warning, the least-slipping distribution, still finite
     assert ros.set_parameters('torque_optimizer', friction=0.2)['friction'].successful
-    for _ in range(20):
-        feed.step(contact_angles=angles)
-    assert ros.wait_for(lambda: status(diag)[1].get('status') == 'friction_limited', 5.0)
+    assert feed.until(lambda: status(diag)[1].get('status') == 'friction_limited',
+                      contact_angles=angles)
     s, values = status(diag)
     assert level(s) == 1 and values['broken'] == 'friction'
     assert np.all(np.isfinite(ff.last.effort))
@@ -168,9 +176,8 @@ def test_contact_angles_rate_and_live_parameters(processes, ros, config_dir):
     # objective and polygon live
     assert all(r.successful for r in ros.set_parameters(
         'torque_optimizer', objective='min_power', friction=0.8, friction_facets=16).values())
-    for _ in range(20):
-        feed.step(contact_angles=angles)
-    assert ros.wait_for(lambda: status(diag)[1].get('objective') == 'min_power', 5.0)
+    assert feed.until(lambda: status(diag)[1].get('objective') == 'min_power',
+                      contact_angles=angles)
     assert status(diag)[1]['status'] == 'optimal'
 
 
