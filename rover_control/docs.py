@@ -1,6 +1,7 @@
-"""README tables from the code: ``python -m rover_control.docs params`` prints the parameter
-table of every node from its declared ``Param`` specs, so the README cannot drift from them
-(test/test_readme.py checks it)."""
+"""Parameter tables from the code: ``python -m rover_control.docs params`` prints the parameter
+table of every node from its declared ``Param`` specs; ``params --write`` puts them into
+docs/parameters.md, so the documentation cannot drift from the code (test/test_readme.py
+checks it)."""
 
 from __future__ import annotations
 
@@ -58,10 +59,12 @@ def params_table() -> str:
 
 
 START, END = '<!-- parameters: start -->', '<!-- parameters: end -->'
+PARAMETERS_DOC = 'docs/parameters.md'
 
 
-def write_readme(path) -> bool:
-    """Replace the README's generated parameter tables (between the markers); True if changed."""
+def write_tables(path=PARAMETERS_DOC) -> bool:
+    """Replace the generated parameter tables in ``path`` (between the markers); True if
+    changed."""
     from pathlib import Path
     path = Path(path)
     text = path.read_text()
@@ -77,11 +80,13 @@ def write_readme(path) -> bool:
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] != ['params']:
-        print('usage: python -m rover_control.docs params [--write README.md]', file=sys.stderr)
+        print(f'usage: python -m rover_control.docs params [--write [{PARAMETERS_DOC}]]',
+              file=sys.stderr)
         return 2
     if argv[1:2] == ['--write']:
-        changed = write_readme(argv[2] if len(argv) > 2 else 'README.md')
-        print('README parameter tables ' + ('updated' if changed else 'already current'))
+        path = argv[2] if len(argv) > 2 else PARAMETERS_DOC
+        changed = write_tables(path)
+        print(f'{path}: parameter tables ' + ('updated' if changed else 'already current'))
         return 0
     print(params_table())
     return 0

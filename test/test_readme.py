@@ -1,17 +1,20 @@
-"""The README states the code's current interface: its parameter tables are the declared ones."""
+"""The documentation states the code's current interface: docs/parameters.md carries the
+declared parameter tables, and the README the two commands and a link to those tables."""
 
 from pathlib import Path
 
 from rover_control.docs import params_table
 
-README = (Path(__file__).resolve().parent.parent / 'README.md').read_text()
+ROOT = Path(__file__).resolve().parent.parent
+README = (ROOT / 'README.md').read_text()
+PARAMETERS = (ROOT / 'docs' / 'parameters.md').read_text()
 
 
 def test_parameter_tables_match_the_declared_parameters():
     for block in params_table().split('#### ')[1:]:
         block = '#### ' + block.strip()
-        assert block in README, ('README parameter table out of date; regenerate with '
-                                 '`python -m rover_control.docs params`:\n' + block)
+        assert block in PARAMETERS, ('docs/parameters.md out of date; regenerate with '
+                                     '`python -m rover_control.docs params --write`:\n' + block)
 
 
 def test_two_commands_are_documented():
