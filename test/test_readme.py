@@ -19,3 +19,7 @@ def test_parameter_tables_match_the_declared_parameters():
 
 def test_two_commands_are_documented():
     assert 'make demo' in README and 'make test' in README
+
+
+def test_readme_links_the_parameter_tables():
+    assert '](docs/parameters.md)' in README
