@@ -1,6 +1,6 @@
 # Parameters of the `contact_angle_estimator` node
 #   ros2 run rover_control contact_angle_estimator --ros-args --params-file config/contact_angle_estimator.yaml
-# Every parameter, its unit and range: README "Parameters", or the node's descriptors
+# Every parameter, its unit and range: docs/parameters.md, or the node's descriptors
 # (ros2 param describe /contact_angle_estimator <name>). All but rover_config are live
 # (ros2 param set); a change applies on the next joint_states, the filter state is kept.
 contact_angle_estimator:

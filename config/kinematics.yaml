@@ -1,6 +1,6 @@
 # Parameters of the `kinematics` node
 #   ros2 run rover_control kinematics --ros-args --params-file config/kinematics.yaml
-# Every parameter, its unit and range: README "Parameters", or the node's descriptors
+# Every parameter, its unit and range: docs/parameters.md, or the node's descriptors
 # (ros2 param describe /kinematics <name>). "live": settable with ros2 param set.
 kinematics:
   ros__parameters:

@@ -1,5 +1,5 @@
 # Parameters of the `plant` node (ros2 run rover_control plant --ros-args --params-file this).
-# Every parameter, its unit and range: README "Parameters", or the node's descriptors
+# Every parameter, its unit and range: docs/parameters.md, or the node's descriptors
 # (ros2 param describe /plant <name>).
 plant:
   ros__parameters:

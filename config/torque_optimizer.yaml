@@ -1,6 +1,6 @@
 # Parameters of the `torque_optimizer` node
 #   ros2 run rover_control torque_optimizer --ros-args --params-file config/torque_optimizer.yaml
-# Every parameter, its unit and range: README "Parameters", or the node's descriptors
+# Every parameter, its unit and range: docs/parameters.md, or the node's descriptors
 # (ros2 param describe /torque_optimizer <name>). "live": settable with ros2 param set.
 torque_optimizer:
   ros__parameters:

@@ -1,6 +1,6 @@
 # Parameters of the `traction_controller` node
 #   ros2 run rover_control traction_controller --ros-args --params-file config/traction_controller.yaml
-# Every parameter, its unit and range: README "Parameters", or the node's descriptors
+# Every parameter, its unit and range: docs/parameters.md, or the node's descriptors
 # (ros2 param describe /traction_controller <name>). All but rover_config, compare_odom and
 # realtime_priority are live (ros2 param set); a change takes effect on the next tick and
 # re-designs the LQ gains.
