@@ -67,7 +67,7 @@ def ros_env(domain_id: int, base: Optional[Mapping[str, str]] = None) -> dict:
     in its place (eProsima/Fast-DDS#5053, #5469). A fault test saw it here: a restarted
     torque_optimizer joined the graph but got no input for 30 s. In ``rover_bench pipeline``
     UDP cost 0.1 ms of median latency and 157% of CPU against 150% at 100 Hz, and missed fewer
-    cycles at 250 Hz (README, the pipeline benchmark)."""
+    cycles at 250 Hz."""
     env = dict(os.environ if base is None else base)
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

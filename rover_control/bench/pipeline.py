@@ -46,8 +46,8 @@ def add_arguments(parser):
     parser.add_argument('--batch-seconds', type=float, default=10.0,
                         help='simulated seconds of run 3 (0: skip it)')
     parser.add_argument('--command-timing', choices=('arrival', 'period'), default='arrival',
-                        help="the plant's command_timing in the real-time runs (README, "
-                        '"Closed-loop performance")')
+                        help="the plant's command_timing in the real-time runs (docs/design.md, "
+                        '"The plant")')
     parser.add_argument('--baseline', action=argparse.BooleanOptionalAction, default=True,
                         help='also run the plant with messaging-only relays instead of the '
                         'controllers (same rate and duration as run 1)')
