@@ -52,13 +52,22 @@ from rover_control.node_common import (Diagnostics, ERROR, has_orientation, OK, 
 from rover_control.wheel_msgs import (observed_contact_angles, read_joint_state, wheel_array,
                                       WheelArrayError)
 
+
+def top_speed(model) -> float:
+    """m/s: the rover's forward speed on level ground with its wheels at their speed limit."""
+    return round(model.wheel_max_speed * model.wheel_radius, 9)
+
+
 PARAMS = [
     Param('rover_config', 'rover_6w.yaml', 'rover description file (path or name in config/)',
           read_only=True),
     Param('use_stamped_cmd_vel', True, 'cmd_vel is geometry_msgs/TwistStamped (false: Twist)',
           read_only=True),
-    Param('max_linear_speed', 0.5, 'forward speed limit (commands beyond are clipped)', 'm/s',
-          0.01, 5.0),
+    # up to the top speed of the rover config (the default rover's here, for the README; the
+    # node sets its own rover's at start-up)
+    Param('max_linear_speed', 0.5, 'forward speed limit (commands beyond are clipped), at most '
+          "the rover's top speed (wheel speed limit x radius)", 'm/s',
+          0.01, top_speed(load_rover())),
     Param('max_angular_speed', 1.5, 'yaw rate limit (commands beyond are clipped)', 'rad/s',
           0.01, 10.0),
     Param('max_linear_accel', 1.0, 'forward acceleration / deceleration limit', 'm/s^2',
@@ -132,6 +141,7 @@ class KinematicsNode(Node):
         self.params = ParamSet(self, PARAMS, validate=self._validate)
         v = self.params.values
         self.model = load_rover(v.rover_config)
+        self.params.set_range('max_linear_speed', 0.01, top_speed(self.model))
         self.kin = RoverKinematics(self.model)
         self.wheel_names = self.model.wheel_names
         self.steer_names = self.kin.steered_names

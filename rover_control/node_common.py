@@ -4,22 +4,25 @@ Nodes stay thin: they turn messages into numpy arrays, call a pure module, and p
 they have in common lives here:
 
 * ``Param`` / ``ParamSet``: every tunable number is a declared parameter with a description, a
-  unit and a range (FloatingPointRange / IntegerRange), read-only where structural. rclpy checks
+  unit and a range (FloatingPointRange / IntegerRange), read-only where structural; a string
+  parameter with choices lists them in the descriptor's ``additional_constraints``. rclpy checks
   ranges and read-only before any callback; ``ParamSet`` adds one-of checks for strings and an
   optional cross-parameter ``validate`` hook, both refusing with a reason so the old value
-  stays. ``ParamSet.values`` is the snapshot a node reads once per tick; ``version`` counts
-  accepted changes (a node re-designs gains when it moves).
+  stays. An integer where a double is declared (``ros2 param set /node gain 1``, ``gain: 1`` in
+  a params file) is taken as that double. ``ParamSet.values`` is the snapshot a node reads
+  once per tick; ``version`` counts accepted changes (a node re-designs gains when it moves).
 * ``Diagnostics``: one DiagnosticStatus per node on ``diagnostics``, with key/values, counters
-  of rejected input, published at 1 Hz and at once when the level changes.
+  of rejected input, published at 1 Hz (steady clock) and at once when the level changes,
+  stamped on the node's clock (sim time when driven by the plant).
 * ``InputWatch``: receipt time of each input on the node's clock; says which are stale.
 * ``run(node_class)``: the demo_nodes_py main(): init, spin (``executor.LeanExecutor``), clean
-  shutdown on Ctrl-C; a node that declares ``REALTIME_PRIORITY`` gets its threads under
-  SCHED_FIFO first (``set_realtime_priority``).
+  shutdown on Ctrl-C; a node that declares ``REALTIME_PRIORITY`` and sets it above 0 (opt-in:
+  0 by default) gets its threads under SCHED_FIFO first (``set_realtime_priority``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 import os
 import sys
@@ -30,8 +33,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from rover_control.executor import LeanExecutor
 
@@ -55,13 +61,17 @@ class Param:
     choices: tuple = ()
     read_only: bool = False
 
+    @property
+    def is_double(self) -> bool:
+        return isinstance(self.default, float)
+
     def descriptor(self) -> ParameterDescriptor:
         text = self.description
         if self.unit:
             text += f' [{self.unit}]'
-        if self.choices:
-            text += ' (one of: ' + ', '.join(map(str, self.choices)) + ')'
         d = ParameterDescriptor(name=self.name, description=text, read_only=self.read_only)
+        if self.choices:   # checked by ParamSet (rclpy has no field for them)
+            d.additional_constraints = 'one of: ' + ', '.join(map(str, self.choices))
         if self.lo is not None or self.hi is not None:
             lo = self.lo if self.lo is not None else -sys.float_info.max
             hi = self.hi if self.hi is not None else sys.float_info.max
@@ -87,6 +97,10 @@ class ParamSet:
             with the would-be snapshot (a SimpleNamespace) before a change is accepted.
     Raises:
         ValueError at construction when a start-up value breaks a choice or ``validate``.
+
+    Users type integers: an INTEGER value for a parameter declared DOUBLE, from a params file,
+    ``-p name:=1`` or the SetParameters service (``ros2 param set``), is taken as the double
+    (a pre-set callback converts it before rclpy checks the type and the range).
     """
 
     def __init__(self, node: Node, specs: Iterable[Param],
@@ -94,6 +108,14 @@ class ParamSet:
         self._node = node
         self.specs = {p.name: p for p in specs}
         self._validate = validate
+        # rclpy declares a parameter with its start-up override as given, so an integer for a
+        # double would be refused at declaration: convert those overrides first (rclpy keeps
+        # them in Node._parameter_overrides and has no public way to change one)
+        overrides = getattr(node, '_parameter_overrides', {})
+        for p in self.specs.values():
+            given = overrides.get(p.name)
+            if p.is_double and given is not None and given.type_ == Parameter.Type.INTEGER:
+                overrides[p.name] = Parameter(p.name, Parameter.Type.DOUBLE, float(given.value))
         for p in self.specs.values():
             node.declare_parameter(p.name, p.default, p.descriptor())
         values = {n: node.get_parameter(n).value for n in self.specs}
@@ -102,7 +124,31 @@ class ParamSet:
             raise ValueError(f'{node.get_name()}: bad parameters: {reason}')
         self.values = SimpleNamespace(**values)
         self.version = 0
+        node.add_pre_set_parameters_callback(self._integers_as_doubles)
         node.add_on_set_parameters_callback(self._on_set)
+
+    def set_range(self, name: str, lo: float, hi: float):
+        """Narrow (or widen) ``name``'s declared range to [lo, hi] once the node knows it (a
+        limit of the rover config the node loaded). Raises ValueError if the current value is
+        outside."""
+        spec = replace(self.specs[name], lo=lo, hi=hi)
+        descriptor = spec.descriptor()
+        descriptor.type = self._node.describe_parameter(name).type
+        try:
+            self._node.set_descriptor(name, descriptor)
+        except InvalidParameterValueException as exc:
+            raise ValueError(f'{self._node.get_name()}: bad parameters: {exc}') from None
+        self.specs[name] = spec
+
+    def _integers_as_doubles(self, params) -> list:
+        """Pre-set callback: an INTEGER value for a DOUBLE parameter becomes that double."""
+        out = []
+        for p in params:
+            spec = self.specs.get(p.name)
+            if spec is not None and spec.is_double and p.type_ == Parameter.Type.INTEGER:
+                p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            out.append(p)
+        return out
 
     def _check(self, values: dict) -> Optional[str]:
         for name, value in values.items():

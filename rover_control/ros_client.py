@@ -1,4 +1,5 @@
-"""What ``ros2 topic`` and ``ros2 param`` do, from Python: record topics, set and get parameters.
+"""What ``ros2 topic`` and ``ros2 param`` do, from Python: record topics, set, get and describe
+parameters.
 
 For tests, benchmarks and users' launch-free scripts. A ``RosClient`` owns one node and a
 single-threaded executor (``rover_control.executor.LeanExecutor``, as the nodes use: a recorder
@@ -17,7 +18,7 @@ from __future__ import annotations
 import time
 from typing import Callable
 
-from rcl_interfaces.srv import GetParameters, SetParameters
+from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
 import rclpy
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import QoSProfile
@@ -124,6 +125,17 @@ class RosClient:
             res = self._call(client, req, timeout)
             return {n: parameter_value_to_python(v) if v.type else None
                     for n, v in zip(names, res.values)}
+        finally:
+            self.node.destroy_client(client)
+
+    def describe_parameters(self, node_name: str, *names: str, timeout: float = 5.0) -> dict:
+        """``ros2 param describe``: returns {name: rcl_interfaces/ParameterDescriptor}."""
+        client = self.node.create_client(DescribeParameters, f'{node_name}/describe_parameters')
+        try:
+            req = DescribeParameters.Request()
+            req.names = list(names)
+            res = self._call(client, req, timeout)
+            return dict(zip(names, res.descriptors))
         finally:
             self.node.destroy_client(client)
 

@@ -58,6 +58,9 @@ from rover_control.wheel_msgs import (observed_contact_angles, read_joint_state,
                                       WheelArrayError)
 
 _D = OptimizerSettings()
+# torque_min / torque_max range over the motor limit of the rover config (the default rover's
+# here, for the README; the node sets its own rover's at start-up)
+_MOTOR_LIMIT = load_rover().wheel_torque_limit
 
 PARAMS = [
     Param('rover_config', 'rover_6w.yaml', 'rover description file (path or name in config/)',
@@ -72,9 +75,9 @@ PARAMS = [
     Param('friction_facets', _D.friction_facets, 'sides of the friction polygon inscribed in '
           'the ellipse (a multiple of 4)', '', 4, 64),
     Param('torque_min', _D.torque_min, 'lowest wheel torque allowed (within the motor limit)',
-          'N m', -10.0, 10.0),
+          'N m', -_MOTOR_LIMIT, _MOTOR_LIMIT),
     Param('torque_max', _D.torque_max, 'highest wheel torque allowed (within the motor limit)',
-          'N m', -10.0, 10.0),
+          'N m', -_MOTOR_LIMIT, _MOTOR_LIMIT),
     Param('eps_abs', _D.eps_abs, 'OSQP absolute tolerance (on forces / weight)', '',
           1e-10, 1e-2),
     Param('eps_rel', _D.eps_rel, 'OSQP relative tolerance', '', 1e-10, 1e-2),
@@ -124,6 +127,8 @@ class TorqueOptimizerNode(Node):
         reason = self._validate(v)
         if reason:
             raise ValueError(f'torque_optimizer: bad parameters: {reason}')
+        for name in ('torque_min', 'torque_max'):
+            self.params.set_range(name, -self._torque_limit, self._torque_limit)
         self.qs = QuasiStaticModel(self.model)
         self.opt = TorqueOptimizer(self.qs, settings_from(v))
         self._params_seen = self.params.version

@@ -81,6 +81,9 @@ from rover_control.wheel_msgs import (observed_contact_angles, read_joint_state,
                                       read_wheel_array, wheel_array, WheelArrayError)
 
 _D = TractionParams()
+# torque_limit's range is the motor limit of the rover config (the default rover's here, for the
+# README; the node sets its own rover's at start-up)
+_RANGES = dict(PARAM_RANGES, torque_limit=(0.0, load_rover().wheel_torque_limit))
 IMU_WAIT_WINDOW = 0.1   # s: an imu this far behind a joint_states is waited for (same period)
 IMU_WAIT_LIMIT = 0.03   # s (steady clock): longest wait for it once no joint_states follows
 # s: steady-clock checks; they only catch joint_states stopping and a lost imu, and a 100 Hz
@@ -133,7 +136,7 @@ PARAMS = [
           "filter's in diagnostics (read at start)", read_only=True),
     REALTIME_PRIORITY,
 ] + [Param(name, float(getattr(_D, name)), _TEXT[name], _UNITS[name], lo, hi)
-     for name, (lo, hi) in PARAM_RANGES.items()]
+     for name, (lo, hi) in _RANGES.items()]
 _FIELDS = tuple(f.name for f in fields(TractionParams))
 _FLOAT_FIELDS = ('position', 'velocity', 'effort')
 
@@ -156,6 +159,7 @@ class TractionNode(Node):
         reason = self._validate(v)
         if reason:
             raise ValueError(f'traction_controller: bad parameters: {reason}')
+        self.params.set_range('torque_limit', 0.0, self._torque_cap)
         self.ctl = TractionController(self.model, params_from(v))
         self._params_seen = self.params.version
         self.wheel_names = self.model.wheel_names

@@ -164,8 +164,8 @@ def test_contact_angles_rate_and_live_parameters(processes, ros, config_dir):
     # refused with a reason, old value kept
     res = ros.set_parameters('torque_optimizer', objective='fastest')['objective']
     assert not res.successful and 'not one of' in res.reason
-    res = ros.set_parameters('torque_optimizer', torque_max=5.0)['torque_max']
-    assert not res.successful and 'motor limit' in res.reason
+    res = ros.set_parameters('torque_optimizer', torque_max=5.0)['torque_max']   # motor: 3
+    assert not res.successful and 'out of range' in res.reason and 'Max: 3.0' in res.reason
     res = ros.set_parameters('torque_optimizer', friction_facets=6)['friction_facets']
     assert not res.successful and 'multiple of 4' in res.reason
     res = ros.set_parameters('torque_optimizer', rate=0.0)['rate']

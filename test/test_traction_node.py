@@ -153,9 +153,10 @@ def test_torques_stamps_stale_inputs_and_parameters(processes, ros, config_dir):
     assert int(status(diag)[1].get('rejected.wheel_setpoints', 0)) >= 10
     assert all(np.all(np.isfinite(m.effort)) for m in cmd.messages)
 
-    # parameters: out of range or above the motor limit refused with the reason, old kept
+    # parameters: out of range (the range of torque_limit is the motor limit) refused with the
+    # reason, old kept
     res = ros.set_parameters('traction_controller', torque_limit=5.0)['torque_limit']
-    assert not res.successful and 'motor limit' in res.reason
+    assert not res.successful and 'out of range' in res.reason and 'Max: 3.0' in res.reason
     res = ros.set_parameters('traction_controller', mode='fuzzy')['mode']
     assert not res.successful and 'not one of' in res.reason
     res = ros.set_parameters('traction_controller', slip_setpoint=0.95)['slip_setpoint']
