@@ -20,7 +20,7 @@ plant:
     real_time_factor: 1.0          # 0 = as fast as possible (live)
     lockstep: false
     command_timeout: 0.2           # s without a valid wheel_torque_cmd -> brake (live)
-    realtime_priority: 50          # SCHED_FIFO when pacing in real time (0: normal scheduling)
+    realtime_priority: 0           # opt-in SCHED_FIFO when pacing in real time (README, "Scheduling")
     seed: 0
     gyro_noise: 0.002              # rad/s
     accel_noise: 0.02              # m/s^2

@@ -275,11 +275,12 @@ def has_orientation(imu) -> bool:
 
 
 REALTIME_PRIORITY = Param(
-    'realtime_priority', 50, 'SCHED_FIFO priority of every thread of the process, set once at '
-    "start-up (the control loop's nodes, as ros2_control's thread_priority: their callbacks "
-    "then preempt the other nodes' computation instead of queueing for a core); 0: normal "
-    'scheduling. Needs root, CAP_SYS_NICE or an rtprio limit (/etc/security/limits.conf); '
-    'refused: a warning and normal scheduling', '', 0, 99, read_only=True)
+    'realtime_priority', 0, 'opt-in SCHED_FIFO priority of every thread of the process, set '
+    "once at start-up (the control loop's nodes, as ros2_control's thread_priority: their "
+    "callbacks then preempt the other nodes' computation instead of queueing for a core, and "
+    'starve every normal process on a busy machine); 0: normal scheduling. Needs root, '
+    'CAP_SYS_NICE or an rtprio limit (/etc/security/limits.conf); refused: a warning and '
+    'normal scheduling', '', 0, 99, read_only=True)
 
 
 def set_realtime_priority(priority: int) -> Optional[str]:
@@ -321,10 +322,12 @@ def _apply_realtime_priority(node: Node):
     if not node.has_parameter(REALTIME_PRIORITY.name):
         return
     priority = int(node.get_parameter(REALTIME_PRIORITY.name).value)
+    diag = getattr(node, 'diag', None)
     if priority <= 0:
+        if isinstance(diag, Diagnostics):
+            diag.values['scheduling'] = 'normal (realtime_priority 0)'
         return
     waived = getattr(node, 'realtime_priority_waived', lambda: None)()
-    diag = getattr(node, 'diag', None)
     if waived:
         node.get_logger().info(f'realtime_priority {priority} not applied: {waived}')
         if isinstance(diag, Diagnostics):

@@ -295,12 +295,25 @@ def test_a_brake_request_holds_at_once_and_torque_releases(processes, ros, confi
     assert np.all(wheel_rates(js.last) > 0.2)
 
 
+def test_normal_scheduling_by_default(processes, ros, config_dir):
+    """Real-time priority is opt-in: config/plant.yaml leaves it at 0, and every thread of a
+    real-time plant runs under the normal scheduler; diagnostics and /proc say so."""
+    proc = start_plant(processes, config_dir)
+    diag = ros.record('diagnostics', DiagnosticArray)
+    assert ros.wait_for(lambda: 'scheduling' in plant_status(diag)[1], 30.0), processes.logs()
+    assert plant_status(diag)[1]['scheduling'] == 'normal (realtime_priority 0)'
+    policies = {os.sched_getscheduler(int(t)) for t in os.listdir(f'/proc/{proc.pid}/task')}
+    assert policies == {os.SCHED_OTHER}
+
+
 @pytest.mark.parametrize('real_time_factor', [1.0, 0.0])
 def test_realtime_priority_only_when_pacing_in_real_time(processes, ros, config_dir,
                                                          real_time_factor):
-    """config/plant.yaml asks for SCHED_FIFO 50: applied (when the machine grants it) to every
-    thread of a real-time plant, waived in a batch run; diagnostics and /proc say which."""
-    proc = start_plant(processes, config_dir, real_time_factor=real_time_factor)
+    """Opted in (realtime_priority 50): SCHED_FIFO applied (when the machine grants it) to
+    every thread of a real-time plant, waived in a batch run; diagnostics and /proc say
+    which."""
+    proc = start_plant(processes, config_dir, real_time_factor=real_time_factor,
+                       realtime_priority=50)
     diag = ros.record('diagnostics', DiagnosticArray)
     assert ros.wait_for(lambda: 'scheduling' in plant_status(diag)[1], 30.0), processes.logs()
     scheduling = plant_status(diag)[1]['scheduling']

@@ -1,6 +1,8 @@
 """``node_common.set_realtime_priority`` puts every thread of a process under SCHED_FIFO, or
 refuses with a reason and leaves all of them at normal scheduling. Run in a child process, so
-the test session's own scheduling is never touched."""
+the test session's own scheduling is never touched. It is opt-in: the declared default and every
+shipped params file leave the scheduling alone (a SCHED_FIFO node starves every normal process
+on a busy machine, ``ros2`` tools and other nodes included)."""
 
 import json
 import os
@@ -9,6 +11,10 @@ import subprocess
 import sys
 
 import pytest
+import yaml
+
+from rover_control.node_common import REALTIME_PRIORITY
+from rover_control.resources import config_path
 
 CHILD = r'''
 import json, os, threading, time
@@ -63,3 +69,16 @@ def test_refused_without_the_right():
         pytest.skip('this machine grants SCHED_FIFO without CAP_SYS_NICE (rtprio limit > 0)')
     assert 'SCHED_FIFO 7 refused' in r['refused']
     assert set(r['policies'].values()) == {r['other']}
+
+
+def test_off_by_default_and_in_every_shipped_params_file():
+    assert REALTIME_PRIORITY.default == 0
+    found = 0
+    for path in sorted(config_path('plant.yaml').parent.glob('*.yaml')):
+        for section in (yaml.safe_load(path.read_text()) or {}).values():
+            if isinstance(section, dict) and 'ros__parameters' in section:
+                values = section['ros__parameters']
+                if 'realtime_priority' in values:
+                    found += 1
+                    assert values['realtime_priority'] == 0, path.name
+    assert found >= 2      # the plant's and the traction controller's

@@ -48,6 +48,9 @@ def add_arguments(parser):
     parser.add_argument('--command-timing', choices=('arrival', 'period'), default='arrival',
                         help="the plant's command_timing in the real-time runs (README, "
                         '"Closed-loop performance")')
+    parser.add_argument('--realtime-priority', type=int, default=0,
+                        help="the plant's and the traction controller's realtime_priority "
+                        '(SCHED_FIFO; 0, the default: normal scheduling; README, "Scheduling")')
     parser.add_argument('--baseline', action=argparse.BooleanOptionalAction, default=True,
                         help='also run the plant with messaging-only relays instead of the '
                         'controllers (same rate and duration as run 1)')
@@ -57,18 +60,20 @@ def _plant_values(diagnostics) -> dict:
     return dict(diagnostics.get('plant', {}))
 
 
-def _start_relays(group):
+def _start_relays(group, priority: int = 0):
     """The four controllers' messaging-only stand-ins, under the controllers' names, with the
-    real nodes' parameter files (of which a relay reads only ``realtime_priority``)."""
+    real nodes' parameter files (of which a relay reads only ``use_sim_time`` and
+    ``realtime_priority``) and the real traction controller's ``priority``."""
     from rover_control.resources import config_path
     from rover_control.scenario import NODES
     for role in NODES[1:]:
         group.start(role, [sys.executable, '-m', 'rover_control.bench.relay', role,
-                           '--ros-args', '--params-file', str(config_path(f'{role}.yaml'))])
+                           '--ros-args', '--params-file', str(config_path(f'{role}.yaml')),
+                           '-p', f'realtime_priority:={int(priority)}'])
 
 
 def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
-         relays: bool = False, timing: str = 'arrival') -> dict:
+         relays: bool = False, timing: str = 'arrival', priority: int = 0) -> dict:
     """One run of the five nodes (``relays``: the plant and the four relays); returns plant
     loop figures, CPU shares, the sim time and the nodes heard on ``diagnostics``."""
     from diagnostic_msgs.msg import DiagnosticArray
@@ -86,7 +91,8 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
                            'control_rate': float(rate), 'time_step': time_step,
                            'real_time_factor': 0.0 if lockstep else 1.0,
                            'lockstep': lockstep, 'lockstep_timeout': 2.0,
-                           'command_timing': timing}}
+                           'command_timing': timing, 'realtime_priority': priority},
+                 'traction_controller': {'realtime_priority': priority}}
     diag = {}
 
     def on_diag(msg):
@@ -112,7 +118,7 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
                     if group.dead():
                         raise RuntimeError(f'{group.dead()} died:\n{group.logs()}')
             if relays:
-                _start_relays(group)
+                _start_relays(group, priority)
             start_stack(group, overrides, nodes=() if relays else NODES)
             if not client.wait_for(lambda: 'plant' in diag and 'loop_rate_hz' in diag['plant'],
                                    60.0):
@@ -211,14 +217,15 @@ def run(args):
     rclpy.init()
     lines = []
     try:
-        timing = args.command_timing
-        main = _run(args.rate, args.seconds, lockstep=False, timing=timing)
-        base = (_run(args.rate, args.seconds, lockstep=False, relays=True, timing=timing)
+        timing, priority = args.command_timing, args.realtime_priority
+        main = _run(args.rate, args.seconds, lockstep=False, timing=timing, priority=priority)
+        base = (_run(args.rate, args.seconds, lockstep=False, relays=True, timing=timing,
+                     priority=priority)
                 if args.baseline else None)
         sweep = []
         best = None
         for rate in (float(r) for r in args.rates.split(',') if r):
-            r = _run(rate, args.sweep_seconds, lockstep=False, timing=timing)
+            r = _run(rate, args.sweep_seconds, lockstep=False, timing=timing, priority=priority)
             sweep.append(r)
             print(f'  sweep {rate:g} Hz: loop {r["sustained_rate_hz"]:.1f} Hz, missed '
                   f'{100 * (r["missed_fraction"] or 0):.2f}%, latency p50 '
@@ -231,7 +238,8 @@ def run(args):
         rclpy.try_shutdown()
         claim.release()
     lines.append(f'run 1: {args.rate:g} Hz real time for {main["wall_s"]} s (five nodes, '
-                 f'separate processes, commands applied on {args.command_timing})')
+                 f'separate processes, commands applied on {args.command_timing}, '
+                 f'realtime_priority {args.realtime_priority})')
     lines.append(f'  sustained loop rate      {main["sustained_rate_hz"]:.1f} Hz '
                  f'({main["overruns"]} overruns)')
     lines.append(f'  latency state -> command p50 {main["latency_p50_ms"]:.2f} ms, '
@@ -272,6 +280,7 @@ def run(args):
                'actuation_delay_p50_ms': main['actuation_delay_p50_ms'],
                'actuation_delay_p99_ms': main['actuation_delay_p99_ms'],
                'command_timing': args.command_timing,
+               'realtime_priority': args.realtime_priority,
                'missed_cycles': main['missed_cycles'], 'cycles': main['cycles'],
                'cpu_share': main['cpu_share'], 'sweep': sweep,
                'highest_rate_under_1pct_missed_hz': best,
