@@ -3,11 +3,11 @@
 # Every parameter, its unit and range: README "Parameters", or the node's descriptors
 # (ros2 param describe /contact_angle_estimator <name>). All but rover_config are live
 # (ros2 param set); a change applies on the next joint_states, the filter state is kept.
-contact_angle_estimator:
+/**:   # any node name in any namespace (-r __ns:=/rover1 moves the node, and this file
+       # still applies): this file is for the one node started with it
   ros__parameters:
-    use_sim_time: false             # all timing is on message stamps (data time) or the
-                                    # steady clock: same output with true, minus a /clock
-                                    # callback per period
+    use_sim_time: true              # the plant's clock (diagnostics stamps); the estimator
+                                    # itself times everything on message stamps
     rover_config: rover_6w.yaml     # read-only
     estimator: filter               # filter (per-side EKF) | closed_form (seed 002 eqs. 1-5)
     imu_timeout: 0.2                # s, an imu further from the joint_states stamp is stale

@@ -2,9 +2,11 @@
 #   ros2 run rover_control kinematics --ros-args --params-file config/kinematics.yaml
 # Every parameter, its unit and range: README "Parameters", or the node's descriptors
 # (ros2 param describe /kinematics <name>). "live": settable with ros2 param set.
-kinematics:
+/**:   # any node name in any namespace (-r __ns:=/rover1 moves the node, and this file
+       # still applies): this file is for the one node started with it
   ros__parameters:
-    use_sim_time: false              # all timing is on the joint_states stamps: no /clock needed
+    use_sim_time: true               # the plant's clock (diagnostics stamps); the cycle
+                                     # itself times everything on the joint_states stamps
     rover_config: rover_6w.yaml
     use_stamped_cmd_vel: true        # cmd_vel is TwistStamped; false: plain Twist
     max_linear_speed: 0.5            # m/s (live); the wheels top out at 15 rad/s = 0.9 m/s

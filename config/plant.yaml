@@ -1,8 +1,12 @@
 # Parameters of the `plant` node (ros2 run rover_control plant --ros-args --params-file this).
 # Every parameter, its unit and range: README "Parameters", or the node's descriptors
 # (ros2 param describe /plant <name>).
-plant:
+/**:   # any node name in any namespace (-r __ns:=/rover1 moves the node, and this file
+       # still applies): this file is for the one node started with it
   ros__parameters:
+    use_sim_time: true             # the plant is the clock: it stamps everything with its sim
+                                   # time either way; true puts its node clock (parameter
+                                   # events) on the /clock it publishes too
     rover_config: rover_6w.yaml
     terrain: flat                  # flat | slope | step | ditch | rough | hills | course
     terrain_course: ''             # used when terrain is 'course'

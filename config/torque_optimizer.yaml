@@ -2,12 +2,12 @@
 #   ros2 run rover_control torque_optimizer --ros-args --params-file config/torque_optimizer.yaml
 # Every parameter, its unit and range: README "Parameters", or the node's descriptors
 # (ros2 param describe /torque_optimizer <name>). "live": settable with ros2 param set.
-torque_optimizer:
+/**:   # any node name in any namespace (-r __ns:=/rover1 moves the node, and this file
+       # still applies): this file is for the one node started with it
   ros__parameters:
-    # Every time the node uses is a message stamp (joint_states / imu / contact_angles data
-    # time), so it behaves the same with sim time; false spares the /clock subscription (one
-    # callback per control period).
-    use_sim_time: false
+    # The plant's clock (diagnostics stamps). Every time the optimisation uses is a message
+    # stamp (joint_states / imu / contact_angles data time), so it behaves the same without.
+    use_sim_time: true
     rover_config: rover_6w.yaml
     objective: min_friction_ratio    # min_traction_sum | min_friction_ratio | min_power (live)
     friction: 0.8                    # wheel-ground friction estimate mu (live)

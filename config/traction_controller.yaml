@@ -4,14 +4,16 @@
 # (ros2 param describe /traction_controller <name>). All but rover_config, compare_odom and
 # realtime_priority are live (ros2 param set); a change takes effect on the next tick and
 # re-designs the LQ gains.
-traction_controller:
+/**:   # any node name in any namespace (-r __ns:=/rover1 moves the node, and this file
+       # still applies): this file is for the one node started with it
   ros__parameters:
-    use_sim_time: false            # every age is on message stamps: no /clock subscription
+    use_sim_time: true             # the plant's clock (diagnostics stamps); every age the
+                                   # controller measures is on message stamps
     rover_config: rover_6w.yaml    # read-only
     mode: lq                       # speed_pi (per-wheel speed PI, the baseline) | lq
     use_feedforward: false         # add wheel_torque_feedforward to the speed loop
     compare_odom: false            # read-only: subscribe to odom for a diagnostics comparison
-    realtime_priority: 50          # read-only: SCHED_FIFO for the control loop (0: normal)
+    realtime_priority: 0           # read-only: opt-in SCHED_FIFO (README, "Scheduling")
     slip_setpoint: 0.2             # S*, driving slip a slipping wheel is held at
     brake_slip_setpoint: 0.2       # braking slip magnitude allowed
     q_slip: 0.008                  # LQ Q11 on (S - S*)^2 at reference_speed

@@ -31,7 +31,7 @@ from typing import Callable, Mapping, Optional
 
 import yaml
 
-from rover_control.resources import config_path
+from rover_control.resources import node_parameters
 
 NODE_CLASSES = {
     'plant': ('rover_sim.plant_node', 'PlantNode'),
@@ -85,9 +85,7 @@ class InProcessStack:
         for name in NODE_CLASSES:
             if name != 'plant' and name not in nodes:
                 continue
-            with open(config_path(f'{name}.yaml')) as f:
-                cfg = yaml.safe_load(f) or {}
-            section = cfg.get(name, {}).get('ros__parameters', {})
+            section = node_parameters(name)
             section.update(overrides.get(name, {}))
             merged[name] = {'ros__parameters': section}
         fd, self._params_file = tempfile.mkstemp(prefix='rover_stack_', suffix='.yaml')

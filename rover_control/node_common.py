@@ -180,15 +180,21 @@ class Diagnostics:
 
     ``update(level, message, **values)`` sets the current status; ``reject(kind, reason)``
     counts a rejected input, logs it (throttled) and keeps the last reason; both publish at once
-    when the level changes, otherwise ``publish()`` runs at ``period`` s on the node's clock.
+    when the level changes, otherwise ``publish()`` runs every ``period`` s of the steady clock
+    (so a node still reports when the clock stops, e.g. the plant it runs on died).
     ``refresh``, if given, returns values (a dict) that are costly to compute every control
     period; they are computed only when a status is published.
+
+    Stamps: ``stamp()``, if given (the plant: its own sim time), else the node's clock, which
+    is sim time with ``use_sim_time`` (every shipped params file sets it): every stamp a node
+    writes is on the plant's clock.
     """
 
     def __init__(self, node: Node, hardware_id: str = 'rover', period: float = 1.0,
-                 refresh=None):
+                 refresh=None, stamp=None):
         self._node = node
         self._refresh = refresh
+        self._stamp = stamp
         self._pub = node.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.name = f'{node.get_name()}'
         self.hardware_id = hardware_id
@@ -197,7 +203,8 @@ class Diagnostics:
         self.values: dict = {}
         self.rejected: dict = {}
         self.last_rejection = ''
-        self._timer = node.create_timer(period, self.publish)
+        self._timer = node.create_timer(period, self.publish,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def update(self, level: int, message: str, **values):
         changed = level != self.level
@@ -226,7 +233,8 @@ class Diagnostics:
 
     def publish(self):
         msg = DiagnosticArray()
-        msg.header.stamp = self._node.get_clock().now().to_msg()
+        msg.header.stamp = (self._stamp() if self._stamp is not None
+                            else self._node.get_clock().now().to_msg())
         msg.status = [self.status()]
         self._pub.publish(msg)
 

@@ -3,6 +3,9 @@
 Looked up in order: the name as a path; the colcon/ament install (share/rover_control/config,
 found through the ament index when it is importable); the pip install prefix
 (sys.prefix/share/rover_control/config); the source checkout (../config next to this package).
+
+``node_parameters(node)`` reads a node's shipped params file (``config/<node>.yaml``), whose
+section is keyed ``/**`` so that it applies under any namespace.
 """
 
 from __future__ import annotations
@@ -39,3 +42,16 @@ def config_path(name: str) -> Path:
             return candidate.resolve()
         tried.append(str(candidate))
     raise FileNotFoundError(f'config file {name!r} not found; looked in: ' + ', '.join(tried))
+
+
+def node_parameters(node: str, name: str = '') -> dict:
+    """The ``ros__parameters`` of params file ``name`` (default ``<node>.yaml``) that apply to
+    ``node`` (no namespace): those under ``/**`` (the shipped files' key: any node, any
+    namespace), ``/**/<node>``, ``<node>`` and ``/<node>``, merged in that order."""
+    import yaml
+    with open(config_path(name or f'{node}.yaml')) as f:
+        cfg = yaml.safe_load(f) or {}
+    out = {}
+    for key in ('/**', f'/**/{node}', node, f'/{node}'):
+        out.update((cfg.get(key) or {}).get('ros__parameters', {}))
+    return out

@@ -299,15 +299,23 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str],
     return summary
 
 
-def start_stack(group, overrides: dict, nodes=NODES):
+def start_stack(group, overrides: dict, nodes=NODES, namespace: str = '',
+                params_files: Optional[dict] = None, ros_args=()):
     """Start the nodes as ``ros2 run`` would: ``<exe> --ros-args --params-file
     config/<exe>.yaml -p ...``; the controllers first, so a lock-stepped plant finds them
-    listening. ``overrides``: {node: {parameter: value}}."""
+    listening. ``overrides``: {node: {parameter: value}}. ``namespace`` (e.g. '/rover1'):
+    ``-r __ns:=<namespace>`` for every node, whose processes are then named
+    ``rover1_<node>``; ``params_files``: {node: [more params files, after config/<exe>.yaml]};
+    ``ros_args``: more ``--ros-args`` arguments for every node (e.g. a ``/clock`` remap)."""
     from rover_control.resources import config_path
+    prefix = namespace.strip('/').replace('/', '_')
+    extra = (['-r', f'__ns:={namespace}'] if namespace else []) + list(ros_args)
     for node in NODES[1:] + NODES[:1]:
         if node in nodes or node == 'plant':
-            group.start_node(node, params_files=[config_path(f'{node}.yaml')],
-                             params=overrides.get(node, {}))
+            files = [config_path(f'{node}.yaml'), *(params_files or {}).get(node, ())]
+            group.start_node(node, name=f'{prefix}_{node}' if prefix else node,
+                             params_files=files, params=overrides.get(node, {}),
+                             extra_ros_args=extra)
 
 
 def _latest(recorder) -> float:

@@ -233,7 +233,9 @@ class PlantNode(Node):
         self.pub_odom = self.create_publisher(Odometry, 'ground_truth/odom', 10)
         self.pub_contacts = self.create_publisher(JointState, 'ground_truth/contacts', 10)
         # the loop figures sort 2000 latencies: only for a status that goes out
-        self.diag = Diagnostics(self, refresh=self.loop_figures)
+        # stamped with the sim time of the last /clock (the plant's own clock)
+        self.diag = Diagnostics(self, refresh=self.loop_figures,
+                                stamp=lambda: sim_time_msg(max(self._published_stamp, 0.0)))
         self.create_subscription(JointState, 'wheel_torque_cmd', self._on_torque, 10)
         self.create_subscription(JointState, 'steering_cmd', self._on_steering, 10)
 
@@ -601,9 +603,11 @@ class PlantNode(Node):
         cycles (states published, or periods stepped, before the answer to the previous state
         arrived) since the first command, and overruns (times the real-time pacing fell
         more than a physics step behind and re-anchored) since the start, with the sim time
-        they lost (s, not replayed)."""
+        they lost (s, not replayed); the system-clock time of the report (``wall_time``, s: the
+        status is stamped with sim time)."""
         out = {'cycles': self.cycles, 'missed_cycles': self.missed_cycles,
-               'overruns': self.overruns, 'overrun_time_s': round(self.overrun_time, 4)}
+               'overruns': self.overruns, 'overrun_time_s': round(self.overrun_time, 4),
+               'wall_time': f'{time.time():.6f}'}
         w = self._rate_window
         if len(w) > 1 and w[-1] > w[0]:
             out['loop_rate_hz'] = round((len(w) - 1) / (w[-1] - w[0]), 2)

@@ -80,7 +80,6 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
     from geometry_msgs.msg import TwistStamped
 
     from rover_control.launching import ProcessGroup
-    from rover_control.node_common import stamp_seconds
     from rover_control.ros_client import RosClient
     from rover_control.scenario import NODES, start_stack
 
@@ -98,7 +97,8 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
     def on_diag(msg):
         for s in msg.status:
             diag[s.name] = {kv.key: kv.value for kv in s.values}
-            diag[s.name]['_stamp'] = stamp_seconds(msg.header.stamp)  # publisher's wall clock
+            if s.name == 'plant':     # the plant's system clock when it reported
+                diag[s.name]['_stamp'] = float(diag[s.name].get('wall_time', 'nan'))
     # The nodes' logs: in any error raised below, and removed with the directory after the run.
     logdir = tempfile.mkdtemp(prefix='rover_bench_pipeline_')
     client = RosClient(f'bench_pipeline_{os.getpid()}')
