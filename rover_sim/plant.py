@@ -43,12 +43,18 @@ import tempfile
 from typing import Callable, Optional
 
 import numpy as np
-import pybullet as pb
-from pybullet_utils.bullet_client import BulletClient
 
 from rover_control.geometry import RoverModel
 from rover_control.urdf import rover_urdf
+from rover_sim.c_output import captured_c_output
 from rover_sim.terrain import Terrain
+
+# pybullet prints its build time on import (and argv[0]= on connecting, RoverPlant): kept off
+# the console, for the plant node to log at debug level (rover_sim.c_output)
+with captured_c_output() as _import_output:
+    import pybullet as pb
+    from pybullet_utils.bullet_client import BulletClient
+PYBULLET_IMPORT_OUTPUT = _import_output.text
 
 GRAVITY = 9.81  # m/s^2
 
@@ -245,10 +251,19 @@ class RoverPlant:
         self.model = model
         self.terrain = terrain
         self.config = config.validated()
-        self.client = BulletClient(connection_mode=pb.DIRECT)
+        with captured_c_output() as connect_output:
+            self.client = BulletClient(connection_mode=pb.DIRECT)
+        # what pybullet printed (import and connection), off stdout: the node logs it at debug
+        self.startup_output = '\n'.join(t for t in (PYBULLET_IMPORT_OUTPUT, connect_output.text)
+                                        if t)
         self._cid = self.client._client
         self._urdf = rover_urdf(self.model)
         self.reset()
+
+    @property
+    def urdf(self) -> str:
+        """The URDF text the plant loaded (generated from the rover description)."""
+        return self._urdf
 
     # -- set-up -------------------------------------------------------------------------------
     def _load_urdf(self, **kwargs) -> int:

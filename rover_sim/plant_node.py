@@ -2,8 +2,11 @@
 
 Subscribes ``wheel_torque_cmd`` and ``steering_cmd``; publishes, once per control period,
 ``/clock`` (sim time), ``joint_states``, ``imu``, ``ground_truth/odom``,
-``ground_truth/contacts`` and, at 1 Hz, ``diagnostics``. All stamps are sim time: run the
-other nodes with ``use_sim_time:=true``.
+``ground_truth/contacts`` and, at 1 Hz, ``diagnostics``; once, at start-up, the URDF it built
+on ``robot_description`` (std_msgs/String, transient local, as robot_state_publisher expects).
+The plant is the clock: every stamp it writes, diagnostics included, is its sim time, whatever
+its own ``use_sim_time``; the other nodes run with ``use_sim_time: true`` (their params files).
+Frames (REP 105): the truth in ``map`` (``world_frame``), the body in ``base_link``.
 
 Threads: one. ``main`` runs ``run_loop``: the node steps the physics, publishes, and, while it
 waits for the next physics step or period (real time) or for the controllers' answer
@@ -70,9 +73,11 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.executors import ExternalShutdownException, ShutdownException
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import String
 
 from rover_control.geometry import load_rover
 from rover_control.node_common import (Diagnostics, ERROR, OK, Param, ParamSet,
@@ -147,7 +152,8 @@ PARAMS = [
           'encoder angle noise (1 sigma)', 'rad', 0.0, 1.0),
     Param('joint_velocity_noise', _DEFAULT.joint_velocity_noise,
           'encoder rate noise (1 sigma)', 'rad/s', 0.0, 10.0),
-    Param('world_frame', 'world', 'frame of the ground truth', read_only=True),
+    Param('world_frame', 'map', 'frame of the ground truth (REP 105: the fixed world frame)',
+          read_only=True),
     Param('base_frame', 'base_link', 'frame of the rover body (and the IMU)', read_only=True),
     replace(REALTIME_PRIORITY, description=REALTIME_PRIORITY.description
             + '; not applied in a batch run (real_time_factor 0 at start-up)'),
@@ -228,6 +234,13 @@ class PlantNode(Node):
         self.steer_names = tuple(w.name for w in self.model.steered_wheels)
 
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
+        # The URDF, once, latched for late joiners (robot_state_publisher's QoS: reliable,
+        # transient local, depth 1).
+        self.pub_description = self.create_publisher(
+            String, 'robot_description',
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.pub_description.publish(String(data=self.plant.urdf))
         self.pub_joints = self.create_publisher(JointState, 'joint_states', 10)
         self.pub_imu = self.create_publisher(Imu, 'imu', 10)
         self.pub_odom = self.create_publisher(Odometry, 'ground_truth/odom', 10)
@@ -264,6 +277,8 @@ class PlantNode(Node):
         self._wall0 = self._sim0 = None   # pacing anchor: wall time (monotonic) of sim time
         self._rate_window = deque(maxlen=200)  # wall times of recent ticks
         self._applied_friction = v.friction
+        if self.plant.startup_output:
+            self.get_logger().debug(f'pybullet start-up output: {self.plant.startup_output}')
         self.get_logger().info(
             f'plant: {self.model.name} on {terrain.course!r}, friction {v.friction}, '
             f'step {v.time_step:g} s, {v.control_rate:g} Hz, real-time factor '

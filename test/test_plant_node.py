@@ -4,15 +4,19 @@ import math
 import os
 import signal
 import time
+from xml.etree import ElementTree
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import String
 
 from rover_control.geometry import load_rover
+from rover_control.urdf import rover_urdf
 from rover_control.wheel_msgs import wheel_array
 from rover_sim.plant_node import fitting_time_step
 
@@ -63,14 +67,58 @@ def test_publishes_documented_topics_at_the_control_rate(processes, ros, config_
     assert imu.orientation.w == pytest.approx(1.0, abs=1e-3)
     assert imu.angular_velocity_covariance[0] > 0
     odom = rec['ground_truth/odom'].last
-    assert (odom.header.frame_id, odom.child_frame_id) == ('world', 'base_link')
+    # REP 105: the truth in map, the body in base_link
+    assert (odom.header.frame_id, odom.child_frame_id) == ('map', 'base_link')
     assert odom.pose.pose.position.z == pytest.approx(0.20, abs=0.005)   # m above flat ground
     contacts = rec['ground_truth/contacts'].last
+    assert contacts.header.frame_id == 'map'
     assert list(contacts.name) == list(WHEELS)
     assert list(contacts.velocity) == [1.0] * 6                   # all in contact
     assert sum(contacts.effort) == pytest.approx(MODEL.total_mass * 9.81, rel=0.03)   # N
     clock = [c.clock.sec + c.clock.nanosec * 1e-9 for c in rec['/clock'].messages]
     assert np.all(np.diff(clock) > 0)
+
+
+def test_robot_description_is_the_urdf_latched_for_late_joiners(processes, ros, config_dir):
+    """robot_description (std_msgs/String, reliable, transient local: what robot_state_publisher
+    and RViz expect) carries the URDF the plant loaded, to a subscriber that joins after it was
+    published; its joints are the names joint_states carries."""
+    start_plant(processes, config_dir)
+    js = ros.record('joint_states', JointState)
+    assert ros.wait_for(lambda: len(js) > 5, 30.0), processes.logs()   # published long ago
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    got = []
+    ros.node.create_subscription(String, 'robot_description', got.append, latched)
+    assert ros.wait_for(lambda: got, 10.0)
+    assert got[0].data == rover_urdf(MODEL)
+    robot = ElementTree.fromstring(got[0].data)
+    assert robot.get('name') == MODEL.name
+    joints = {j.get('name'): j.get('type') for j in robot.iter('joint')}
+    assert set(js.last.name) <= set(joints)
+    assert all(joints[n] != 'fixed' for n in js.last.name)
+    assert {link.get('name') for link in robot.iter('link')} >= {'base_link', MODEL.root}
+
+
+def test_pybullet_start_up_output_is_kept_off_the_console(processes, ros, config_dir):
+    """pybullet prints its build time and 'argv[0]=' from C at every start: none of it reaches
+    the plant's stdout or stderr; it is in the log at debug level."""
+    proc = start_plant(processes, config_dir)
+    assert ros.wait_for_node('plant', 30.0), processes.logs()
+    js = ros.record('joint_states', JointState)
+    assert ros.wait_for(lambda: len(js) > 0, 30.0), processes.logs()
+    text = proc.log_text()          # the process's stdout and stderr
+    assert 'argv[0]' not in text and 'build time' not in text, text
+    assert 'plant: rocker_bogie_6w' in text     # the start-up log line (INFO) is there
+    processes.stop('plant')
+    proc = processes.start_node('plant', name='plant_debug',
+                                params_files=[config_dir / 'plant.yaml'],
+                                extra_ros_args=['--log-level', 'plant:=debug'])
+    assert ros.wait_for(lambda: 'pybullet start-up output' in proc.log_text(), 30.0), \
+        proc.log_text()
+    line = next(ln for ln in proc.log_text().splitlines() if 'pybullet start-up output' in ln)
+    assert '[DEBUG]' in line and 'build time' in line
+    assert 'argv[0]=' in proc.log_text().split('pybullet start-up output', 1)[1]
 
 
 def test_stale_commands_hold_the_wheels_and_fresh_ones_release_them(
