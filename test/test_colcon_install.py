@@ -9,7 +9,7 @@ import sys
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGE_ENTRIES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'config',
+PACKAGE_ENTRIES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'config', 'launch',
                    'rover_control', 'rover_sim')
 
 
@@ -56,6 +56,12 @@ def test_ament_index_marker_and_config_are_installed(workspace):
     assert (share / 'rover_control' / 'package.xml').is_file()
     installed = {p.name for p in (share / 'rover_control' / 'config').glob('*.yaml')}
     assert installed == {p.name for p in (ROOT / 'config').glob('*.yaml')}
+
+
+def test_launch_file_is_installed_where_ros2_launch_finds_it(workspace):
+    launch_dir = workspace / 'install' / 'rover_control' / 'share' / 'rover_control' / 'launch'
+    assert (launch_dir / 'rover.launch.py').read_text() == (
+        ROOT / 'launch' / 'rover.launch.py').read_text()
 
 
 def test_installed_plant_starts_and_joins_the_graph(workspace, processes, ros):

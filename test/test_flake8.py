@@ -9,5 +9,6 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def test_flake8_clean():
     result = subprocess.run([sys.executable, '-m', 'flake8', 'rover_control', 'rover_sim',
-                             'test', 'setup.py'], cwd=ROOT, capture_output=True, text=True)
+                             'test', 'launch', 'setup.py'], cwd=ROOT, capture_output=True,
+                            text=True)
     assert result.returncode == 0, result.stdout + result.stderr
