@@ -41,8 +41,8 @@ Outputs, at the joint_states rate:
 Time. Every age is measured on message stamps (data time: the latest ``joint_states`` stamp is
 the node's "now") or, for joint_states themselves stopping, on the steady clock (a watchdog at
 ``WATCHDOG_PERIOD``), never on the ROS clock: the node behaves the same with ``use_sim_time``
-true or false, and its config sets it false so the node does not subscribe to ``/clock`` (one
-more message per period).
+true or false. Its config sets it true (one ``/clock`` message more per period) so that its
+diagnostics, stamped on the node's clock, are on the plant's sim time like everything else.
 
 Stale or missing input. When ``wheel_setpoints`` or ``imu`` is older than ``input_timeout``
 (data time), or joint_states stop arriving for ``input_timeout`` (steady clock, so it works when
