@@ -22,8 +22,11 @@ Pacing: ``real_time_factor`` 1.0 keeps sim time with the wall clock, N runs N ti
 (``command_timing``):
 
 * ``arrival`` (the default), as on hardware: the physics runs on the wall clock. Each physics
-  step starts at its own wall time with the newest command, and a period's state goes out when
-  its sim time is due. A command therefore acts from the first physics step after it arrives:
+  step starts at its own wall time with the newest command that had arrived by then (rmw's
+  received timestamp: one that came after the step was due, while the plant was late for it,
+  still publishing or descheduled, waits for the next step), and a period's state goes out
+  when its sim time is due. A command therefore acts from the first physics step due after it
+  arrives, at least one step after the state it answers:
   the controllers' computation and transport are an actuation delay, which the plant reports
   (``actuation_delay_p50_ms``/``_p99_ms`` in diagnostics: sim time from a state's stamp to the
   step its answer was first applied at). The physics of the next period runs while the
@@ -256,6 +259,7 @@ class PlantNode(Node):
         self._torque_stamp = -math.inf
         self._steering_stamp = None      # latest steering_cmd stamp (None: none ever came)
         self._torque_time = None     # sim time a valid command last arrived
+        self._torque_arrival = -math.inf   # time.monotonic() the latest one arrived
         self._steering = None
         self._published_stamp = -math.inf
         self._stop = threading.Event()
@@ -314,16 +318,17 @@ class PlantNode(Node):
             self.diag.reject('wheel_torque_cmd', str(exc))
             return
         stamp = stamp_seconds(msg.header.stamp)
+        received = info.get('received_timestamp') or time.time_ns()
         sent = self._sent_wall.pop(round(stamp, 6), None)
-        if sent is not None:
-            received = info.get('received_timestamp') or time.time_ns()
-            if received >= sent:          # (a step of the system clock between: skipped)
-                self._latencies.append(1e-9 * (received - sent))
+        if sent is not None and received >= sent:   # (a step of the system clock: skipped)
+            self._latencies.append(1e-9 * (received - sent))
         if stamp > self._answered_stamp:
             self._answered_stamp = stamp
         self._torque = tau
         self._torque_stamp = stamp
         self._torque_time = self.plant.time
+        # when it arrived on the monotonic clock the pacing runs on (arrival timing)
+        self._torque_arrival = time.monotonic() - max(time.time_ns() - received, 0) * 1e-9
 
     def _on_steering(self, msg: JointState):
         try:
@@ -408,8 +413,12 @@ class PlantNode(Node):
         each physics step starts at its wall time with the newest command, and the state goes
         out when its sim time is due."""
         def before_step():
+            # A command that came after the step was due acts from the next step, as it would
+            # on hardware, also when the plant is late for this one (still publishing, or
+            # descheduled: then the pacing re-anchors, but the step was due at its time).
+            due = self._due(self.plant.time, rtf)
             self._wait_until_due(rtf)
-            self._apply_commands(self.params.values)
+            self._apply_commands(self.params.values, arrived_by=due)
         self.plant.advance(self.period, before_step=before_step)
         self._wait_until_due(rtf)
         self._count_cycle()
@@ -470,8 +479,14 @@ class PlantNode(Node):
                 republish = time.monotonic() + 0.2
                 self._republish()
 
-    def _apply_commands(self, v):
-        torque, self._torque = self._torque, None
+    def _apply_commands(self, v, arrived_by: Optional[float] = None):
+        """Apply the commands received (``arrived_by``, time.monotonic: only a wheel_torque_cmd
+        that arrived by then; a later one stays for the next step), the live parameters, and
+        the hold when the commands are stale."""
+        if arrived_by is not None and self._torque_arrival > arrived_by:
+            torque = None
+        else:
+            torque, self._torque = self._torque, None
         steering, self._steering = self._steering, None
         last = self._torque_time
         if v.friction != self._applied_friction:
