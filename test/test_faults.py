@@ -2,8 +2,9 @@
 
 * A controller node dies (SIGKILL) mid-run. Nodes whose output the wheels cannot do without
   (traction_controller, kinematics) leave the plant without fresh torque commands: it must brake
-  the wheels within 0.3 s (of the plant's own time, which it keeps in step with the wall clock),
-  and the rover resumes when the node is restarted. Nodes that only
+  the wheels within 0.3 s of the plant's own time (and of the wall clock, whenever the plant
+  kept in step with it; a loaded machine can hold it back), and the rover resumes when the node
+  is restarted. Nodes that only
   refine the control (contact_angle_estimator, torque_optimizer) leave it under control with
   their inputs marked stale: no runaway, and their output is used again after a restart. No
   other node crashes either way.
@@ -77,10 +78,16 @@ class Stack:
         return [n for n in NODES if self.processes.procs[n].running]
 
 
-@pytest.mark.parametrize('victim', ['traction_controller', 'kinematics'])
-def test_killing_a_node_the_wheels_need_brakes_them_within_0p3_s(processes, ros, victim):
+@pytest.mark.parametrize('victim, output', [('traction_controller', 'wheel_torque_cmd'),
+                                            ('kinematics', 'wheel_setpoints')])
+def test_killing_a_node_the_wheels_need_brakes_them_within_0p3_s(processes, ros, victim, output):
+    """In the plant's own time the hold comes at most 0.3 s after the dead node's last output
+    (which it published before it died, stamped with the data time it answered: no later than
+    the plant's time at the kill), so at most 0.3 s after the kill. On the wall clock too, when
+    the plant kept in step with it from the kill to the hold."""
     stack = Stack(processes, ros)
     diag = ros.record('diagnostics', DiagnosticArray)
+    last_output = ros.record(output, JointState, keep=10)
     stack.drive(4.0)
     assert stack.speed_now() > 0.05, processes.logs()
     n_truth = len(stack.truth)
@@ -105,8 +112,15 @@ def test_killing_a_node_the_wheels_need_brakes_them_within_0p3_s(processes, ros,
                 + _truth_flow(stack.truth, n_truth, kill_wall))
     assert held is not None, f'the plant never held after {victim} died; {evidence}'
     held_after, held_sim = held
-    print(f'{victim} killed: the plant held {held_after:.3f} s later')
-    assert held_after < 0.3, f'held {held_after:.2f} s after {victim} died; {evidence}'
+    kept_pace = _kept_pace(stack.truth, n_truth)
+    stack.drive(0.2)      # anything the victim sent before it died has arrived by now
+    plant_time = held_sim - stamp(last_output.last)
+    print(f'{victim} killed: the plant held {plant_time:.3f} s of its time after its last '
+          f'{output}, {held_after:.3f} s of wall time after the kill (pace {kept_pace:.2f})')
+    assert plant_time < 0.3, (f'held {plant_time:.2f} s of plant time after the last {output} '
+                              f'of {victim}; {evidence}')
+    if kept_pace >= 0.95:
+        assert held_after < 0.3, f'held {held_after:.2f} s after {victim} died; {evidence}'
     # and the rover stands still: ground truth 0.2 s (plant time) into the hold
     deadline = time.monotonic() + 5.0
     while stamp(stack.truth.last) < held_sim + 0.2 and time.monotonic() < deadline:
@@ -167,6 +181,15 @@ def _plant_statuses_since(diag, t0, t0_sys):
                             round(float(values.get('held_since_wall') or 'nan') - t0_sys, 3),
                             s.message))
     return out
+
+
+def _kept_pace(truth, start) -> float:
+    """Sim time the plant advanced per second of wall time over the ground truth received
+    since record index ``start`` (1: in step with the wall clock)."""
+    times, msgs = truth.times[start:], truth.messages[start:]
+    if len(times) < 2 or times[-1] <= times[0]:
+        return 0.0
+    return (stamp(msgs[-1]) - stamp(msgs[0])) / (times[-1] - times[0])
 
 
 def _truth_flow(truth, start, t0):
@@ -284,11 +307,15 @@ def test_a_live_parameter_change_changes_the_loop_and_a_bad_one_is_refused(proce
     (The limited window is the first second: left longer, the rover rolls back onto the flat,
     where 0.15 N m drives it at the commanded speed again. speed_ki is not used for this: the
     speed integral is kept in torque units, so setting the gain to 0 freezes the integral torque
-    where it is, which is bumpless by design and holds the speed on a constant slope.)"""
+    where it is, which is bumpless by design and holds the speed on a constant slope.)
+
+    Every window is in the plant's time (its ground truth stamps), with generous wall deadlines:
+    on a loaded machine the plant can fall behind the wall clock, and a window of wall time then
+    holds less of the run than it says."""
     stack = Stack(processes, ros, course='flat:0.3,slope:15:6')
     assert ros.set_parameters('traction_controller', mode='speed_pi',
                               use_feedforward=False)['mode'].successful
-    stack.drive(8.0)
+    _drive_sim(stack, 8.0)
     before = _mean_speed(stack, 2.0)
     res = ros.set_parameters('traction_controller', speed_ki=-1.0)['speed_ki']
     assert not res.successful and res.reason
@@ -298,7 +325,7 @@ def test_a_live_parameter_change_changes_the_loop_and_a_bad_one_is_refused(proce
     limited = _mean_speed(stack, 1.0)
     z_low = stack.truth.last.pose.pose.position.z
     assert ros.set_parameters('traction_controller', torque_limit=3.0)['torque_limit'].successful
-    stack.drive(3.0)
+    _drive_sim(stack, 3.0)
     restored = _mean_speed(stack, 2.0)
     z_end = stack.truth.last.pose.pose.position.z
     assert before == pytest.approx(0.1, abs=0.015)
@@ -308,10 +335,18 @@ def test_a_live_parameter_change_changes_the_loop_and_a_bad_one_is_refused(proce
     assert z_end > z_low + 0.05, (z_low, z_end)            # and climbs again, on the slope
 
 
+def _drive_sim(stack, seconds):
+    """Drive until the plant's ground truth has advanced ``seconds`` of its time; returns the
+    ground truth of that window (wall deadline: 10 times as long, at least 30 s)."""
+    t0 = stamp(stack.truth.last)
+    deadline = time.monotonic() + max(30.0, 10.0 * seconds)
+    while stamp(stack.truth.last) < t0 + seconds - 1e-9:
+        assert time.monotonic() < deadline, f'the plant did not run {seconds} s in time'
+        stack.drive(0.05)
+    return [m for m in stack.truth.messages if t0 < stamp(m) <= t0 + seconds + 1e-9]
+
+
 def _mean_speed(stack, seconds):
-    speeds = []
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        stack.drive(0.1)
-        speeds.append(stack.speed_now())
-    return float(np.mean(speeds))
+    """Mean forward speed over the next ``seconds`` of the plant's time (every state)."""
+    window = _drive_sim(stack, seconds)
+    return float(np.mean([m.twist.twist.linear.x for m in window]))
