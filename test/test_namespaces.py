@@ -74,8 +74,10 @@ def test_two_namespaced_rovers_on_one_domain(processes, ros, tmp_path):
     moved = {ns: math.dist(start[ns], _xy(r.last)) for ns, r in truth.items()}
     assert moved['rover1'] > 0.15, moved            # about 0.1 m/s for 3 s of sim time
     assert moved['rover2'] < 0.01, moved            # never commanded
-    # rover2's kinematics never heard a command, and each rover's clock ran on its own topic
-    kin2 = [s for m in diag['rover2'].messages for s in m.status if s.name == 'kinematics']
+    # rover2's kinematics never heard a command (every status after its first cycle, before
+    # which it says 'starting'), and each rover's clock ran on its own topic
+    kin2 = [s for m in diag['rover2'].messages for s in m.status
+            if s.name == 'kinematics' and s.message != 'starting']
     assert kin2 and all(s.message.startswith('idle: no cmd_vel') for s in kin2), kin2[-1:]
     for ns, rec in clocks.items():
         assert len(rec) > 50, (ns, len(rec))

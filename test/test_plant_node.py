@@ -207,13 +207,14 @@ def test_a_control_period_of_uneven_steps_is_refused(processes, ros, config_dir)
 
 @pytest.mark.parametrize('timing', ['arrival', 'period'])
 def test_a_late_answer_acts_when_the_command_timing_says(processes, ros, config_dir, timing):
-    """A controller that answers each state 30 ms late, at 10 Hz (100 ms periods of forty
-    2.5 ms steps). 'arrival': the plant applies each answer from the first physics step after
-    it arrives, so the actuation delay it reports is the 30 ms plus transport, rounded up to a
-    step. 'period': the answer waits for the next period's start and acts over the whole
-    period, with no delay in sim time. Either way the answer beat the next period: no missed
-    cycles (a few allowed for a loaded machine)."""
-    start_plant(processes, config_dir, control_rate=10.0, time_step=0.0025,
+    """A controller that answers each state 30 ms late, at 5 Hz (200 ms periods of eighty
+    2.5 ms steps: the answer has 170 ms to spare, for a loaded machine). 'arrival': the plant
+    applies each answer from the first physics step after it arrives, so the actuation delay it
+    reports is the 30 ms plus transport, rounded up to a step. 'period': the answer waits for
+    the next period's start and acts over the whole period, with no delay in sim time. Either
+    way the answer beat the next period: no missed cycles (a few allowed for a loaded
+    machine)."""
+    start_plant(processes, config_dir, control_rate=5.0, time_step=0.0025,
                 command_timing=timing)
     pub = ros.publisher('wheel_torque_cmd', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)
@@ -223,9 +224,14 @@ def test_a_late_answer_acts_when_the_command_timing_says(processes, ros, config_
         pending.append((time.monotonic() + 0.030, msg.header.stamp))
     ros.node.create_subscription(JointState, 'joint_states', on_state, 10)
     assert ros.wait_for(lambda: len(pending) > 0, 30.0), processes.logs()
-    end = time.monotonic() + 4.0
+    end = time.monotonic() + 8.0
     while time.monotonic() < end:
-        ros.spin_for(0.001)
+        # sleep until the next answer is due or a state comes (a 1 ms polling loop costs this
+        # process enough CPU that a loaded machine's scheduler holds it back, and the answers
+        # then come late: p99 75-155 ms instead of 30 ms beside two CPU-bound processes, and
+        # up to 7 of 42 missed the next period at 10 Hz)
+        due = pending[0][0] if pending else end
+        ros.executor.spin_once(timeout_sec=max(min(due, end) - time.monotonic(), 0.0))
         while pending and pending[0][0] <= time.monotonic():
             pub.publish(wheel_array(WHEELS, pending.pop(0)[1], effort=[0.2] * 6))
     diag.clear()
