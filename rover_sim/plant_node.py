@@ -2,8 +2,11 @@
 
 Subscribes ``wheel_torque_cmd`` and ``steering_cmd``; publishes, once per control period,
 ``/clock`` (sim time), ``joint_states``, ``imu``, ``ground_truth/odom``,
-``ground_truth/contacts`` and, at 1 Hz, ``diagnostics``. All stamps are sim time: run the
-other nodes with ``use_sim_time:=true``.
+``ground_truth/contacts`` and, at 1 Hz, ``diagnostics``; once, at start-up, the URDF it built
+on ``robot_description`` (std_msgs/String, transient local, as robot_state_publisher expects).
+The plant is the clock: every stamp it writes, diagnostics included, is its sim time, whatever
+its own ``use_sim_time``; the other nodes run with ``use_sim_time: true`` (their params files).
+Frames (REP 105): the truth in ``map`` (``world_frame``), the body in ``base_link``.
 
 Threads: one. ``main`` runs ``run_loop``: the node steps the physics, publishes, and, while it
 waits for the next physics step or period (real time) or for the controllers' answer
@@ -19,8 +22,11 @@ Pacing: ``real_time_factor`` 1.0 keeps sim time with the wall clock, N runs N ti
 (``command_timing``):
 
 * ``arrival`` (the default), as on hardware: the physics runs on the wall clock. Each physics
-  step starts at its own wall time with the newest command, and a period's state goes out when
-  its sim time is due. A command therefore acts from the first physics step after it arrives:
+  step starts at its own wall time with the newest command that had arrived by then (rmw's
+  received timestamp: one that came after the step was due, while the plant was late for it,
+  still publishing or descheduled, waits for the next step), and a period's state goes out
+  when its sim time is due. A command therefore acts from the first physics step due after it
+  arrives, at least one step after the state it answers:
   the controllers' computation and transport are an actuation delay, which the plant reports
   (``actuation_delay_p50_ms``/``_p99_ms`` in diagnostics: sim time from a state's stamp to the
   step its answer was first applied at). The physics of the next period runs while the
@@ -70,9 +76,11 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.executors import ExternalShutdownException, ShutdownException
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import String
 
 from rover_control.geometry import load_rover
 from rover_control.node_common import (Diagnostics, ERROR, OK, Param, ParamSet,
@@ -147,7 +155,8 @@ PARAMS = [
           'encoder angle noise (1 sigma)', 'rad', 0.0, 1.0),
     Param('joint_velocity_noise', _DEFAULT.joint_velocity_noise,
           'encoder rate noise (1 sigma)', 'rad/s', 0.0, 10.0),
-    Param('world_frame', 'world', 'frame of the ground truth', read_only=True),
+    Param('world_frame', 'map', 'frame of the ground truth (REP 105: the fixed world frame)',
+          read_only=True),
     Param('base_frame', 'base_link', 'frame of the rover body (and the IMU)', read_only=True),
     replace(REALTIME_PRIORITY, description=REALTIME_PRIORITY.description
             + '; not applied in a batch run (real_time_factor 0 at start-up)'),
@@ -228,12 +237,21 @@ class PlantNode(Node):
         self.steer_names = tuple(w.name for w in self.model.steered_wheels)
 
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
+        # The URDF, once, latched for late joiners (robot_state_publisher's QoS: reliable,
+        # transient local, depth 1).
+        self.pub_description = self.create_publisher(
+            String, 'robot_description',
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.pub_description.publish(String(data=self.plant.urdf))
         self.pub_joints = self.create_publisher(JointState, 'joint_states', 10)
         self.pub_imu = self.create_publisher(Imu, 'imu', 10)
         self.pub_odom = self.create_publisher(Odometry, 'ground_truth/odom', 10)
         self.pub_contacts = self.create_publisher(JointState, 'ground_truth/contacts', 10)
         # the loop figures sort 2000 latencies: only for a status that goes out
-        self.diag = Diagnostics(self, refresh=self.loop_figures)
+        # stamped with the sim time of the last /clock (the plant's own clock)
+        self.diag = Diagnostics(self, refresh=self.loop_figures,
+                                stamp=lambda: sim_time_msg(max(self._published_stamp, 0.0)))
         self.create_subscription(JointState, 'wheel_torque_cmd', self._on_torque, 10)
         self.create_subscription(JointState, 'steering_cmd', self._on_steering, 10)
 
@@ -241,6 +259,7 @@ class PlantNode(Node):
         self._torque_stamp = -math.inf
         self._steering_stamp = None      # latest steering_cmd stamp (None: none ever came)
         self._torque_time = None     # sim time a valid command last arrived
+        self._torque_arrival = -math.inf   # time.monotonic() the latest one arrived
         self._steering = None
         self._published_stamp = -math.inf
         self._stop = threading.Event()
@@ -262,6 +281,8 @@ class PlantNode(Node):
         self._wall0 = self._sim0 = None   # pacing anchor: wall time (monotonic) of sim time
         self._rate_window = deque(maxlen=200)  # wall times of recent ticks
         self._applied_friction = v.friction
+        if self.plant.startup_output:
+            self.get_logger().debug(f'pybullet start-up output: {self.plant.startup_output}')
         self.get_logger().info(
             f'plant: {self.model.name} on {terrain.course!r}, friction {v.friction}, '
             f'step {v.time_step:g} s, {v.control_rate:g} Hz, real-time factor '
@@ -297,16 +318,17 @@ class PlantNode(Node):
             self.diag.reject('wheel_torque_cmd', str(exc))
             return
         stamp = stamp_seconds(msg.header.stamp)
+        received = info.get('received_timestamp') or time.time_ns()
         sent = self._sent_wall.pop(round(stamp, 6), None)
-        if sent is not None:
-            received = info.get('received_timestamp') or time.time_ns()
-            if received >= sent:          # (a step of the system clock between: skipped)
-                self._latencies.append(1e-9 * (received - sent))
+        if sent is not None and received >= sent:   # (a step of the system clock: skipped)
+            self._latencies.append(1e-9 * (received - sent))
         if stamp > self._answered_stamp:
             self._answered_stamp = stamp
         self._torque = tau
         self._torque_stamp = stamp
         self._torque_time = self.plant.time
+        # when it arrived on the monotonic clock the pacing runs on (arrival timing)
+        self._torque_arrival = time.monotonic() - max(time.time_ns() - received, 0) * 1e-9
 
     def _on_steering(self, msg: JointState):
         try:
@@ -391,8 +413,12 @@ class PlantNode(Node):
         each physics step starts at its wall time with the newest command, and the state goes
         out when its sim time is due."""
         def before_step():
+            # A command that came after the step was due acts from the next step, as it would
+            # on hardware, also when the plant is late for this one (still publishing, or
+            # descheduled: then the pacing re-anchors, but the step was due at its time).
+            due = self._due(self.plant.time, rtf)
             self._wait_until_due(rtf)
-            self._apply_commands(self.params.values)
+            self._apply_commands(self.params.values, arrived_by=due)
         self.plant.advance(self.period, before_step=before_step)
         self._wait_until_due(rtf)
         self._count_cycle()
@@ -453,8 +479,14 @@ class PlantNode(Node):
                 republish = time.monotonic() + 0.2
                 self._republish()
 
-    def _apply_commands(self, v):
-        torque, self._torque = self._torque, None
+    def _apply_commands(self, v, arrived_by: Optional[float] = None):
+        """Apply the commands received (``arrived_by``, time.monotonic: only a wheel_torque_cmd
+        that arrived by then; a later one stays for the next step), the live parameters, and
+        the hold when the commands are stale."""
+        if arrived_by is not None and self._torque_arrival > arrived_by:
+            torque = None
+        else:
+            torque, self._torque = self._torque, None
         steering, self._steering = self._steering, None
         last = self._torque_time
         if v.friction != self._applied_friction:
@@ -601,9 +633,11 @@ class PlantNode(Node):
         cycles (states published, or periods stepped, before the answer to the previous state
         arrived) since the first command, and overruns (times the real-time pacing fell
         more than a physics step behind and re-anchored) since the start, with the sim time
-        they lost (s, not replayed)."""
+        they lost (s, not replayed); the system-clock time of the report (``wall_time``, s: the
+        status is stamped with sim time)."""
         out = {'cycles': self.cycles, 'missed_cycles': self.missed_cycles,
-               'overruns': self.overruns, 'overrun_time_s': round(self.overrun_time, 4)}
+               'overruns': self.overruns, 'overrun_time_s': round(self.overrun_time, 4),
+               'wall_time': f'{time.time():.6f}'}
         w = self._rate_window
         if len(w) > 1 and w[-1] > w[0]:
             out['loop_rate_hz'] = round((len(w) - 1) / (w[-1] - w[0]), 2)

@@ -4,15 +4,19 @@ import math
 import os
 import signal
 import time
+from xml.etree import ElementTree
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import String
 
 from rover_control.geometry import load_rover
+from rover_control.urdf import rover_urdf
 from rover_control.wheel_msgs import wheel_array
 from rover_sim.plant_node import fitting_time_step
 
@@ -63,14 +67,58 @@ def test_publishes_documented_topics_at_the_control_rate(processes, ros, config_
     assert imu.orientation.w == pytest.approx(1.0, abs=1e-3)
     assert imu.angular_velocity_covariance[0] > 0
     odom = rec['ground_truth/odom'].last
-    assert (odom.header.frame_id, odom.child_frame_id) == ('world', 'base_link')
+    # REP 105: the truth in map, the body in base_link
+    assert (odom.header.frame_id, odom.child_frame_id) == ('map', 'base_link')
     assert odom.pose.pose.position.z == pytest.approx(0.20, abs=0.005)   # m above flat ground
     contacts = rec['ground_truth/contacts'].last
+    assert contacts.header.frame_id == 'map'
     assert list(contacts.name) == list(WHEELS)
     assert list(contacts.velocity) == [1.0] * 6                   # all in contact
     assert sum(contacts.effort) == pytest.approx(MODEL.total_mass * 9.81, rel=0.03)   # N
     clock = [c.clock.sec + c.clock.nanosec * 1e-9 for c in rec['/clock'].messages]
     assert np.all(np.diff(clock) > 0)
+
+
+def test_robot_description_is_the_urdf_latched_for_late_joiners(processes, ros, config_dir):
+    """robot_description (std_msgs/String, reliable, transient local: what robot_state_publisher
+    and RViz expect) carries the URDF the plant loaded, to a subscriber that joins after it was
+    published; its joints are the names joint_states carries."""
+    start_plant(processes, config_dir)
+    js = ros.record('joint_states', JointState)
+    assert ros.wait_for(lambda: len(js) > 5, 30.0), processes.logs()   # published long ago
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    got = []
+    ros.node.create_subscription(String, 'robot_description', got.append, latched)
+    assert ros.wait_for(lambda: got, 10.0)
+    assert got[0].data == rover_urdf(MODEL)
+    robot = ElementTree.fromstring(got[0].data)
+    assert robot.get('name') == MODEL.name
+    joints = {j.get('name'): j.get('type') for j in robot.iter('joint')}
+    assert set(js.last.name) <= set(joints)
+    assert all(joints[n] != 'fixed' for n in js.last.name)
+    assert {link.get('name') for link in robot.iter('link')} >= {'base_link', MODEL.root}
+
+
+def test_pybullet_start_up_output_is_kept_off_the_console(processes, ros, config_dir):
+    """pybullet prints its build time and 'argv[0]=' from C at every start: none of it reaches
+    the plant's stdout or stderr; it is in the log at debug level."""
+    proc = start_plant(processes, config_dir)
+    assert ros.wait_for_node('plant', 30.0), processes.logs()
+    js = ros.record('joint_states', JointState)
+    assert ros.wait_for(lambda: len(js) > 0, 30.0), processes.logs()
+    text = proc.log_text()          # the process's stdout and stderr
+    assert 'argv[0]' not in text and 'build time' not in text, text
+    assert 'plant: rocker_bogie_6w' in text     # the start-up log line (INFO) is there
+    processes.stop('plant')
+    proc = processes.start_node('plant', name='plant_debug',
+                                params_files=[config_dir / 'plant.yaml'],
+                                extra_ros_args=['--log-level', 'plant:=debug'])
+    assert ros.wait_for(lambda: 'pybullet start-up output' in proc.log_text(), 30.0), \
+        proc.log_text()
+    line = next(ln for ln in proc.log_text().splitlines() if 'pybullet start-up output' in ln)
+    assert '[DEBUG]' in line and 'build time' in line
+    assert 'argv[0]=' in proc.log_text().split('pybullet start-up output', 1)[1]
 
 
 def test_stale_commands_hold_the_wheels_and_fresh_ones_release_them(
@@ -159,13 +207,14 @@ def test_a_control_period_of_uneven_steps_is_refused(processes, ros, config_dir)
 
 @pytest.mark.parametrize('timing', ['arrival', 'period'])
 def test_a_late_answer_acts_when_the_command_timing_says(processes, ros, config_dir, timing):
-    """A controller that answers each state 30 ms late, at 10 Hz (100 ms periods of forty
-    2.5 ms steps). 'arrival': the plant applies each answer from the first physics step after
-    it arrives, so the actuation delay it reports is the 30 ms plus transport, rounded up to a
-    step. 'period': the answer waits for the next period's start and acts over the whole
-    period, with no delay in sim time. Either way the answer beat the next period: no missed
-    cycles (a few allowed for a loaded machine)."""
-    start_plant(processes, config_dir, control_rate=10.0, time_step=0.0025,
+    """A controller that answers each state 30 ms late, at 5 Hz (200 ms periods of eighty
+    2.5 ms steps: the answer has 170 ms to spare, for a loaded machine). 'arrival': the plant
+    applies each answer from the first physics step after it arrives, so the actuation delay it
+    reports is the 30 ms plus transport, rounded up to a step. 'period': the answer waits for
+    the next period's start and acts over the whole period, with no delay in sim time. Either
+    way the answer beat the next period: no missed cycles (a few allowed for a loaded
+    machine)."""
+    start_plant(processes, config_dir, control_rate=5.0, time_step=0.0025,
                 command_timing=timing)
     pub = ros.publisher('wheel_torque_cmd', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)
@@ -175,9 +224,14 @@ def test_a_late_answer_acts_when_the_command_timing_says(processes, ros, config_
         pending.append((time.monotonic() + 0.030, msg.header.stamp))
     ros.node.create_subscription(JointState, 'joint_states', on_state, 10)
     assert ros.wait_for(lambda: len(pending) > 0, 30.0), processes.logs()
-    end = time.monotonic() + 4.0
+    end = time.monotonic() + 8.0
     while time.monotonic() < end:
-        ros.spin_for(0.001)
+        # sleep until the next answer is due or a state comes (a 1 ms polling loop costs this
+        # process enough CPU that a loaded machine's scheduler holds it back, and the answers
+        # then come late: p99 75-155 ms instead of 30 ms beside two CPU-bound processes, and
+        # up to 7 of 42 missed the next period at 10 Hz)
+        due = pending[0][0] if pending else end
+        ros.executor.spin_once(timeout_sec=max(min(due, end) - time.monotonic(), 0.0))
         while pending and pending[0][0] <= time.monotonic():
             pub.publish(wheel_array(WHEELS, pending.pop(0)[1], effort=[0.2] * 6))
     diag.clear()
@@ -295,12 +349,25 @@ def test_a_brake_request_holds_at_once_and_torque_releases(processes, ros, confi
     assert np.all(wheel_rates(js.last) > 0.2)
 
 
+def test_normal_scheduling_by_default(processes, ros, config_dir):
+    """Real-time priority is opt-in: config/plant.yaml leaves it at 0, and every thread of a
+    real-time plant runs under the normal scheduler; diagnostics and /proc say so."""
+    proc = start_plant(processes, config_dir)
+    diag = ros.record('diagnostics', DiagnosticArray)
+    assert ros.wait_for(lambda: 'scheduling' in plant_status(diag)[1], 30.0), processes.logs()
+    assert plant_status(diag)[1]['scheduling'] == 'normal (realtime_priority 0)'
+    policies = {os.sched_getscheduler(int(t)) for t in os.listdir(f'/proc/{proc.pid}/task')}
+    assert policies == {os.SCHED_OTHER}
+
+
 @pytest.mark.parametrize('real_time_factor', [1.0, 0.0])
 def test_realtime_priority_only_when_pacing_in_real_time(processes, ros, config_dir,
                                                          real_time_factor):
-    """config/plant.yaml asks for SCHED_FIFO 50: applied (when the machine grants it) to every
-    thread of a real-time plant, waived in a batch run; diagnostics and /proc say which."""
-    proc = start_plant(processes, config_dir, real_time_factor=real_time_factor)
+    """Opted in (realtime_priority 50): SCHED_FIFO applied (when the machine grants it) to
+    every thread of a real-time plant, waived in a batch run; diagnostics and /proc say
+    which."""
+    proc = start_plant(processes, config_dir, real_time_factor=real_time_factor,
+                       realtime_priority=50)
     diag = ros.record('diagnostics', DiagnosticArray)
     assert ros.wait_for(lambda: 'scheduling' in plant_status(diag)[1], 30.0), processes.logs()
     scheduling = plant_status(diag)[1]['scheduling']
