@@ -21,18 +21,21 @@ velocity 0 for every wheel is a brake request: the plant holds the wheels at onc
 
 ``read_wheel_array`` validates an incoming message and returns its arrays in the expected
 wheel order, or raises WheelArrayError saying what was wrong: unknown or duplicate names,
-missing wheels, wrong array lengths, NaN/inf.
+missing wheels, wrong array lengths, NaN/inf, values beyond given bounds (what the rover can
+physically do, ``rover_control.plausibility``). ``read_joint_state`` does the same for
+joint_states, with each joint's angle range and rate bound.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Iterable, Optional, Sequence
+from typing import Iterable, Mapping, Optional, Sequence
 
 import numpy as np
 from sensor_msgs.msg import JointState
 
 FIELDS = ('position', 'velocity', 'effort')
+CONTACT_ANGLE_LIMIT = math.pi / 2   # rad, the physical bound of a contact angle
 
 
 class WheelArrayError(ValueError):
@@ -60,11 +63,13 @@ def wheel_array(names: Sequence[str], stamp, frame_id: str = '',
 
 
 def read_wheel_array(msg: JointState, expected: Sequence[str],
-                     fields: Sequence[str] = ('effort',)) -> dict:
+                     fields: Sequence[str] = ('effort',),
+                     bounds: Optional[Mapping[str, tuple]] = None) -> dict:
     """Arrays of ``fields`` from ``msg``, reordered to ``expected`` wheel names.
 
     Every expected name must appear exactly once and nothing else may; each requested field
-    must have one finite value per name. Returns {field: np.ndarray (len(expected),)}.
+    must have one finite value per name, within ``bounds[field] = (lo, hi)`` where given.
+    Returns {field: np.ndarray (len(expected),)}.
     """
     names = list(msg.name)
     if len(set(names)) != len(names):
@@ -85,16 +90,29 @@ def read_wheel_array(msg: JointState, expected: Sequence[str],
         if not np.all(np.isfinite(values)):
             bad = [names[i] for i in np.flatnonzero(~np.isfinite(values))]
             raise WheelArrayError(f'{field} not finite for {bad}')
+        if bounds and field in bounds:
+            lo, hi = bounds[field]
+            bad = [names[i] for i in np.flatnonzero((values < lo) | (values > hi))]
+            if bad:
+                worst = float(values[np.argmax(np.abs(values))])
+                raise WheelArrayError(f'{field} beyond [{lo:.4g}, {hi:.4g}] (what the rover can '
+                                      f'do) for {bad}: up to {worst:.4g}')
         out[field] = values[order]
     return out
 
 
 def read_joint_state(msg: JointState, needed: Sequence[str],
-                     fields: Sequence[str] = ('position', 'velocity')) -> dict:
+                     fields: Sequence[str] = ('position', 'velocity'),
+                     limits: Optional[Mapping[str, tuple]] = None) -> dict:
     """From a joint_states message (any order, may hold extra joints): the ``fields`` of the
-    ``needed`` joints as {field: {joint: value}}; raises WheelArrayError naming missing joints
-    or non-finite values. A field the message leaves empty counts as missing."""
+    ``needed`` joints as {field: {joint: value}}; raises WheelArrayError naming duplicate or
+    missing joints, non-finite values, or, with ``limits`` ({joint: (lowest angle, highest
+    angle, largest |rate|)}, ``PhysicalBounds.joint_bounds``), angles and rates beyond them.
+    A field the message leaves empty counts as missing."""
     index = {n: i for i, n in enumerate(msg.name)}
+    if len(index) != len(msg.name):
+        dup = sorted({n for n in msg.name if list(msg.name).count(n) > 1})
+        raise WheelArrayError(f'joint_states has duplicate joint names {dup}')
     missing = [n for n in needed if n not in index]
     if missing:
         raise WheelArrayError(f'joint_states lacks joints {missing}')
@@ -108,20 +126,42 @@ def read_joint_state(msg: JointState, needed: Sequence[str],
         bad = [n for n, v in picked.items() if not np.isfinite(v)]
         if bad:
             raise WheelArrayError(f'joint_states {field} not finite for {bad}')
+        if limits:
+            bad = _beyond_limits(field, picked, limits)
+            if bad:
+                raise WheelArrayError(f'joint_states {field} beyond what the rover can do: '
+                                      + ', '.join(bad))
         out[field] = picked
+    return out
+
+
+def _beyond_limits(field: str, values: Mapping[str, float], limits: Mapping[str, tuple]) -> list:
+    """'joint value (bound)' for each value of ``field`` outside its joint's limits."""
+    out = []
+    for name, v in values.items():
+        if name not in limits:
+            continue
+        lo, hi, rate = limits[name]
+        if field == 'position' and not lo <= v <= hi:
+            out.append(f'{name} {v:.4g} rad (range [{lo:.3g}, {hi:.3g}])')
+        elif field == 'velocity' and abs(v) > rate:
+            out.append(f'{name} {v:.4g} rad/s (bound {rate:.3g})')
     return out
 
 
 def observed_contact_angles(msg: JointState, expected: Sequence[str]) -> np.ndarray:
     """A ``contact_angles`` message as (n,) rad in ``expected`` wheel order, NaN where the
     estimator flags the wheel not observed (velocity <= 0.5). The usual message (the
-    estimator's own: these names in this order, finite) is read in plain floats; anything
-    else goes through ``read_wheel_array``. Raises WheelArrayError saying what is wrong."""
+    estimator's own: these names in this order, finite, within +-CONTACT_ANGLE_LIMIT) is read
+    in plain floats; anything else goes through ``read_wheel_array``. Raises WheelArrayError
+    saying what is wrong (an angle beyond +-90 deg would be ground overhanging the wheel)."""
     n = len(expected)
+    lim = CONTACT_ANGLE_LIMIT
     if (list(msg.name) == list(expected) and len(msg.position) == n
-            and len(msg.velocity) == n and all(map(math.isfinite, msg.position))
+            and len(msg.velocity) == n and all(-lim <= p <= lim for p in msg.position)
             and all(map(math.isfinite, msg.velocity))):
         return np.array([p if v > 0.5 else math.nan
                          for p, v in zip(msg.position, msg.velocity)])
-    arr = read_wheel_array(msg, expected, ('position', 'velocity'))
+    arr = read_wheel_array(msg, expected, ('position', 'velocity'),
+                           bounds={'position': (-lim, lim)})
     return np.where(arr['velocity'] > 0.5, arr['position'], np.nan)
