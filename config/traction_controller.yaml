@@ -34,3 +34,6 @@ traction_controller:
     trust_slip: 0.1                # |S| above which the filter stops trusting a wheel
     trust_holdoff: 0.5             # s a wheel stays untrusted after slipping
     input_timeout: 0.2             # s: older wheel_setpoints / imu / joint_states stop the torques
+    rejection_hold: 0.2            # s braked after a rejected joint_states / imu / wheel_setpoints
+    disagreement_time: 0.25        # s the wheels may disagree with the velocity filter, unexplained
+    settled_sigma: 0.02            # m/s: after a filter reset, brake until its sigma is below this

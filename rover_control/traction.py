@@ -54,7 +54,49 @@ What is here, and why it is built this way
    (anti-windup, below). ``mode``: ``speed_pi`` (the baseline: the speed PI alone) or ``lq``.
 
 5. ``TractionController``: 1 + 2 + 4 for the whole rover, one ``step`` per joint_states sample
-   (with the IMU sample of the same period: the node waits for it).
+   (with the IMU sample of the same period: the node waits for it), with the estimator's health
+   checks and a supervisor (below) that brakes instead of driving on a bad estimate.
+
+Estimator health and the supervisor
+-----------------------------------
+Why they are needed. The slip limiters hold each wheel near the ground speed the filter
+estimates, so the wheels follow the estimate: an estimate that is wrong in a way that looks
+like slip drives the rover at the wrong speed, and what the wheels then say is refused as slip
+(the one-sided gate) or not asked (``trust_holdoff``, judged against that estimate), so
+nothing corrects it. One IMU sample of 1e12 m/s^2 (finite, so it got through) put the estimate
+at -3e8 m/s with a 1 mm/s sigma; the rover drove 59 m in 20 s with no command, every motor at
+its limit. Inputs are now validated by physics before they get here
+(``rover_control.plausibility``), and the filter checks itself every tick:
+
+* innovation gate of the IMU (``BodyVelocityEstimator.predict``): a sample whose acceleration
+  ``|R (f - b) + g|`` exceeds what the motors can give (``PhysicalBounds.acceleration``,
+  23.6 m/s^2 here) is not integrated; the velocity change it claims goes into the covariance,
+  so the wheels decide;
+* plausibility (``BodyVelocityEstimator.problem``): state and covariance finite, covariance
+  positive definite, speed within ``PhysicalBounds.speed``, accelerometer bias within
+  ``BIAS_LIMIT`` (1 m/s^2: 0.1 g, beyond any MEMS bias and the 6 deg attitude error the bias
+  state could absorb);
+* innovation gate of the state (``TractionController._correct``): at least half of the wheels'
+  rolling constraints fail the chi-square gate against the corrected estimate with no traction
+  force to explain it, for ``disagreement_time`` s. A wheel can only slip the way it pushes
+  (``r F_t`` above ``TORQUE_DEADBAND`` with the innovation's sign), so a wheel that does not
+  push and disagrees says the estimate is wrong (so do wheels taken out as slipping: that
+  judgement was made against the estimate). Genuine all-wheel slip (stuck, every wheel
+  pushing) is explained and left to the IMU, as designed above.
+
+A state that fails is reset from the sensors still trusted (``_reset_estimate``): velocity
+zero with the start-up uncertainty and the slip history forgotten, so the next correction takes
+every wheel's rows; the validated IMU attitude and gyro stay in use. The estimate then
+*settles*: until its sigma is below ``settled_sigma`` nothing is driven on it.
+
+``supervise`` decides each tick, before the wheel loop, whether to brake (the plant's brake
+request: wheels held at zero speed): while the estimate settles (after a reset, a restart or
+start-up), while the node's required inputs are not to be trusted (a joint_states, imu or
+wheel_setpoints message rejected within ``rejection_hold``), and whenever the set-points are
+all zero (``IDLE_RATE``: no command, or it timed out): idle means brake, whatever the estimator
+says. While braking the estimator keeps running (the held wheels are then good evidence: the
+rover stands), and the wheel loop is reset, so no integrator winds up against the brake and
+driving resumes from a clean loop on the first tick nothing holds it.
 
 Slip dynamics (seed 002 eq. (18)-(22), derived again because the OCR is garbled)
 ------------------------------------------------------------------------------
@@ -233,6 +275,7 @@ from scipy.linalg import solve_continuous_are
 
 from rover_control.geometry import RoverModel
 from rover_control.mat9 import as_mat9, axis_rotation9, IDENTITY9, matmul9, matvec9
+from rover_control.plausibility import PhysicalBounds
 
 GRAVITY = 9.81                   # m/s^2
 MODES = ('speed_pi', 'lq')
@@ -242,6 +285,8 @@ TORQUE_DEADBAND = 0.02       # N m: below this a wheel's traction says nothing a
 RELEASE_FRACTION = 0.5   # a slip limiter lets go when |S| falls below this share of its set-point
 OBSERVER_WARMUP = 3      # ticks before the traction-torque observer is used
 MOTION_RATE = 1e-3       # rad/s: rms wheel set-point below which the motion is taken straight
+IDLE_RATE = 1e-3         # rad/s: every set-point at most this is no command: brake
+BIAS_LIMIT = 1.0         # m/s^2, largest plausible accelerometer bias estimate (module docstring)
 _EPS = 1e-12
 _DIAG6 = np.arange(6)
 _LEVI_CIVITA = np.zeros((3, 3, 3))
@@ -289,6 +334,9 @@ class TractionParams:
     trust_slip: float = 0.1           # |S| above which a wheel is not trusted by the filter
     trust_holdoff: float = 0.5        # s a wheel stays untrusted after it slipped
     input_timeout: float = 0.2        # s, older set-points / IMU / joint states are stale
+    rejection_hold: float = 0.2       # s braked after a rejected joint_states / imu / set-point
+    disagreement_time: float = 0.25   # s of unexplained wheel disagreement before a reset
+    settled_sigma: float = 0.02       # m/s, estimate 1-sigma below which a reset has settled
 
     def validated(self) -> 'TractionParams':
         if self.mode not in MODES:
@@ -327,6 +375,9 @@ PARAM_RANGES = {
     'trust_slip': (0.01, 1.0),
     'trust_holdoff': (0.0, 10.0),
     'input_timeout': (0.01, 10.0),
+    'rejection_hold': (0.0, 10.0),
+    'disagreement_time': (0.01, 10.0),
+    'settled_sigma': (1e-4, 1.0),
 }
 
 
@@ -1101,6 +1152,11 @@ class BodyVelocityEstimator:
     rows ``h . v = y`` with variance ``var``, each gated (chi-square, 1 dof) against the prediction
     before it is used; rows are taken most-consistent first.
 
+    Health (module docstring, "Estimator health"): ``predict`` does not integrate a sample whose
+    acceleration exceeds its gate and adds the velocity change it claimed to the covariance
+    instead; ``problem`` says why the state is implausible (not finite, faster than the rover
+    can move, a bias no accelerometer has, a covariance not positive definite), or None.
+
     Args:
         accel_noise: m/s^2 per sample, 1 sigma (white noise of f, attitude error times g).
         bias_walk: m/s^2/sqrt(s). initial_speed_sigma: m/s (large: at start-up nothing says
@@ -1141,25 +1197,56 @@ class BodyVelocityEstimator:
         P = self.P
         return math.sqrt(max(P[0, 0], P[1, 1], P[2, 2], 0.0))
 
-    def predict(self, dt: float, rotation: np.ndarray, specific_force):
+    def predict(self, dt: float, rotation: np.ndarray, specific_force,
+                accel_gate: float = math.inf) -> bool:
         """Propagate by ``dt`` s with the IMU's specific force (body, m/s^2).
 
         ``P <- F P F' + Qd`` with ``F = [[I, -R dt], [0, I]]`` (velocity driven by the bias).
+        Innovation gate: a sample whose acceleration ``|R (f - b) + g|`` exceeds ``accel_gate``
+        (m/s^2; what the motors can do, ``PhysicalBounds.acceleration``) is an impact or a
+        glitch, and either way what it says about the velocity is not to be trusted: it is not
+        integrated, and the velocity change it claimed, ``(|a| dt)^2``, goes into each velocity
+        variance instead, so the wheels decide. Returns whether the sample was gated.
         """
         if dt <= 0.0:
-            return
+            return False
         f = _vector('specific_force', specific_force, 3)
         R = np.asarray(rotation, dtype=float)
         acc = R @ (f - self.x[3:])
         acc[2] -= GRAVITY
-        self.x[:3] += acc * dt
+        a2 = float(acc @ acc)
+        gated = not a2 <= accel_gate * accel_gate
+        if not gated:
+            self.x[:3] += acc * dt
         F = self._F
         F[:3, 3:] = R * -dt
         P = F @ self.P @ F.T
-        P[_DIAG6, _DIAG6] += (self.accel_noise * dt) ** 2, (self.accel_noise * dt) ** 2, \
-            (self.accel_noise * dt) ** 2, self.bias_walk ** 2 * dt, self.bias_walk ** 2 * dt, \
-            self.bias_walk ** 2 * dt
+        q_v = (self.accel_noise * dt) ** 2 + (a2 * dt * dt if gated else 0.0)
+        q_b = self.bias_walk ** 2 * dt
+        P[_DIAG6, _DIAG6] += q_v, q_v, q_v, q_b, q_b, q_b
         self.P = P
+        return gated
+
+    def problem(self, speed_limit: float, bias_limit: float = BIAS_LIMIT) -> Optional[str]:
+        """Why the state is implausible, or None: velocity and bias finite, speed at most
+        ``speed_limit`` (m/s, ``PhysicalBounds.speed``), bias at most ``bias_limit`` (m/s^2),
+        covariance finite, symmetric and positive definite."""
+        x, P = self.x, self.P
+        if not (math.isfinite(float(x.sum())) and math.isfinite(float(P.sum()))):
+            return 'velocity estimate or its covariance not finite'
+        speed = math.sqrt(float(x[:3] @ x[:3]))
+        if speed > speed_limit:
+            return (f'estimated speed {speed:.3g} m/s beyond the {speed_limit:.3g} m/s the rover '
+                    'can move at')
+        bias = math.sqrt(float(x[3:] @ x[3:]))
+        if bias > bias_limit:
+            return (f'estimated accelerometer bias {bias:.3g} m/s^2 beyond the plausible '
+                    f'{bias_limit:g} m/s^2')
+        try:
+            np.linalg.cholesky(P)
+        except np.linalg.LinAlgError:
+            return 'velocity covariance not positive definite'
+        return None
 
     def update(self, H, y, var, gate: float = 9.0, sides=None) -> np.ndarray:
         """Sequential gated scalar updates ``H[k] . v = y[k]`` (variance var[k], m^2/s^2).
@@ -1253,7 +1340,10 @@ class TractionOutput:
     braking limiter, speed PI in charge). saturated: the request exceeded the limit.
     trusted: the wheel's rolling constraint corrected the velocity estimate this tick.
     body_velocity: (3,) base_link origin velocity in base_link, m/s; velocity_sigma: m/s.
-    dt: s since the previous tick.
+    dt: s since the previous tick. brake: why the wheels are to be braked this tick ('' to
+    drive on ``torque``; else ``supervise``'s kind: 'estimate', 'input' or 'idle', with the
+    text in brake_reason; torque is then zero). settling: the velocity estimate is being
+    re-established after a reset (it says nothing yet).
     """
 
     torque: np.ndarray
@@ -1266,6 +1356,37 @@ class TractionOutput:
     body_velocity: np.ndarray
     velocity_sigma: float
     dt: float
+    brake: str = ''
+    brake_reason: str = ''
+    settling: bool = False
+
+
+def supervise(setpoints, settling: bool, hold: Optional[str] = None,
+              reset_reason: str = '') -> tuple:
+    """The traction controller's supervisor: (kind, reason) why the wheels must be braked this
+    tick, or ('', '') to drive. In order of precedence:
+
+    * 'estimate': the body-velocity estimate is being re-established after a reset (``settling``:
+      it failed its plausibility check or its innovation gate, or the controller restarted):
+      driving on it would drive on nothing; ``reset_reason`` says why it was reset.
+    * 'input': ``hold``, the node's reason not to drive on its inputs (a required input was
+      rejected within ``rejection_hold``).
+    * 'idle': every wheel set-point at most ``IDLE_RATE`` rad/s (the kinematics sends zeros when
+      no command came, it timed out or the steering is settling): whatever the estimator says,
+      no command means stand still.
+
+    Braking means the plant's brake request (the wheels held at zero speed); it is released on
+    the first tick none of these holds.
+    """
+    if settling:
+        return 'estimate', ('velocity estimate settling after a reset'
+                            + (f' ({reset_reason})' if reset_reason else ''))
+    if hold:
+        return 'input', hold
+    w = np.asarray(setpoints, dtype=float)
+    if float(np.max(np.abs(w))) <= IDLE_RATE:
+        return 'idle', 'idle: no wheel set-point'
+    return '', ''
 
 
 class TractionController:
@@ -1283,18 +1404,28 @@ class TractionController:
 
     MAX_GAP = 0.5   # s: a longer pause between ticks restarts the loop and the estimator
 
-    def __init__(self, model: RoverModel, params: TractionParams = TractionParams()):
+    def __init__(self, model: RoverModel, params: TractionParams = TractionParams(),
+                 bounds: Optional[PhysicalBounds] = None):
         self.model = model
         self.wheel_names = model.wheel_names
         self.wheel_joints = tuple(w.joint for w in model.wheels)
         self.n = len(model.wheels)
         self.params = params.validated()
+        self.bounds = bounds if bounds is not None else PhysicalBounds.from_rover(model)
         self.wheel_model = WheelSlipModel.from_rover(model)
         self.geometry = WheelGeometry(model)
         self.loop = WheelLoop(self.n, self.params, self.wheel_model)
         self.estimator = self._make_estimator()
         self._t = None
         self._last_slip_time = np.full(self.n, -math.inf)   # s, last tick a wheel slipped
+        # estimator health (module docstring, "Estimator health")
+        self.settling = True           # re-establishing the estimate (start-up, reset)
+        self._settle_reason = ''       # why ('' after a start or restart)
+        self.resets = 0                # resets for an implausible or inconsistent estimate
+        self.reset_reason = ''         # why the last of them
+        self.reset_time = -math.inf    # s, when
+        self.gated_samples = 0         # IMU samples not integrated (acceleration gate)
+        self._disagree_since = None    # s, start of the current wheel disagreement
 
     def _make_estimator(self) -> BodyVelocityEstimator:
         p = self.params
@@ -1312,15 +1443,33 @@ class TractionController:
             self._last_slip_time[:] = -math.inf
 
     def reset(self):
-        """Forget all state (integrators, limiters, velocity estimate)."""
+        """Forget all state (integrators, limiters, velocity estimate): a restart, which the
+        estimate then settles from as at start-up."""
         self.loop.reset()
         self.estimator.reset()
         self._t = None
         self._last_slip_time[:] = -math.inf
+        self.settling = True
+        self._settle_reason = ''
+        self._disagree_since = None
+
+    def _reset_estimate(self, t: float, reason: str):
+        """The estimate failed its health checks: start it again from the sensors still
+        trusted. The velocity goes back to zero with the start-up uncertainty, so the wheels'
+        rows (every wheel: the slip history was judged against the bad estimate) set it at
+        the next correction; the IMU's attitude and gyro, validated, stay in use."""
+        self.estimator.reset()
+        self._last_slip_time[:] = -math.inf
+        self.settling = True
+        self._settle_reason = reason
+        self.resets += 1
+        self.reset_reason = reason
+        self.reset_time = t
+        self._disagree_since = None
 
     def step(self, t: float, position: Mapping[str, float], velocity: Mapping[str, float],
              imu: ImuReading, setpoints, feedforward=None, contact_angles=None,
-             normal_forces=None) -> TractionOutput:
+             normal_forces=None, hold: Optional[str] = None) -> TractionOutput:
         """One control tick at time ``t`` (s).
 
         Args:
@@ -1333,6 +1482,11 @@ class TractionController:
             normal_forces: (n,) N, the torque optimiser's predicted normal forces, or None;
                 used only with the feedforward, as the load shares the speed integral's body
                 demand is distributed by (else equal shares).
+            hold: the caller's reason not to drive this tick (its inputs), or None
+                (``supervise``).
+        Returns:
+            TractionOutput; with ``brake`` set the torques are zero, the wheel loop is reset
+            and the caller asks the plant for its brake; the estimator runs either way.
         Raises:
             TractionError for missing or non-finite inputs (nothing is changed then).
         """
@@ -1366,37 +1520,64 @@ class TractionController:
         self._t = t
         rows = self.geometry.rows(position, velocity, rot, contact_angles)
         est = self.estimator
-        est.predict(dt, rot, accel)
+        p = self.params
+        if est.predict(dt, rot, accel, self.bounds.acceleration):
+            self.gated_samples += 1
+        problem = est.problem(self.bounds.speed)
+        if problem:
+            self._reset_estimate(t, problem)
         r = self.wheel_model.radius
         rim = r * omega
         if dt > 0.0:
-            trusted = self._correct(rows, rot, gyro, rim)
+            trusted, disagree = self._correct(rows, rot, gyro, rim)
+            problem = est.problem(self.bounds.speed)
+            if problem:
+                self._reset_estimate(t, problem)
+            elif not disagree:
+                self._disagree_since = None
+            elif self._disagree_since is None:
+                self._disagree_since = t
+            elif t - self._disagree_since >= p.disagreement_time:
+                self._reset_estimate(t, f'the wheels disagreed with it for {p.disagreement_time:g}'
+                                     ' s with no traction force to explain it')
         else:
             trusted = np.zeros(n, dtype=bool)
-        v_body = rot.T @ est.x[:3]
         sigma = est.speed_sigma
+        if self.settling and sigma <= p.settled_sigma:
+            self.settling = False
+        v_body = rot.T @ est.x[:3]
         ground, _ = rows.travel_speeds(v_body, gyro, rim, self._motion_floor(sigma))
-        # g: the wheel rates along the rover's free motion (module docstring, "Integral
-        # action"): the set-points' direction, straight ahead when they are zero
-        if float(w_sp @ w_sp) > n * MOTION_RATE ** 2:
-            body_map = w_sp[:, None]
+        brake, reason = supervise(w_sp, self.settling, hold, self._settle_reason)
+        if brake:
+            # the plant holds the wheels: no loop runs, so nothing winds up meanwhile
+            self.loop.reset()
+            slip, direction = _slip_and_direction(rim, ground, p.speed_floor + 2.0 * sigma)
+            zeros = np.zeros(n)
+            limited, saturated, torque = zeros.copy(), np.zeros(n, dtype=bool), zeros
         else:
-            body_map = rows.tangent[:, :1]
-        out = self.loop.step_checked(dt, w_sp, omega, ground, ff, sigma, body_map, load)
+            # g: the wheel rates along the rover's free motion (module docstring, "Integral
+            # action"): the set-points' direction, straight ahead when they are zero
+            if float(w_sp @ w_sp) > n * MOTION_RATE ** 2:
+                body_map = w_sp[:, None]
+            else:
+                body_map = rows.tangent[:, :1]
+            out = self.loop.step_checked(dt, w_sp, omega, ground, ff, sigma, body_map, load)
+            slip, direction = out.slip, out.direction
+            limited, saturated, torque = out.limited, out.saturated, out.torque
         # a wheel slips when its slip has the sign of its traction force (r F_t = tau - J
         # domega/dt, the loop's observer): "braking" slip of a wheel that pushes forward is a
         # wrong estimate, not slip
-        pushed = out.direction * self.loop.traction_torque
-        contradicted = (np.abs(pushed) > TORQUE_DEADBAND) & (out.slip * pushed < 0.0)
-        slipping = (np.abs(out.slip) > self.params.trust_slip) & ~contradicted
+        pushed = direction * self.loop.traction_torque
+        contradicted = (np.abs(pushed) > TORQUE_DEADBAND) & (slip * pushed < 0.0)
+        slipping = (np.abs(slip) > p.trust_slip) & ~contradicted
         self._last_slip_time[slipping] = t
-        torque = out.torque
         if not np.isfinite(torque).all():   # cannot happen with finite inputs; never send NaN
             torque = np.zeros(n)
             self.loop.reset()
-        return TractionOutput(torque=torque, slip=out.slip, ground_speed=ground, rim_speed=rim,
-                              limited=out.limited, saturated=out.saturated, trusted=trusted,
-                              body_velocity=v_body, velocity_sigma=sigma, dt=dt)
+        return TractionOutput(torque=torque, slip=slip, ground_speed=ground, rim_speed=rim,
+                              limited=limited, saturated=saturated, trusted=trusted,
+                              body_velocity=v_body, velocity_sigma=sigma, dt=dt, brake=brake,
+                              brake_reason=reason, settling=self.settling)
 
     def _correct(self, rows: ContactRows, rot: np.ndarray, gyro: np.ndarray,
                  rim: np.ndarray) -> np.ndarray:
@@ -1422,6 +1603,12 @@ class TractionController:
 
         The rows go to the filter wheel by wheel (rolling, side, normal), the order in which
         ties of consistency are broken.
+
+        Returns (trusted (n,), disagree): disagree when at least half of the wheels' rolling
+        constraints, against the corrected estimate, fail the gate without a traction force to
+        explain it (a wheel slips only the way it pushes: ``r F_t`` above the deadband with the
+        sign of the innovation). Slipping wheels, taken out of the rows, count too: whether a
+        wheel slips was judged against the estimate, so that judgement cannot clear it.
         """
         p = self.params
         est = self.estimator
@@ -1454,7 +1641,14 @@ class TractionController:
                               var.reshape(-1)[take], p.slip_gate, sides.reshape(-1)[take])
         trusted = np.zeros(3 * n, dtype=bool)
         trusted[np.flatnonzero(take)] = accepted
-        return trusted.reshape(n, 3)[:, 0] & use
+        # the rolling constraints against the corrected estimate: the innovation gate of the
+        # state itself (module docstring, "Estimator health")
+        h_world = h_roll @ rot.T
+        nu = y[:, 0] - h_world @ est.x[:3]
+        s = np.einsum('ij,jk,ik->i', h_world, est.P[:3, :3], h_world) + noise2
+        explained = (side != 0.0) & (nu * side > 0.0)
+        unexplained = (nu * nu > p.slip_gate * s) & ~explained
+        return trusted.reshape(n, 3)[:, 0] & use, 2 * int(unexplained.sum()) >= n
 
     def _motion_floor(self, sigma: float) -> float:
         """m/s: slower than this a wheel's direction of motion is noise, not the ground (sigma:
