@@ -228,6 +228,16 @@ def has_orientation(imu) -> bool:
                 or o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w < 0.25)
 
 
+def imu_values(msg) -> tuple:
+    """A sensor_msgs/Imu as plain floats for ``plausibility.ImuCheck``: (stamp s, orientation
+    (x, y, z, w) or None when the message says it carries none (REP 145:
+    ``orientation_covariance[0] == -1``), angular velocity (3,) rad/s, linear acceleration (3,)
+    m/s^2)."""
+    o, w, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
+    quat = None if msg.orientation_covariance[0] == -1.0 else (o.x, o.y, o.z, o.w)
+    return stamp_seconds(msg.header.stamp), quat, (w.x, w.y, w.z), (a.x, a.y, a.z)
+
+
 REALTIME_PRIORITY = Param(
     'realtime_priority', 50, 'SCHED_FIFO priority of every thread of the process, set once at '
     "start-up (the control loop's nodes, as ros2_control's thread_priority: their callbacks "

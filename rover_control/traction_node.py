@@ -30,7 +30,8 @@ Inputs:
 Outputs, at the joint_states rate:
 
 * ``wheel_torque_cmd`` (JointState, the six wheel names, effort = torque N m): never NaN, within
-  ``torque_limit``.
+  ``torque_limit``; or the brake request (no effort, velocity 0 for every wheel) when the
+  supervisor brakes.
 * ``slip`` (JointState, wheel names): position = slip ratio S, velocity = the wheel's estimated
   ground speed m/s, effort = r * omega m/s.
 * ``diagnostics``: mode, which wheels the slip limiters hold, saturation, the velocity estimate
@@ -52,7 +53,26 @@ holds the wheels at once instead of after its own command timeout, and then noth
 inputs return. Publishing zero torque instead would leave the wheels free and let the rover roll
 down a slope. The diagnostics go to ERROR naming the stale inputs;
 the controller's integrators and filter are reset, so commanding resumes from a clean state when
-the inputs return. A malformed or non-finite message is rejected with a reason and never used.
+the inputs return.
+
+Bad input. Every message is validated before it is stored (``rover_control.plausibility``,
+bounds derived from the vehicle file): names and lengths matching the vehicle, finite values,
+joint angles within their limits and rates within what the rover can do, wheel set-points
+within the motors' speed, a unit quaternion (not normalised silently), angular rate, specific
+force and attitude change within what the rover can do, feedforward torques within the motor
+limit, contact angles within +-90 deg; ``joint_states`` stamps continue the data time
+(``plausibility.Timeline``: from the past or far ahead is rejected, a restarted clock is
+accepted after a few messages and restarts the controller), every other input's stamps are in
+order and not ahead of the data time. A rejected message is counted in diagnostics with its
+reason (``rejected.<topic>``, ``last_rejection``) and never used.
+
+Supervisor (``traction.supervise``, each tick). Instead of torques the node sends the brake
+request, every tick (so a lock-stepped plant still gets its answer), and the diagnostics say
+why: while the velocity estimate settles after a reset (ERROR after a failed health check:
+implausible state, or the wheels disagreeing with it; ``estimate_resets``,
+``last_estimate_reset``), for ``rejection_hold`` after a rejected ``joint_states``, ``imu`` or
+``wheel_setpoints`` message (WARN), and whenever every set-point is zero (idle: OK). The first
+tick none holds drives again, from a clean wheel loop.
 
 Parameters: every ``TractionParams`` field (ranges as declared; live: a change takes effect on the
 next tick and re-designs the LQ gains), plus ``rover_config`` (read-only).
@@ -72,9 +92,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
 from rover_control.geometry import load_rover
-from rover_control.node_common import (Diagnostics, ERROR, has_orientation, OK, Param,
-                                       ParamSet, REALTIME_PRIORITY, run, stamp_seconds,
-                                       WARN)
+from rover_control.node_common import (Diagnostics, ERROR, imu_values, OK, Param, ParamSet,
+                                       REALTIME_PRIORITY, run, stamp_seconds, WARN)
+from rover_control.plausibility import (GRAVITY, ImuCheck, PhysicalBounds, StampOrder,
+                                        Timeline)
 from rover_control.traction import (ImuReading, MODES, PARAM_RANGES, TractionController,
                                     TractionError, TractionParams)
 from rover_control.wheel_msgs import (observed_contact_angles, read_joint_state,
@@ -87,6 +108,8 @@ IMU_WAIT_LIMIT = 0.03   # s (steady clock): longest wait for it once no joint_st
 # timer would cost one more executor callback per control period
 WATCHDOG_PERIOD = 0.05
 DIAG_EVERY = 10         # ticks between refreshes of the diagnostics key/values
+RESET_REPORT_TIME = 5.0  # s (data time): diagnostics stay WARN this long after an estimate reset
+REQUIRED = ('joint_states', 'imu', 'wheel_setpoints')   # inputs a rejection of which brakes
 _UNITS = {
     'slip_setpoint': '', 'brake_slip_setpoint': '', 'q_slip': '', 'q_integral': '1/s^2',
     'r_torque': '1/(N m)^2', 'friction_slope': '', 'reference_speed': 'm/s',
@@ -95,7 +118,8 @@ _UNITS = {
     'tracking_time': 's', 'observer_time': 's', 'speed_floor': 'm/s',
     'max_schedule_speed': 'm/s', 'accel_noise': 'm/s^2', 'accel_bias_walk': 'm/s^2/sqrt(s)',
     'wheel_speed_noise': 'm/s', 'slip_gate': '', 'trust_slip': '', 'trust_holdoff': 's',
-    'input_timeout': 's'}
+    'input_timeout': 's', 'rejection_hold': 's', 'disagreement_time': 's',
+    'settled_sigma': 'm/s'}
 _TEXT = {
     'slip_setpoint': 'driving slip S* the limiter holds a slipping wheel at',
     'brake_slip_setpoint': 'braking slip magnitude the limiter allows',
@@ -121,6 +145,11 @@ _TEXT = {
     'trust_slip': 'velocity filter: |S| above which a wheel is not trusted',
     'trust_holdoff': 'velocity filter: time a wheel stays untrusted after slipping',
     'input_timeout': 'wheel_setpoints / imu / joint_states older than this stop the torques',
+    'rejection_hold': 'brake this long (data time) after a rejected joint_states, imu or '
+                      'wheel_setpoints message',
+    'disagreement_time': 'velocity filter: reset it when half the wheels disagree with it, with '
+                         'no traction force to explain it, this long',
+    'settled_sigma': 'velocity filter: after a reset, brake until its 1-sigma is below this',
 }
 PARAMS = [
     Param('rover_config', 'rover_6w.yaml', 'rover description file (path or name in config/)',
@@ -156,12 +185,29 @@ class TractionNode(Node):
         reason = self._validate(v)
         if reason:
             raise ValueError(f'traction_controller: bad parameters: {reason}')
-        self.ctl = TractionController(self.model, params_from(v))
+        self.bounds = PhysicalBounds.from_rover(self.model)
+        self.ctl = TractionController(self.model, params_from(v), self.bounds)
         self._params_seen = self.params.version
         self.wheel_names = self.model.wheel_names
         self._names = list(self.wheel_names)
         self.joints = self.model.movable_joints
         self._joint_list = list(self.joints)
+        # input validation by physics (rover_control.plausibility)
+        b = self.bounds
+        self._joint_limits = b.joint_bounds(self.model)
+        limits = [self._joint_limits[j] for j in self._joint_list]
+        self._rate_floor = min(rate for _, _, rate in limits)   # fast path: one comparison
+        self._bounded = [(i, lo, hi) for i, (lo, hi, _) in enumerate(limits)
+                         if math.isfinite(lo) or math.isfinite(hi)]
+        self._setpoint_bounds = {'velocity': (-b.wheel_rate, b.wheel_rate)}
+        weight = self.model.total_mass * GRAVITY
+        self._ff_bounds = {'effort': (-b.torque, b.torque),
+                           'position': (-0.01 * weight, self.model.total_mass * b.specific_force)}
+        self._timeline = Timeline('joint_states')
+        self._imu_check = ImuCheck(b)
+        self._orders = {k: StampOrder(k) for k in ('wheel_setpoints', 'contact_angles',
+                                                   'wheel_torque_feedforward')}
+        self._rejected_at = {}     # required input -> (data time, reason) of its last rejection
 
         self.pub_cmd = self.create_publisher(JointState, 'wheel_torque_cmd', 10)
         self.pub_slip = self.create_publisher(JointState, 'slip', 10)
@@ -196,6 +242,7 @@ class TractionNode(Node):
         self._pending_wall = 0.0
         self._commanding = False   # a non-zero command is standing at the plant
         self._stale_reason = 'waiting for inputs'
+        self._last_status = None   # (level, message) last reported by a tick
         self._ticks = 0
         self.get_logger().info(
             f'traction_controller: {self.model.name}, mode {v.mode}, feedforward '
@@ -215,52 +262,74 @@ class TractionNode(Node):
     def _now(self) -> float:
         return self._data_time if self._data_time is not None else -math.inf
 
-    def _wheel_values(self, msg: JointState, fields_: tuple) -> dict:
+    def _reject(self, kind: str, reason: str):
+        """Count and report a rejected input; a required one also holds the wheels braked for
+        ``rejection_hold`` (the supervisor, ``traction.supervise``)."""
+        self.diag.reject(kind, reason)
+        if kind in REQUIRED:
+            self._rejected_at[kind] = (self._now(), reason)
+
+    def _wheel_values(self, msg: JointState, fields_: tuple, bounds: dict) -> dict:
         """``read_wheel_array`` with a fast path for the usual message: exactly the wheel
-        names in the config order, finite values (anything else goes the checked way, which
-        names the fault). Raises WheelArrayError."""
+        names in the config order, finite values within ``bounds`` (anything else goes the
+        checked way, which names the fault). Raises WheelArrayError."""
         if msg.name == self._names:
             out = {}
             for f in fields_:
                 values = np.array(getattr(msg, f), dtype=float)
-                if values.shape != (len(self._names),) or not math.isfinite(values.sum()):
+                lo, hi = bounds.get(f, (-math.inf, math.inf))
+                if (values.shape != (len(self._names),) or not math.isfinite(values.sum())
+                        or not lo <= values.min() <= values.max() <= hi):
                     break
                 out[f] = values
             else:
                 return out
-        return read_wheel_array(msg, self.wheel_names, fields_)
+        return read_wheel_array(msg, self.wheel_names, fields_, bounds)
 
     def _joint_values(self, msg: JointState) -> dict:
-        """``read_joint_state`` (position, velocity of the movable joints) with a fast path for
-        a message holding exactly those joints in the model's order. Raises WheelArrayError."""
+        """``read_joint_state`` (position, velocity of the movable joints, within what the
+        rover can do) with a fast path for a message holding exactly those joints in the
+        model's order. Raises WheelArrayError."""
         if msg.name == self._joint_list:
             pos, vel = msg.position, msg.velocity
             n = len(self._joint_list)
-            if len(pos) == n and len(vel) == n and math.isfinite(sum(pos) + sum(vel)):
+            floor = self._rate_floor
+            if (len(pos) == n and len(vel) == n and math.isfinite(sum(pos) + sum(vel))
+                    and -floor <= min(vel) and max(vel) <= floor
+                    and all(lo <= pos[i] <= hi for i, lo, hi in self._bounded)):
                 return {'position': dict(zip(self._joint_list, pos)),
                         'velocity': dict(zip(self._joint_list, vel))}
-        return read_joint_state(msg, self.joints, ('position', 'velocity'))
+        return read_joint_state(msg, self.joints, ('position', 'velocity'), self._joint_limits)
+
+    def _checked_stamp(self, kind: str, msg) -> bool:
+        """Whether ``msg``'s stamp is in order for its stream (plausibility.StampOrder); if not,
+        it is rejected."""
+        reason = self._orders[kind].check(stamp_seconds(msg.header.stamp), self._data_time)
+        if reason:
+            self._reject(kind, reason)
+            return False
+        return True
 
     def _on_setpoints(self, msg: JointState):
         try:
-            arr = self._wheel_values(msg, ('velocity',))
+            arr = self._wheel_values(msg, ('velocity',), self._setpoint_bounds)
         except WheelArrayError as exc:
-            self.diag.reject('wheel_setpoints', str(exc))
+            self._reject('wheel_setpoints', str(exc))
             return
-        self._setpoints = (self._now(), arr['velocity'])
+        if self._checked_stamp('wheel_setpoints', msg):
+            self._setpoints = (self._now(), arr['velocity'])
 
     def _on_imu(self, msg: Imu):
-        o, w, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
-        values = (o.x, o.y, o.z, o.w, w.x, w.y, w.z, a.x, a.y, a.z)
-        if not math.isfinite(sum(values)):
-            self.diag.reject('imu', 'non-finite orientation, angular velocity or acceleration')
+        stamp, quat, gyro, accel = imu_values(msg)
+        if quat is None:
+            self._reject('imu', 'no orientation estimate (REP 145)')
             return
-        if not has_orientation(msg):
-            self.diag.reject('imu', 'no orientation estimate (REP 145)')
+        reason = self._imu_check.check(stamp, quat, gyro, accel, self._data_time)
+        if reason:
+            self._reject('imu', reason)
             return
-        arr = np.array(values)
-        self._imu = (self._now(), ImuReading(arr[:4], arr[4:7], arr[7:]))
-        self._imu_stamp = stamp_seconds(msg.header.stamp)
+        self._imu = (self._now(), ImuReading(np.array(quat), np.array(gyro), np.array(accel)))
+        self._imu_stamp = stamp
         if self._pending is not None and self._imu_stamp >= self._pending_t - 1e-9:
             self._flush_pending()
 
@@ -268,17 +337,19 @@ class TractionNode(Node):
         try:
             angles = observed_contact_angles(msg, self.wheel_names)
         except WheelArrayError as exc:
-            self.diag.reject('contact_angles', str(exc))
+            self._reject('contact_angles', str(exc))
             return
-        self._contact = (self._now(), angles)
+        if self._checked_stamp('contact_angles', msg):
+            self._contact = (self._now(), angles)
 
     def _on_feedforward(self, msg: JointState):
         try:
-            arr = self._wheel_values(msg, ('effort', 'position'))
+            arr = self._wheel_values(msg, ('effort', 'position'), self._ff_bounds)
         except WheelArrayError as exc:
-            self.diag.reject('wheel_torque_feedforward', str(exc))
+            self._reject('wheel_torque_feedforward', str(exc))
             return
-        self._ff = (self._now(), (arr['effort'], arr['position']))
+        if self._checked_stamp('wheel_torque_feedforward', msg):
+            self._ff = (self._now(), (arr['effort'], arr['position']))
 
     def _on_odom(self, msg: Odometry):
         speed = float(msg.twist.twist.linear.x)
@@ -306,24 +377,34 @@ class TractionNode(Node):
         if self._pending is not None:
             self._flush_pending()
         t = stamp_seconds(msg.header.stamp)
+        verdict, reason = self._timeline.check(t)
+        if verdict == 'reject':
+            self._reject('joint_states', reason)
+            return
         if self._imu_stamp is not None and t - IMU_WAIT_WINDOW < self._imu_stamp < t - 1e-9:
-            self._pending, self._pending_t = msg, t
+            self._pending, self._pending_t = (msg, verdict, reason), t
             self._pending_wall = time.monotonic()
             return
-        self._tick(msg)
+        self._tick(msg, verdict, reason)
 
     def _flush_pending(self):
-        msg, self._pending = self._pending, None
-        self._tick(msg)
+        pending, self._pending = self._pending, None
+        self._tick(*pending)
 
-    def _tick(self, msg: JointState):
+    def _tick(self, msg: JointState, verdict: str = 'ok', restart: str = ''):
+        """One control tick on a joint_states whose stamp continues the data time (``verdict``
+        'ok') or starts a new one ('restart': a restarted simulation; ``restart`` says so)."""
         t0 = time.perf_counter()
         t = stamp_seconds(msg.header.stamp)
-        if self._data_time is not None and t < self._data_time - 1e-9:
-            self.get_logger().warning(f'joint_states went back in time ({self._data_time:.3f} '
-                                      f'-> {t:.3f} s): controller and inputs reset')
+        if verdict == 'restart':
+            self.get_logger().warning(f'{restart}: controller and inputs reset')
             self.ctl.reset()
             self._setpoints = self._imu = self._contact = self._ff = self._odom = None
+            self._imu_stamp = None
+            self._imu_check.reset()
+            for order in self._orders.values():
+                order.reset()
+            self._rejected_at.clear()
         self._data_time = t
         self._js_wall = time.monotonic()
         v = self.params.values
@@ -333,9 +414,10 @@ class TractionNode(Node):
         try:
             js = self._joint_values(msg)
         except WheelArrayError as exc:
-            self.diag.reject('joint_states', str(exc))
-            self._stop(msg.header.stamp, f'bad joint_states: {exc}')
+            self._reject('joint_states', str(exc))
+            self._stop(msg.header.stamp, f'bad joint_states: {exc}', restart=False)
             return
+        self._timeline.commit(t)
         setpoints = self._fresh(self._setpoints, v.input_timeout)
         imu = self._fresh(self._imu, v.input_timeout)
         stale = [name for name, value in (('wheel_setpoints', setpoints), ('imu', imu))
@@ -346,9 +428,16 @@ class TractionNode(Node):
         contact = self._fresh(self._contact, v.input_timeout)
         ff = self._fresh(self._ff, v.input_timeout) if v.use_feedforward else None
         ff, normal = (None, None) if ff is None else ff
+        hold = None
+        for name in REQUIRED:
+            at = self._rejected_at.get(name)
+            if at is not None and t - at[0] <= v.rejection_hold:
+                hold = f'{name} rejected ({at[1]})'
+                break
         try:
             out = self.ctl.step(t, js['position'], js['velocity'], imu, setpoints,
-                                feedforward=ff, contact_angles=contact, normal_forces=normal)
+                                feedforward=ff, contact_angles=contact, normal_forces=normal,
+                                hold=hold)
         except TractionError as exc:
             self.diag.reject('tick', str(exc))
             self._stop(msg.header.stamp, f'no output: {exc}')
@@ -356,7 +445,10 @@ class TractionNode(Node):
         cmd = JointState()
         cmd.header.stamp = msg.header.stamp
         cmd.name = list(self._names)
-        cmd.effort = out.torque.tolist()
+        if out.brake:
+            cmd.velocity = [0.0] * len(self._names)    # the brake request (wheel_msgs)
+        else:
+            cmd.effort = out.torque.tolist()
         self.pub_cmd.publish(cmd)
         slip = JointState()
         slip.header.stamp = msg.header.stamp
@@ -365,23 +457,32 @@ class TractionNode(Node):
         slip.velocity = out.ground_speed.tolist()
         slip.effort = out.rim_speed.tolist()
         self.pub_slip.publish(slip)
-        self._commanding = True
+        self._commanding = not out.brake
         self._stale_reason = ''
         self._ticks += 1
-        level = WARN if v.use_feedforward and ff is None else OK
-        if level != self.diag.level or self._ticks % DIAG_EVERY == 1:
-            self._report(v, out, contact, ff, time.perf_counter() - t0, level)
+        status = self._status(v, out, ff)
+        if status != self._last_status or self._ticks % DIAG_EVERY == 1:
+            self._last_status = status
+            self._report(v, out, contact, ff, time.perf_counter() - t0, *status)
 
-    def _stop(self, stamp, reason: str):
-        """Stop commanding: one brake request (the plant holds at once), then silence."""
+    def _stop(self, stamp, reason: str, restart: bool = True):
+        """Stop commanding: one brake request (the plant holds at once), then silence. The
+        controller restarts from a clean state when the inputs return (``restart``), or, for a
+        single rejected joint_states among good ones, only its wheel loop does: the velocity
+        estimate just misses that sample."""
         if self._commanding:
             self.pub_cmd.publish(wheel_array(self.wheel_names, stamp,
                                              velocity=np.zeros(len(self.wheel_names))))
             self._commanding = False
-            self.ctl.reset()
+        if not self._stale_reason:       # it was ticking until now
+            if restart:
+                self.ctl.reset()
+            else:
+                self.ctl.loop.reset()
         if reason != self._stale_reason:
             self.get_logger().warning(f'torque commands stopped: {reason}')
         self._stale_reason = reason
+        self._last_status = None
         self.diag.update(ERROR, f'{reason}: torque commands stopped, brake requested',
                          commanding=False)
 
@@ -393,28 +494,55 @@ class TractionNode(Node):
         if self._js_wall is None:
             return
         age = now - self._js_wall
-        if age > self.params.values.input_timeout and self._commanding:
+        if age > self.params.values.input_timeout and not self._stale_reason:
             self._stop(_stamp_of(self._data_time), f'no joint_states for {age:.2f} s')
 
-    def _report(self, v, out, contact, ff, cycle_time, level):
-        notes = []
-        if contact is None:
-            notes.append("no contact_angles (tangents from the wheels' motion)")
+    def _status(self, v, out, ff) -> tuple:
+        """(level, message) of a tick: what the wheels do and why (the supervisor's brake:
+        ERROR while the estimate settles after a reset, WARN while an input is not trusted,
+        OK when idle); WARN for RESET_REPORT_TIME after an estimate reset."""
+        ctl = self.ctl
+        since = self._data_time - ctl.reset_time
+        reset_note = (f'velocity estimate reset at {ctl.reset_time:.2f} s: {ctl.reset_reason}'
+                      if since <= RESET_REPORT_TIME else '')
+        if out.brake == 'estimate':
+            # ERROR after a failed health check; start-up or a restart: nothing went wrong
+            level, message = ERROR if reset_note else WARN, f'braking: {out.brake_reason}'
+        elif out.brake == 'input':
+            level, message = WARN, f'braking: {out.brake_reason}'
+        elif out.brake == 'idle':
+            level, message = OK, f'{out.brake_reason}: wheels braked'
+        else:
+            limited = [n for n, k in zip(self.wheel_names, out.limited) if k]
+            saturated = [n for n, s in zip(self.wheel_names, out.saturated) if s]
+            level = OK
+            message = f'{v.mode}: ' + (f'slip-limited {", ".join(limited)}' if limited
+                                       else 'tracking wheel speeds')
+            if saturated:
+                message += f'; torque saturated {", ".join(saturated)}'
         if v.use_feedforward and ff is None:
-            notes.append('use_feedforward but no fresh wheel_torque_feedforward')
+            level = max(level, WARN)
+            message += '; use_feedforward but no fresh wheel_torque_feedforward'
+        if reset_note and out.brake != 'estimate':
+            level = max(level, WARN)
+            message += '; ' + reset_note
+        return level, message
+
+    def _report(self, v, out, contact, ff, cycle_time, level, message):
+        if contact is None:
+            message += "; no contact_angles (tangents from the wheels' motion)"
         limited = [n for n, k in zip(self.wheel_names, out.limited) if k]
         saturated = [n for n, s in zip(self.wheel_names, out.saturated) if s]
-        message = f'{v.mode}: ' + (f'slip-limited {", ".join(limited)}' if limited
-                                   else 'tracking wheel speeds')
-        if saturated:
-            message += f'; torque saturated {", ".join(saturated)}'
-        if notes:
-            message += '; ' + '; '.join(notes)
         odom = self._fresh(self._odom, v.input_timeout)
         extra = {}
         if odom is not None:
             extra['odom_speed_minus_estimate'] = odom - float(out.body_velocity[0])
-        self.diag.update(level, message, commanding=True, mode=v.mode,
+        ctl = self.ctl
+        self.diag.update(level, message, commanding=not out.brake, mode=v.mode,
+                         braking=out.brake or 'no', estimate_settling=out.settling,
+                         estimate_resets=ctl.resets,
+                         last_estimate_reset=ctl.reset_reason or 'none',
+                         imu_samples_gated=ctl.gated_samples,
                          feedforward=ff is not None, limited=','.join(limited) or 'none',
                          saturated=','.join(saturated) or 'none',
                          mean_abs_slip=float(np.mean(np.abs(out.slip))),
