@@ -29,8 +29,15 @@ behaves the same with sim time, wall time, or unstamped inputs.
 Bad ``joint_states`` (a missing joint, NaN, wrong lengths): the diagnostic names the joints,
 the last good ``wheel_setpoints`` / ``steering_cmd`` are re-sent with the new stamp, and if that
 lasts longer than ``cmd_timeout`` the wheel setpoints drop to zero (steering held). Nothing is
-integrated into the odometry from a bad message. A stamp that goes back in time (a restarted
-simulation) resets the odometry and the command.
+integrated into the odometry from a bad message. Joint angles and rates are checked against
+what the rover can do, the imu as ``plausibility.ImuCheck`` does (a non-unit quaternion, a rate
+or specific force beyond the rover's, an attitude jump, a stamp out of order: rejected; one
+saying it has no orientation, REP 145, is used as a level body). ``joint_states`` stamps must
+continue the data time (``plausibility.Timeline``): a stamp from the past or far ahead is
+rejected and answered with nothing; a restarted clock (a restarted simulation) is accepted after
+a few messages and resets the odometry and the command. A stamped ``cmd_vel`` older than
+``cmd_timeout`` of data time, or older than the previous stamped one, is refused (a zero stamp
+counts as now).
 """
 
 from __future__ import annotations
@@ -47,8 +54,9 @@ from sensor_msgs.msg import Imu, JointState
 from rover_control.geometry import load_rover
 from rover_control.kinematics import (CommandLimits, CommandShaper, FKNoise, KinematicsError,
                                       Odometry, RoverKinematics, steering_settled)
-from rover_control.node_common import (Diagnostics, ERROR, has_orientation, OK, Param,
-                                       ParamSet, run, stamp_seconds, WARN)
+from rover_control.node_common import (Diagnostics, ERROR, imu_values, OK, Param, ParamSet,
+                                       run, stamp_seconds, WARN)
+from rover_control.plausibility import ImuCheck, PhysicalBounds, StampOrder, Timeline
 from rover_control.wheel_msgs import (observed_contact_angles, read_joint_state, wheel_array,
                                       WheelArrayError)
 
@@ -138,6 +146,12 @@ class KinematicsNode(Node):
         self.steer_joints = self.kin.steering_joints
         self.wheel_joints = tuple(w.joint for w in self.model.wheels)
         self.needed = self.model.movable_joints
+        bounds = PhysicalBounds.from_rover(self.model)
+        self._joint_limits = bounds.joint_bounds(self.model)
+        self._timeline = Timeline('joint_states')
+        self._imu_check = ImuCheck(bounds)
+        self._contact_order = StampOrder('contact_angles')
+        self._cmd_order = StampOrder('cmd_vel', ahead=math.inf)   # users' clocks may differ
         self.shaper = CommandShaper(limits_from(v))
         self._params_seen = self.params.version
         self.odom = Odometry(heading_source=v.heading_source,
@@ -189,19 +203,31 @@ class KinematicsNode(Node):
         others = (twist.linear.y, twist.linear.z, twist.angular.x, twist.angular.y)
         if any(o != 0.0 for o in others if math.isfinite(o)):
             self._extra_components += 1   # a rocker-bogie cannot strafe, roll or pitch at will
+        if isinstance(msg, TwistStamped) and (msg.header.stamp.sec or msg.header.stamp.nanosec):
+            reason = self._stale_command(stamp_seconds(msg.header.stamp))
+            if reason:
+                self.diag.reject('cmd_vel', reason)
+                return
         reason = self.shaper.set_command(v, w, self._now())
         if reason:
             self.diag.reject('cmd_vel', reason)
 
+    def _stale_command(self, stamp: float):
+        """Why a stamped command is refused (out of order, or older than cmd_timeout of data
+        time: it has timed out already), or None. An unstamped one (zero stamp) counts as
+        now."""
+        timeout = self.params.values.cmd_timeout
+        if self._data_time is not None and stamp < self._data_time - timeout:
+            return (f'cmd_vel stamp {stamp:.3f} s older than cmd_timeout {timeout:g} s at '
+                    f'{self._data_time:.3f} s (from the past)')
+        return self._cmd_order.check(stamp, None)
+
     def _on_imu(self, msg: Imu):
-        o, g = msg.orientation, msg.angular_velocity
-        quat = (o.x, o.y, o.z, o.w)
-        gyro = (g.x, g.y, g.z)
-        if not all(math.isfinite(x) for x in quat + gyro):
-            self.diag.reject('imu', 'non-finite orientation or angular velocity')
+        stamp, quat, gyro, accel = imu_values(msg)
+        reason = self._imu_check.check(stamp, quat, gyro, accel, self._data_time)
+        if reason:
+            self.diag.reject('imu', reason)
             return
-        if not has_orientation(msg):
-            quat = None
         self._imu = (self._now(), quat, gyro)
 
     def _on_contact_angles(self, msg: JointState):
@@ -210,18 +236,28 @@ class KinematicsNode(Node):
         except WheelArrayError as exc:
             self.diag.reject('contact_angles', str(exc))
             return
+        reason = self._contact_order.check(stamp_seconds(msg.header.stamp), self._data_time)
+        if reason:
+            self.diag.reject('contact_angles', reason)
+            return
         self._contact = (self._now(), angles, int(np.isfinite(angles).sum()))
 
     # -- the cycle ----------------------------------------------------------------------------
     def _on_joints(self, msg: JointState):
         wall0 = time.perf_counter()
         t = stamp_seconds(msg.header.stamp)
-        if self._data_time is not None and t < self._data_time - 1e-9:
-            self.get_logger().warning(f'joint_states went back in time ({self._data_time:.3f} '
-                                      f'-> {t:.3f} s): odometry and command reset')
+        verdict, why = self._timeline.check(t)
+        if verdict == 'reject':       # not a state of this rover's clock: nothing to answer
+            self.diag.reject('joint_states', why)
+            return
+        if verdict == 'restart':
+            self.get_logger().warning(f'{why}: odometry and command reset')
             self.odom.reset()
             self.shaper = CommandShaper(limits_from(self.params.values))
             self._imu = self._contact = None
+            self._imu_check.reset()
+            self._contact_order.reset()
+            self._cmd_order.reset()
         self._data_time = t
         v = self.params.values
         if self.params.version != self._params_seen:
@@ -230,10 +266,12 @@ class KinematicsNode(Node):
             self.odom.orientation_noise = v.orientation_noise
             self.odom.correlation_time = v.residual_correlation_time
         try:
-            data = read_joint_state(msg, self.needed, ('position', 'velocity'))
+            data = read_joint_state(msg, self.needed, ('position', 'velocity'),
+                                    self._joint_limits)
         except WheelArrayError as exc:
             self._hold_last_good(msg.header.stamp, t, v, str(exc))
             return
+        self._timeline.commit(t)
         q, qdot = data['position'], data['velocity']
         attitude, gyro, imu_state = self._fresh_imu(t, v)
         rho, ca_state = self._fresh_contact_angles(t, v)
