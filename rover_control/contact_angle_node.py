@@ -26,10 +26,14 @@ Outputs, one per joint_states:
 * ``diagnostics``: estimator, status, observed and slipping wheels, gate rejections and
   restarts, rejected input with the reason, cycle time.
 
-Bad input (joint_states lacking joints, NaN, time going backwards, a repeated stamp, no or
-non-finite imu): a diagnostic with the reason and the defined output above; time going
-backwards (a simulation restart) also resets the estimator. Zero wheel speed is not an
-error: the angles are carried, flagged unobserved, status 'stationary'.
+Bad input (joint_states lacking joints, NaN, angles or rates beyond what the rover can do, a
+repeated stamp, a stamp from the past or far ahead; an imu that ``plausibility.ImuCheck``
+refuses: non-unit quaternion, rates or specific force beyond the rover's, an attitude jump, a
+stamp out of order): a diagnostic with the reason and the defined output above (for a
+joint_states stamp that does not continue the data time, stamped with the latest good one). A
+restarted clock (a simulation restart: ``plausibility.Timeline``, a few messages in a row)
+resets the estimator. Zero wheel speed is not an error: the angles are carried, flagged
+unobserved, status 'stationary'.
 
 Parameters: ``estimator`` (filter | closed_form) and every EstimatorConfig number, with ranges
 (live: a change applies on the next sample, the state is kept), ``imu_timeout`` (live),
@@ -43,6 +47,7 @@ import gc
 import math
 import time
 
+from builtin_interfaces.msg import Time
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
@@ -50,9 +55,10 @@ from sensor_msgs.msg import Imu, JointState
 from rover_control.contact_angles import (ContactAngleError, ContactAngleEstimator,
                                           EstimatorConfig, ESTIMATORS, RANGES)
 from rover_control.geometry import load_rover
-from rover_control.node_common import (Diagnostics, ERROR, has_orientation, OK, Param,
-                                       ParamSet, run, stamp_seconds, WARN)
-from rover_control.wheel_msgs import wheel_array
+from rover_control.node_common import (Diagnostics, ERROR, imu_values, OK, Param, ParamSet,
+                                       run, stamp_seconds, WARN)
+from rover_control.plausibility import ImuCheck, PhysicalBounds, Timeline
+from rover_control.wheel_msgs import read_joint_state, wheel_array, WheelArrayError
 
 IMU_WAIT_WINDOW = 0.1   # s: an imu this far behind a joint_states is waited for (same period)
 IMU_WAIT_WALL = 0.03    # s (steady clock): longest wait for it
@@ -126,6 +132,11 @@ class ContactAngleNode(Node):
             raise ValueError(f'contact_angle_estimator: {exc}') from None
         self._params_seen = self.params.version
         self.wheel_names = self.model.wheel_names
+        bounds = PhysicalBounds.from_rover(self.model)
+        self._joint_limits = bounds.joint_bounds(self.model)
+        self._joints = tuple(self._est.kin.joints)
+        self._timeline = Timeline('joint_states')
+        self._imu_check = ImuCheck(bounds)
         self.pub = self.create_publisher(JointState, 'contact_angles', 10)
         self.diag = Diagnostics(self)
         self.create_subscription(JointState, 'joint_states', self._on_joints, 10)
@@ -159,16 +170,15 @@ class ContactAngleNode(Node):
 
     # -- inputs ---------------------------------------------------------------------------------
     def _on_imu(self, msg: Imu):
-        o, w = msg.orientation, msg.angular_velocity
-        quat = (o.x, o.y, o.z, o.w)
-        gyro = (w.x, w.y, w.z)
-        if not all(map(math.isfinite, quat + gyro)):
-            self.diag.reject('imu', 'non-finite orientation or angular velocity')
-            return
-        if not has_orientation(msg):
+        stamp, quat, gyro, accel = imu_values(msg)
+        if quat is None:
             self.diag.reject('imu', 'no orientation estimate (REP 145)')
             return
-        self._imu = (stamp_seconds(msg.header.stamp), quat, gyro)
+        reason = self._imu_check.check(stamp, quat, gyro, accel, self._timeline.latest)
+        if reason:
+            self.diag.reject('imu', reason)
+            return
+        self._imu = (stamp, quat, gyro)
         if self._pending is not None and self._imu[0] >= self._pending_t - 1e-9:
             self._flush_pending()
 
@@ -176,6 +186,18 @@ class ContactAngleNode(Node):
         if self._pending is not None:
             self._flush_pending()
         t = stamp_seconds(msg.header.stamp)
+        verdict, why = self._timeline.check(t)
+        if verdict == 'reject':
+            # not a state of this rover's clock: answered with the held estimate, stamped with
+            # the latest good data time (a repeat downstream, never a stamp out of order)
+            self._answer(_stamp_msg(self._timeline.latest), self._est.held('bad_input', why),
+                         self.params.values, time.perf_counter())
+            return
+        if verdict == 'restart':
+            self.get_logger().warning(f'{why}: estimator reset')
+            self._est.reset()
+            self._imu = None
+            self._imu_check.reset()
         if self._imu is None or t - IMU_WAIT_WINDOW < self._imu[0] < t - 1e-9:
             self._pending, self._pending_t = msg, t
             self._wait_timer.reset()
@@ -200,18 +222,25 @@ class ContactAngleNode(Node):
             self._params_seen = self.params.version
             self._est.configure(config_from(v))
         t = stamp_seconds(msg.header.stamp)
-        if self._imu is None:
-            est = self._est.held('bad_input', 'no imu yet')
-        elif abs(t - self._imu[0]) > v.imu_timeout:
-            est = self._est.held('bad_input', f'imu stale: {t - self._imu[0]:.3f} s from '
-                                 'joint_states')
+        try:
+            read_joint_state(msg, self._joints, ('position', 'velocity'), self._joint_limits)
+        except WheelArrayError as exc:
+            est = self._est.held('bad_input', str(exc))
         else:
-            est = self._est.update(t, list(msg.name), msg.position, msg.velocity,
-                                   self._imu[1], self._imu[2])
-        self.pub.publish(wheel_array(self.wheel_names, msg.header.stamp,
-                                     position=est.angle,
-                                     velocity=est.observed.astype(float),
-                                     effort=est.sigma))
+            self._timeline.commit(t)
+            if self._imu is None:
+                est = self._est.held('bad_input', 'no imu yet')
+            elif abs(t - self._imu[0]) > v.imu_timeout:
+                est = self._est.held('bad_input', f'imu stale: {t - self._imu[0]:.3f} s from '
+                                     'joint_states')
+            else:
+                est = self._est.update(t, list(msg.name), msg.position, msg.velocity,
+                                       self._imu[1], self._imu[2])
+        self._answer(msg.header.stamp, est, v, t0)
+
+    def _answer(self, stamp, est, v, t0: float):
+        self.pub.publish(wheel_array(self.wheel_names, stamp, position=est.angle,
+                                     velocity=est.observed.astype(float), effort=est.sigma))
         self._samples += 1
         self._report(v, est, time.perf_counter() - t0)
 
@@ -237,6 +266,12 @@ class ContactAngleNode(Node):
                          max_sigma_deg=math.degrees(max(est.sigma)),
                          rejected_updates=stats['rejected_updates'], restarts=stats['resets'],
                          samples=self._samples, cycle_time_ms=1e3 * cycle_time)
+
+
+def _stamp_msg(seconds):
+    """builtin_interfaces/Time of float seconds (0 for None)."""
+    ns = 0 if seconds is None else int(round(seconds * 1e9))
+    return Time(sec=ns // 1000000000, nanosec=ns % 1000000000)
 
 
 def main(args=None):
