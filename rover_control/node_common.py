@@ -219,15 +219,6 @@ def stamp_seconds(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def has_orientation(imu) -> bool:
-    """Whether a sensor_msgs/Imu carries an orientation estimate: not when REP 145 says none
-    (``orientation_covariance[0] == -1``) or the quaternion is far from unit (norm < 0.5).
-    Assumes its orientation is finite (the caller checks that with its other fields)."""
-    o = imu.orientation
-    return not (imu.orientation_covariance[0] == -1.0
-                or o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w < 0.25)
-
-
 def imu_values(msg) -> tuple:
     """A sensor_msgs/Imu as plain floats for ``plausibility.ImuCheck``: (stamp s, orientation
     (x, y, z, w) or None when the message says it carries none (REP 145:

@@ -29,9 +29,12 @@ Outputs, stamped with the ``joint_states`` stamp they were computed from:
   ERROR, the broken and active constraints, required friction, friction used, OSQP status,
   iterations, solves and solve time, the whole cycle's time, the input sources.
 
-Bad input (missing joints, NaN, a malformed contact_angles or imu) is rejected with a reason
-and never used; nothing is published for a cycle that could not be computed, so a consumer sees
-the feedforward go stale rather than wrong.
+Bad input (missing joints, NaN, angles beyond the joint limits, a malformed contact_angles, an
+imu ``plausibility.ImuCheck`` refuses: non-unit quaternion, rates or specific force beyond the
+rover's, an attitude jump; stamps out of order, a joint_states stamp from the past or far ahead)
+is rejected with a reason and never used; nothing is published for a cycle that could not be
+computed, so a consumer sees the feedforward go stale rather than wrong. A restarted clock
+(``plausibility.Timeline``: a few joint_states in a row on it) resets the inputs.
 
 Parameters (live unless read-only) map onto ``OptimizerSettings``; a change takes effect at the
 next cycle, a change of the friction polygon rebuilds the solvers.
@@ -48,8 +51,9 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64
 
 from rover_control.geometry import load_rover
-from rover_control.node_common import (Diagnostics, ERROR, has_orientation, OK, Param,
-                                       ParamSet, run, stamp_seconds, WARN)
+from rover_control.node_common import (Diagnostics, ERROR, imu_values, OK, Param, ParamSet,
+                                       run, stamp_seconds, WARN)
+from rover_control.plausibility import ImuCheck, PhysicalBounds, StampOrder, Timeline
 from rover_control.quasi_static import (load_per_unit_mass, QuasiStaticError,
                                         QuasiStaticModel, up_from_quaternion)
 from rover_control.torque_optimizer import (OBJECTIVES, OptimizerError, OptimizerSettings,
@@ -130,6 +134,11 @@ class TorqueOptimizerNode(Node):
         self.wheel_names = self.model.wheel_names
         self.needed = tuple(n for n in self.model.movable_joints
                             if self.model.joints[n].kind in ('passive', 'steering'))
+        bounds = PhysicalBounds.from_rover(self.model)
+        self._joint_limits = bounds.joint_bounds(self.model)
+        self._timeline = Timeline('joint_states')
+        self._imu_check = ImuCheck(bounds)
+        self._contact_order = StampOrder('contact_angles')
 
         self.pub_ff = self.create_publisher(JointState, 'wheel_torque_feedforward', 10)
         self.pub_required = self.create_publisher(Float64, 'required_friction', 10)
@@ -161,16 +170,14 @@ class TorqueOptimizerNode(Node):
 
     def _on_imu(self, msg: Imu):
         # Plain floats: this runs for every imu message (100 Hz), the cycle at most at rate.
-        o, a = msg.orientation, msg.linear_acceleration
-        quat = (o.x, o.y, o.z, o.w)
-        force = (a.x, a.y, a.z)
-        if not all(map(math.isfinite, quat + force)):
-            self.diag.reject('imu', 'non-finite orientation or linear acceleration')
-            return
-        if not has_orientation(msg):
+        t, quat, gyro, force = imu_values(msg)
+        if quat is None:
             self.diag.reject('imu', 'no orientation estimate (REP 145)')
             return
-        t = stamp_seconds(msg.header.stamp)
+        reason = self._imu_check.check(t, quat, gyro, force, self._data_time)
+        if reason:
+            self.diag.reject('imu', reason)
+            return
         tau = self.params.values.acceleration_filter
         if self._imu is not None and tau > 0.0:
             dt = t - self._imu[3]
@@ -184,30 +191,42 @@ class TorqueOptimizerNode(Node):
         except WheelArrayError as exc:
             self.diag.reject('contact_angles', str(exc))
             return
+        reason = self._contact_order.check(stamp_seconds(msg.header.stamp), self._data_time)
+        if reason:
+            self.diag.reject('contact_angles', reason)
+            return
         self._contact = (self._now(), angles)
 
     # -- the cycle ----------------------------------------------------------------------------
     def _on_joints(self, msg: JointState):
         t = stamp_seconds(msg.header.stamp)
-        if self._data_time is not None and t < self._data_time - 1e-9:
-            self.get_logger().warning(f'joint_states went back in time ({self._data_time:.3f} '
-                                      f'-> {t:.3f} s): inputs reset')
+        verdict, why = self._timeline.check(t)
+        if verdict == 'reject':
+            self.diag.reject('joint_states', why)
+            return
+        if verdict == 'restart':
+            self.get_logger().warning(f'{why}: inputs reset')
             self._imu = self._contact = None
             self._last_cycle = None
+            self._imu_check.reset()
+            self._contact_order.reset()
         self._data_time = t
         v = self.params.values
         if self._last_cycle is not None and t - self._last_cycle < 1.0 / v.rate - 1e-9:
+            self._timeline.commit(t)      # the clock goes on; the message is not used
             self._skipped += 1
             return
         if self.params.version != self._params_seen:
             self._params_seen = self.params.version
             self.opt.update_settings(settings_from(v))
         try:
-            q = read_joint_state(msg, self.needed, ('position',))['position']
+            q = read_joint_state(msg, self.needed, ('position',),
+                                 self._joint_limits)['position']
         except WheelArrayError as exc:
             self.diag.reject('joint_states', str(exc))
             self.diag.update(ERROR, f'no output: {exc}')
             return
+        self._timeline.commit(t)
         t0 = time.perf_counter()
         up, force, imu_state = self._fresh_imu(t, v)
         try:
