@@ -45,10 +45,14 @@ exactly as an on-time real-time run with ``period`` timing would, and the same s
 commands give the same trajectory. A batch run without lock-step (real_time_factor 0) also
 steps whole periods.
 
-Safety: a command with NaN/inf, the wrong length or unknown/missing wheel names is rejected
-(diagnostic + throttled log) and never applied; torques beyond the limit are clamped and
-counted; when no valid ``wheel_torque_cmd`` has arrived for ``command_timeout`` s (sim time) the
-plant drops to zero torque and brakes the wheels, and releases them when commands return.
+Safety: a command with NaN/inf, the wrong length or unknown/missing wheel names, torques
+beyond the motor limit or steering angles beyond the joint limits (what the motors cannot do:
+a unit mistake or a corrupted message, never clamped into something plausible), or a stamp
+out of order (before the previous accepted command: from the past) or after the latest state
+published (a command can only answer a state that exists) is rejected (diagnostic + throttled
+log) and never applied; when no valid ``wheel_torque_cmd`` has arrived for
+``command_timeout`` s (sim time) the plant drops to zero torque and brakes the wheels, and
+releases them when commands return.
 A controller that knows it cannot drive (its own inputs went stale) asks for the brake at once
 with a ``wheel_torque_cmd`` whose ``effort`` is empty and whose ``velocity`` is 0 for every
 wheel (hold the wheels at zero speed); the next torque command releases it.
@@ -75,6 +79,7 @@ from sensor_msgs.msg import Imu, JointState
 from rover_control.geometry import load_rover
 from rover_control.node_common import (Diagnostics, ERROR, OK, Param, ParamSet,
                                        REALTIME_PRIORITY, run, stamp_seconds, WARN)
+from rover_control.plausibility import StampOrder
 from rover_control.wheel_msgs import read_wheel_array, wheel_array, WheelArrayError
 from rover_sim.plant import PlantConfig, PlantError, RoverPlant
 from rover_sim.terrain import named_course, Terrain, TerrainError
@@ -224,6 +229,14 @@ class PlantNode(Node):
         self.period = 1.0 / v.control_rate
         self.wheel_names = self.model.wheel_names
         self.steer_names = tuple(w.name for w in self.model.steered_wheels)
+        limit = self.model.wheel_torque_limit
+        self._torque_bounds = {'effort': (-limit, limit)}
+        joints = [self.model.joints[w.steering] for w in self.model.steered_wheels]
+        self._steer_lo = np.array([j.lower for j in joints])
+        self._steer_hi = np.array([j.upper for j in joints])
+        # a command answers a published state: never after the latest one
+        self._torque_order = StampOrder('wheel_torque_cmd', ahead=1e-6)
+        self._steering_order = StampOrder('steering_cmd', ahead=1e-6)
 
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
         self.pub_joints = self.create_publisher(JointState, 'joint_states', 10)
@@ -242,7 +255,6 @@ class PlantNode(Node):
         self._steering = None
         self._published_stamp = -math.inf
         self._stop = threading.Event()
-        self.clamped = 0
         self.brake_requests = 0
         self.missed_lockstep = 0
         # Loop timing: system-clock time each state went out, and how long its answer took.
@@ -288,11 +300,16 @@ class PlantNode(Node):
                                           'supported: send torques in effort')
                 tau = BRAKE
             else:
-                tau = read_wheel_array(msg, self.wheel_names, ('effort',))['effort']
+                tau = read_wheel_array(msg, self.wheel_names, ('effort',),
+                                       self._torque_bounds)['effort']
         except WheelArrayError as exc:
             self.diag.reject('wheel_torque_cmd', str(exc))
             return
         stamp = stamp_seconds(msg.header.stamp)
+        reason = self._torque_order.check(stamp, self._published_stamp)
+        if reason:
+            self.diag.reject('wheel_torque_cmd', reason)
+            return
         sent = self._sent_wall.pop(round(stamp, 6), None)
         if sent is not None:
             received = info.get('received_timestamp') or time.time_ns()
@@ -307,10 +324,19 @@ class PlantNode(Node):
     def _on_steering(self, msg: JointState):
         try:
             angles = read_wheel_array(msg, self.steer_names, ('position',))['position']
+            outside = (angles < self._steer_lo) | (angles > self._steer_hi)
+            if outside.any():
+                raise WheelArrayError(
+                    'angles beyond the joint limits for '
+                    f'{[n for n, o in zip(self.steer_names, outside) if o]}: {angles.tolist()}')
         except WheelArrayError as exc:
             self.diag.reject('steering_cmd', str(exc))
             return
         stamp = stamp_seconds(msg.header.stamp)
+        reason = self._steering_order.check(stamp, self._published_stamp)
+        if reason:
+            self.diag.reject('steering_cmd', reason)
+            return
         self._steering = angles
         self._steering_stamp = (stamp if self._steering_stamp is None
                                 else max(self._steering_stamp, stamp))
@@ -453,20 +479,15 @@ class PlantNode(Node):
         noise = {k: getattr(v, k) for k in _LIVE_NOISE}
         if any(getattr(self.plant.config, k) != x for k, x in noise.items()):
             self.plant.config = replace(self.plant.config, **noise)
-        if steering is not None:
-            report = self.plant.command_steering(steering)
-            if report.clamped.any():
-                self.diag.reject('steering_cmd', 'angles beyond the joint limits clamped for '
-                                 f'{[n for n, c in zip(self.steer_names, report.clamped) if c]}')
+        if steering is not None:       # within the joint limits (checked on arrival)
+            self.plant.command_steering(steering)
         stale = last is None or self.plant.time - last > v.command_timeout
         if torque is BRAKE:
             self.plant.hold()
             self.brake_requests += 1
         elif torque is not None and not stale:
             self._delays.append(self.plant.time - self._torque_stamp)
-            report = self.plant.command_torques(torque)
-            if report.clamped.any():
-                self.clamped += 1
+            self.plant.command_torques(torque)    # within the motor limit (checked on arrival)
         elif stale and not self.plant.holding:
             self.plant.hold()
 
@@ -555,21 +576,19 @@ class PlantNode(Node):
             level, message = WARN, (f'holding: wheel_torque_cmd stale '
                                     f'({p.time - last:.2f} s > {v.command_timeout} s)')
         elif p.holding:
-            level, message = WARN, 'holding: brake requested by the controller'
-        elif self.clamped:
-            level, message = WARN, 'running; some torques clamped to the motor limit'
+            # the controller's own decision (idle, or its inputs not to be trusted): it says why
+            level, message = OK, 'holding: brake requested by the controller'
         else:
             level, message = OK, 'running'
         level_before = self.diag.level
         self.diag.update(level, message, sim_time=p.time, holding=p.holding,
-                         torque_clamped_commands=self.clamped,
                          brake_requests=self.brake_requests,
                          lockstep_missed=self.missed_lockstep,
                          command_timing=self.command_timing(v),
                          wheels_in_contact=int(contacts.in_contact.sum()),
                          body_contacts=contacts.body_contacts, friction=p.config.friction)
-        # Holding or releasing is reported at once, also when the level stays the same (WARN
-        # for clamped torques earlier, WARN while holding): update() publishes at once only
+        # Holding or releasing is reported at once, also when the level stays the same (OK
+        # while driving and while holding on request): update() publishes at once only
         # on a change of level, and the 1 Hz status would say it up to a second late.
         if p.holding != self._reported_holding:
             self._reported_holding = p.holding
