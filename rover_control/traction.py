@@ -71,14 +71,15 @@ its limit. Inputs are now validated by physics before they get here
 * innovation gate of the IMU (``BodyVelocityEstimator.predict``): a sample whose acceleration
   ``|R (f - b) + g|`` exceeds what the motors can give (``PhysicalBounds.acceleration``,
   23.6 m/s^2 here) is not integrated; the velocity change it claims goes into the covariance,
-  so the wheels decide;
+  and the estimate settles again (below), so the wheels decide;
 * plausibility (``BodyVelocityEstimator.problem``): state and covariance finite, covariance
   positive definite, speed within ``PhysicalBounds.speed``, accelerometer bias within
   ``BIAS_LIMIT`` (1 m/s^2: 0.1 g, beyond any MEMS bias and the 6 deg attitude error the bias
   state could absorb);
 * innovation gate of the state (``TractionController._correct``): at least half of the wheels'
   rolling constraints fail the chi-square gate against the corrected estimate with no traction
-  force to explain it, for ``disagreement_time`` s. A wheel can only slip the way it pushes
+  force to explain it: the estimate is in doubt at once (nothing is driven on it), and reset
+  if that lasts ``disagreement_time`` s. A wheel can only slip the way it pushes
   (``r F_t`` above ``TORQUE_DEADBAND`` with the innovation's sign), so a wheel that does not
   push and disagrees says the estimate is wrong (so do wheels taken out as slipping: that
   judgement was made against the estimate). Genuine all-wheel slip (stuck, every wheel
@@ -87,7 +88,9 @@ its limit. Inputs are now validated by physics before they get here
 A state that fails is reset from the sensors still trusted (``_reset_estimate``): velocity
 zero with the start-up uncertainty and the slip history forgotten, so the next correction takes
 every wheel's rows; the validated IMU attitude and gyro stay in use. The estimate then
-*settles*: until its sigma is below ``settled_sigma`` nothing is driven on it.
+*settles*: until its sigma is below ``settled_sigma`` and the wheels agree with it nothing is
+driven on it, and no wheel is judged to slip against it (the held wheels are what re-anchors
+it).
 
 ``supervise`` decides each tick, before the wheel loop, whether to brake (the plant's brake
 request: wheels held at zero speed): while the estimate settles (after a reset, a restart or
@@ -1366,9 +1369,9 @@ def supervise(setpoints, settling: bool, hold: Optional[str] = None,
     """The traction controller's supervisor: (kind, reason) why the wheels must be braked this
     tick, or ('', '') to drive. In order of precedence:
 
-    * 'estimate': the body-velocity estimate is being re-established after a reset (``settling``:
-      it failed its plausibility check or its innovation gate, or the controller restarted):
-      driving on it would drive on nothing; ``reset_reason`` says why it was reset.
+    * 'estimate': the body-velocity estimate is being re-established (``settling``: it failed
+      its plausibility check or an innovation gate, or the controller started or restarted):
+      driving on it would drive on nothing; ``reset_reason`` says why.
     * 'input': ``hold``, the node's reason not to drive on its inputs (a required input was
       rejected within ``rejection_hold``).
     * 'idle': every wheel set-point at most ``IDLE_RATE`` rad/s (the kinematics sends zeros when
@@ -1379,8 +1382,8 @@ def supervise(setpoints, settling: bool, hold: Optional[str] = None,
     the first tick none of these holds.
     """
     if settling:
-        return 'estimate', ('velocity estimate settling after a reset'
-                            + (f' ({reset_reason})' if reset_reason else ''))
+        return 'estimate', ('velocity estimate settling'
+                            + (f' ({reset_reason})' if reset_reason else ' (start-up or restart)'))
     if hold:
         return 'input', hold
     w = np.asarray(setpoints, dtype=float)
@@ -1459,13 +1462,18 @@ class TractionController:
         rows (every wheel: the slip history was judged against the bad estimate) set it at
         the next correction; the IMU's attitude and gyro, validated, stay in use."""
         self.estimator.reset()
-        self._last_slip_time[:] = -math.inf
-        self.settling = True
-        self._settle_reason = reason
+        self._unverified(reason)
         self.resets += 1
         self.reset_reason = reason
         self.reset_time = t
         self._disagree_since = None
+
+    def _unverified(self, reason: str):
+        """Settle the estimate again (``supervise`` brakes meanwhile): whether a wheel slipped
+        was judged against an estimate now in doubt, so every wheel's rows are taken again."""
+        self._last_slip_time[:] = -math.inf
+        self.settling = True
+        self._settle_reason = reason
 
     def step(self, t: float, position: Mapping[str, float], velocity: Mapping[str, float],
              imu: ImuReading, setpoints, feedforward=None, contact_angles=None,
@@ -1522,28 +1530,34 @@ class TractionController:
         est = self.estimator
         p = self.params
         if est.predict(dt, rot, accel, self.bounds.acceleration):
+            # an impact or a glitch: the estimate is unverified until the wheels confirm it
             self.gated_samples += 1
+            self._unverified('IMU acceleration beyond what the motors can give: not integrated')
         problem = est.problem(self.bounds.speed)
         if problem:
             self._reset_estimate(t, problem)
         r = self.wheel_model.radius
         rim = r * omega
+        disagree = False
         if dt > 0.0:
             trusted, disagree = self._correct(rows, rot, gyro, rim)
             problem = est.problem(self.bounds.speed)
             if problem:
                 self._reset_estimate(t, problem)
+                disagree = False
             elif not disagree:
                 self._disagree_since = None
             elif self._disagree_since is None:
                 self._disagree_since = t
+                self._unverified('the wheels disagree with it, no traction force explains it')
             elif t - self._disagree_since >= p.disagreement_time:
                 self._reset_estimate(t, f'the wheels disagreed with it for {p.disagreement_time:g}'
                                      ' s with no traction force to explain it')
+                disagree = False
         else:
             trusted = np.zeros(n, dtype=bool)
         sigma = est.speed_sigma
-        if self.settling and sigma <= p.settled_sigma:
+        if self.settling and sigma <= p.settled_sigma and not disagree:
             self.settling = False
         v_body = rot.T @ est.x[:3]
         ground, _ = rows.travel_speeds(v_body, gyro, rim, self._motion_floor(sigma))
@@ -1567,10 +1581,12 @@ class TractionController:
         # a wheel slips when its slip has the sign of its traction force (r F_t = tau - J
         # domega/dt, the loop's observer): "braking" slip of a wheel that pushes forward is a
         # wrong estimate, not slip
-        pushed = direction * self.loop.traction_torque
-        contradicted = (np.abs(pushed) > TORQUE_DEADBAND) & (slip * pushed < 0.0)
-        slipping = (np.abs(slip) > p.trust_slip) & ~contradicted
-        self._last_slip_time[slipping] = t
+        # (not judged while the estimate settles: against what it says, nothing can be)
+        if not self.settling:
+            pushed = direction * self.loop.traction_torque
+            contradicted = (np.abs(pushed) > TORQUE_DEADBAND) & (slip * pushed < 0.0)
+            slipping = (np.abs(slip) > p.trust_slip) & ~contradicted
+            self._last_slip_time[slipping] = t
         if not np.isfinite(torque).all():   # cannot happen with finite inputs; never send NaN
             torque = np.zeros(n)
             self.loop.reset()
