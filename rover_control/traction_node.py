@@ -405,8 +405,6 @@ class TractionNode(Node):
             for order in self._orders.values():
                 order.reset()
             self._rejected_at.clear()
-        self._data_time = t
-        self._js_wall = time.monotonic()
         v = self.params.values
         if self.params.version != self._params_seen:
             self._params_seen = self.params.version
@@ -415,9 +413,14 @@ class TractionNode(Node):
             js = self._joint_values(msg)
         except WheelArrayError as exc:
             self._reject('joint_states', str(exc))
-            self._stop(msg.header.stamp, f'bad joint_states: {exc}', restart=False)
+            # the brake answers the latest good state (this one's stamp may be garbage too)
+            self._stop(msg.header.stamp if self._data_time is None
+                       else _stamp_of(self._data_time), f'bad joint_states: {exc}',
+                       restart=False)
             return
         self._timeline.commit(t)
+        self._data_time = t
+        self._js_wall = time.monotonic()
         setpoints = self._fresh(self._setpoints, v.input_timeout)
         imu = self._fresh(self._imu, v.input_timeout)
         stale = [name for name, value in (('wheel_setpoints', setpoints), ('imu', imu))
