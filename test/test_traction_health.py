@@ -1,0 +1,185 @@
+"""The velocity filter's health checks and the traction controller's supervisor (pure: no
+rclpy.init). The rover model of config/rover_6w.yaml, inputs made by hand at 100 Hz."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rover_control.plausibility import PhysicalBounds
+from rover_control.traction import (BIAS_LIMIT, BodyVelocityEstimator, IDLE_RATE, ImuReading,
+                                    straight_setpoints, supervise, TractionController,
+                                    TractionParams)
+
+DT = 0.01
+SPEED = 0.08
+
+
+def imu(accel=(0.0, 0.0, 0.0)):
+    return ImuReading(orientation=np.array([0.0, 0.0, 0.0, 1.0]), angular_velocity=np.zeros(3),
+                      linear_acceleration=np.array(accel) + np.array([0.0, 0.0, 9.81]))
+
+
+class Drive:
+    """A rover rolling straight at ``speed`` without slip (its wheels say so), fed to a
+    TractionController tick by tick."""
+
+    def __init__(self, model, speed=SPEED, **params):
+        self.ctl = TractionController(model, TractionParams(**params))
+        self.joints = [w.joint for w in model.wheels]
+        self.omega = np.full(6, speed / model.wheel_radius)
+        self.setpoints = straight_setpoints(model, speed)
+        self.t = 0.0
+
+    def step(self, accel=(0.0, 0.0, 0.0), setpoints=None, hold=None):
+        self.t += DT
+        return self.ctl.step(self.t, {}, dict(zip(self.joints, self.omega)), imu(accel),
+                             self.setpoints if setpoints is None else setpoints, hold=hold)
+
+    def run(self, seconds, **kw):
+        return [self.step(**kw) for _ in range(int(round(seconds / DT)))]
+
+
+@pytest.mark.parametrize('setpoints, settling, hold, kind', [
+    (np.full(6, 1.0), False, None, ''),
+    (np.zeros(6), False, None, 'idle'),
+    (np.full(6, 0.5 * IDLE_RATE), False, None, 'idle'),
+    (np.array([0, 0, 0, 0, 0, 2 * IDLE_RATE]), False, None, ''),
+    (np.full(6, 1.0), False, 'imu rejected', 'input'),
+    (np.full(6, 1.0), True, None, 'estimate'),
+    (np.zeros(6), True, 'imu rejected', 'estimate'),      # the gravest reason is given
+    (np.zeros(6), False, 'imu rejected', 'input'),
+])
+def test_supervisor_decisions(setpoints, settling, hold, kind):
+    got, reason = supervise(setpoints, settling, hold, 'why')
+    assert got == kind
+    assert bool(reason) == bool(kind)
+
+
+def test_an_acceleration_beyond_the_gate_is_not_integrated_but_widens_the_covariance():
+    """Two filters in the same state: one gets a sample within the gate (integrated), the
+    other a 50 m/s^2 one (beyond 23.6 m/s^2: not integrated); their covariances differ by
+    exactly the velocity change the gated sample claimed, (|a| dt)^2 per axis."""
+    ok, gated = BodyVelocityEstimator(accel_noise=0.01), BodyVelocityEstimator(accel_noise=0.01)
+    for est in (ok, gated):
+        est.reset(velocity=[0.08, 0.0, 0.0])
+    assert not ok.predict(DT, np.eye(3), [1.0, 0.0, 9.81], accel_gate=23.6)
+    assert gated.predict(DT, np.eye(3), [50.0, 0.0, 9.81], accel_gate=23.6)
+    assert ok.velocity[0] == pytest.approx(0.09)                  # integrated
+    assert gated.velocity[0] == pytest.approx(0.08)               # not integrated
+    grown = np.diag(gated.P - ok.P)
+    assert grown[:3] == pytest.approx([(50.0 * DT) ** 2] * 3, rel=1e-9)
+    assert grown[3:] == pytest.approx([0.0] * 3, abs=1e-15)
+
+
+@pytest.mark.parametrize('change, reason', [
+    (lambda e: e.x.__setitem__(0, 4.0), 'speed'),
+    (lambda e: e.x.__setitem__(3, 2 * BIAS_LIMIT), 'bias'),
+    (lambda e: e.x.__setitem__(1, math.nan), 'not finite'),
+    (lambda e: e.P.__setitem__((0, 0), -1.0), 'positive definite'),
+])
+def test_implausible_states_are_named(model, change, reason):
+    est = BodyVelocityEstimator()
+    speed = PhysicalBounds.from_rover(model).speed
+    assert est.problem(speed) is None
+    change(est)
+    assert reason in est.problem(speed)
+
+
+def test_idle_brakes_and_a_set_point_releases_at_once(model):
+    drive = Drive(model)
+    drive.setpoints = 1.05 * drive.setpoints      # a speed error: the integrators work
+    out = drive.run(1.0)[-1]
+    assert out.brake == '' and np.all(out.torque >= 0.0)
+    assert drive.ctl.loop.integral.any()
+    out = drive.step(setpoints=np.zeros(6))
+    assert out.brake == 'idle' and not out.torque.any()
+    assert not drive.ctl.loop.integral.any()               # nothing winds up against the brake
+    out = drive.step()
+    assert out.brake == '' and out.torque.any()
+
+
+def test_start_up_brakes_until_the_estimate_has_settled(model):
+    drive = Drive(model)
+    first = drive.step()
+    assert first.brake == 'estimate' and first.settling
+    outs = drive.run(0.1)
+    assert outs[-1].brake == '' and not outs[-1].settling
+    assert sum(o.brake == 'estimate' for o in outs) <= 2
+
+
+def test_a_hold_brakes_for_as_long_as_it_lasts(model):
+    drive = Drive(model)
+    drive.run(0.5)
+    held = drive.run(0.2, hold='imu rejected (orientation not finite)')
+    assert all(o.brake == 'input' and 'imu' in o.brake_reason for o in held)
+    assert drive.step().brake == ''
+
+
+def test_an_impact_sized_imu_sample_is_left_to_the_wheels(model):
+    """One 50 m/s^2 sample while the wheels roll steadily: not integrated, its claim goes into
+    the covariance, and the wheels, all trusted again, re-anchor the estimate in the same
+    tick: the estimate never leaves the truth and at most a tick is braked."""
+    drive = Drive(model)
+    drive.run(1.0)
+    outs = [drive.step(accel=(50.0, 0.0, 0.0))] + drive.run(0.1)
+    assert drive.ctl.gated_samples == 1 and drive.ctl.resets == 0
+    assert all(o.body_velocity[0] == pytest.approx(SPEED, abs=0.003) for o in outs)
+    assert sum(o.brake != '' for o in outs) <= 1 and outs[-1].brake == ''
+
+
+def test_a_wrong_but_plausible_acceleration_is_caught_by_the_wheels(model):
+    """0.3 s of -15 m/s^2 (below the 23.6 m/s^2 gate: the IMU passes it off as rover motion)
+    while the wheels roll on at 0.08 m/s: the estimate runs backwards. The wheels' story
+    (forward, faster than the estimate) cannot be slip, since they push no traction force
+    that way, so from the first tick the estimate is in doubt and the controller brakes
+    instead of following it (before, the braking-slip limiter drove the wheels backwards
+    after it at full torque); it is reset from the wheels (here once the bad speed passes
+    the rover's bound, and again after the glitch when the wheels have disagreed for
+    disagreement_time), then the controller drives at the wheels' speed again."""
+    drive = Drive(model)
+    drive.run(1.0)
+    bad = drive.run(0.3, accel=(-15.0, 0.0, 0.0))
+    assert min(o.body_velocity[0] for o in bad) < -1.0         # the estimate ran off
+    assert all(np.all(o.torque >= 0.0) for o in bad)             # never after it backwards
+    # braked but for the tick a reset re-anchors the estimate (the glitch then goes on)
+    assert sum(o.brake != 'estimate' for o in bad) <= 2
+    outs = drive.run(1.0)
+    ctl = drive.ctl
+    assert ctl.resets >= 1 and 'wheels disagreed' in ctl.reset_reason, ctl.reset_reason
+    assert all(not o.torque.any() for o in outs if o.body_velocity[0] < 0.0)
+    driving = [k for k, o in enumerate(outs) if o.brake == '']
+    assert driving and driving[0] * DT <= ctl.params.disagreement_time + 0.05
+    assert all(o.body_velocity[0] == pytest.approx(SPEED, abs=0.003)
+               for o in outs[driving[0]:])
+
+
+def test_an_implausible_speed_is_reset_from_the_wheels(model):
+    drive = Drive(model)
+    drive.run(1.0)
+    drive.ctl.estimator.x[0] = 5.0              # faster than anything the rover can do
+    outs = drive.run(0.05)
+    assert drive.ctl.resets == 1 and 'speed' in drive.ctl.reset_reason
+    # reset to zero with the start-up sigma, re-anchored by the wheels at once
+    assert all(o.body_velocity[0] == pytest.approx(SPEED, abs=0.003) for o in outs)
+    assert outs[-1].brake == ''
+    drive.ctl.estimator.P[0, 0] = -1.0          # a broken covariance
+    drive.step()
+    assert drive.ctl.resets == 2 and 'positive definite' in drive.ctl.reset_reason
+
+
+def test_genuine_all_wheel_slip_is_not_a_disagreement(model):
+    """Stuck, every wheel pushed and spinning at 0.05 m/s rim speed: explained by traction,
+    so the estimate keeps the IMU's zero and nothing is reset (the designed behaviour,
+    test_traction.test_estimate_rides_the_imu_when_every_wheel_spins)."""
+    drive = Drive(model, speed=0.0, mode='speed_pi')
+    drive.run(5.0)                              # at rest, idle: the filter learns the bias
+    assert drive.ctl.resets == 0
+    drive.setpoints = straight_setpoints(model, 0.05)
+    r = model.wheel_radius
+    for k in range(300):
+        drive.omega = np.full(6, 0.05 / r * min((k + 1) / 20.0, 1.0))
+        out = drive.step()
+        assert np.all(out.torque > 0.0)
+    assert drive.ctl.resets == 0 and out.brake == ''
+    assert abs(out.body_velocity[0]) < 0.005 and np.all(out.slip > 0.9)
