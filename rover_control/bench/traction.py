@@ -153,7 +153,10 @@ def _drive(model, plant, scenario, params, max_time, contact_angles, feedforward
                                   imu.linear_acceleration),
                        setpoints, feedforward=ff, contact_angles=angles,
                        normal_forces=normal)
-        plant.command_torques(out.torque)
+        if out.brake:          # the supervisor's brake request, as the node sends it
+            plant.hold()
+        else:
+            plant.command_torques(out.torque)
         plant.advance(CONTROL_DT)
         state = plant.base_state()
         x = state.position[0]
