@@ -77,13 +77,22 @@ its limit. Inputs are now validated by physics before they get here
   ``BIAS_LIMIT`` (1 m/s^2: 0.1 g, beyond any MEMS bias and the 6 deg attitude error the bias
   state could absorb);
 * innovation gate of the state (``TractionController._correct``): at least half of the wheels'
-  rolling constraints fail the chi-square gate against the corrected estimate with no traction
-  force to explain it: the estimate is in doubt at once (nothing is driven on it), and reset
-  if that lasts ``disagreement_time`` s. A wheel can only slip the way it pushes
-  (``r F_t`` above ``TORQUE_DEADBAND`` with the innovation's sign), so a wheel that does not
-  push and disagrees says the estimate is wrong (so do wheels taken out as slipping: that
-  judgement was made against the estimate). Genuine all-wheel slip (stuck, every wheel
-  pushing) is explained and left to the IMU, as designed above.
+  rolling constraints fail the chi-square gate against the corrected estimate, by more than
+  ``speed_floor``, with no traction force to explain it, and all tell the same story (one
+  sign, similar sizes: the signature of an estimate off by a velocity, where terrain and
+  slip make wheels disagree with each other). Lasting ``DOUBT_TIME`` (three ticks in a row at
+  100 Hz: a contact shock, or an IMU sample a period late, lasts one), the estimate is in
+  doubt (the supervisor
+  brakes; the held wheels re-anchor it, below); it is reset if that lasts
+  ``disagreement_time`` s. A wheel can only slip the way it pushes (``r F_t`` above
+  ``TORQUE_DEADBAND`` with the innovation's sign), so a wheel that does not push and
+  disagrees says the estimate is wrong (so do wheels taken out as slipping: that judgement
+  was made against the estimate). Genuine all-wheel slip (stuck, every wheel pushing) is
+  explained and left to the IMU, as designed above.
+* held wheels: while the plant holds the wheels (the supervisor braked the last tick) the
+  rover stands unless it skids, so every wheel row is taken ungated: a braked rover's
+  estimate stays on the wheels it stands on instead of drifting off on the IMU because an
+  overconfident gate refuses them.
 
 A state that fails is reset from the sensors still trusted (``_reset_estimate``): velocity
 zero with the start-up uncertainty and the slip history forgotten, so the next correction takes
@@ -290,6 +299,9 @@ OBSERVER_WARMUP = 3      # ticks before the traction-torque observer is used
 MOTION_RATE = 1e-3       # rad/s: rms wheel set-point below which the motion is taken straight
 IDLE_RATE = 1e-3         # rad/s: every set-point at most this is no command: brake
 BIAS_LIMIT = 1.0         # m/s^2, largest plausible accelerometer bias estimate (module docstring)
+# s of the wheels disagreeing with the estimate before it is in doubt: a contact shock, or an
+# IMU sample a period late, makes them disagree for a tick or two
+DOUBT_TIME = 0.02
 _EPS = 1e-12
 _DIAG6 = np.arange(6)
 _LEVI_CIVITA = np.zeros((3, 3, 3))
@@ -1429,6 +1441,7 @@ class TractionController:
         self.reset_time = -math.inf    # s, when
         self.gated_samples = 0         # IMU samples not integrated (acceleration gate)
         self._disagree_since = None    # s, start of the current wheel disagreement
+        self._held = False             # the last tick braked: the plant holds the wheels now
 
     def _make_estimator(self) -> BodyVelocityEstimator:
         p = self.params
@@ -1455,6 +1468,7 @@ class TractionController:
         self.settling = True
         self._settle_reason = ''
         self._disagree_since = None
+        self._held = False
 
     def _reset_estimate(self, t: float, reason: str):
         """The estimate failed its health checks: start it again from the sensors still
@@ -1540,7 +1554,7 @@ class TractionController:
         rim = r * omega
         disagree = False
         if dt > 0.0:
-            trusted, disagree = self._correct(rows, rot, gyro, rim)
+            trusted, disagree = self._correct(rows, rot, gyro, rim, self._held)
             problem = est.problem(self.bounds.speed)
             if problem:
                 self._reset_estimate(t, problem)
@@ -1549,11 +1563,12 @@ class TractionController:
                 self._disagree_since = None
             elif self._disagree_since is None:
                 self._disagree_since = t
-                self._unverified('the wheels disagree with it, no traction force explains it')
             elif t - self._disagree_since >= p.disagreement_time:
                 self._reset_estimate(t, f'the wheels disagreed with it for {p.disagreement_time:g}'
                                      ' s with no traction force to explain it')
                 disagree = False
+            elif t - self._disagree_since >= DOUBT_TIME - 1e-9 and not self.settling:
+                self._unverified('the wheels disagree with it, no traction force explains it')
         else:
             trusted = np.zeros(n, dtype=bool)
         sigma = est.speed_sigma
@@ -1562,6 +1577,7 @@ class TractionController:
         v_body = rot.T @ est.x[:3]
         ground, _ = rows.travel_speeds(v_body, gyro, rim, self._motion_floor(sigma))
         brake, reason = supervise(w_sp, self.settling, hold, self._settle_reason)
+        self._held = bool(brake)
         if brake:
             # the plant holds the wheels: no loop runs, so nothing winds up meanwhile
             self.loop.reset()
@@ -1596,7 +1612,7 @@ class TractionController:
                               brake_reason=reason, settling=self.settling)
 
     def _correct(self, rows: ContactRows, rot: np.ndarray, gyro: np.ndarray,
-                 rim: np.ndarray) -> np.ndarray:
+                 rim: np.ndarray, held: bool = False) -> tuple:
         """Kalman corrections from the wheels; returns which wheels' rolling rows were used.
 
         Per wheel, with c_dot_i = v_b + carried_i (base_link) the contact point's velocity:
@@ -1620,11 +1636,20 @@ class TractionController:
         The rows go to the filter wheel by wheel (rolling, side, normal), the order in which
         ties of consistency are broken.
 
+        ``held``: the plant holds the wheels (the supervisor braked the last tick). Held wheels
+        do not roll, so the rover stands unless it skids: every row is taken, ungated, which
+        pins the estimate to them (a braked rover's filter must not drift off on the IMU
+        because its gate refuses the wheels it is standing on).
+
         Returns (trusted (n,), disagree): disagree when at least half of the wheels' rolling
-        constraints, against the corrected estimate, fail the gate without a traction force to
-        explain it (a wheel slips only the way it pushes: ``r F_t`` above the deadband with the
-        sign of the innovation). Slipping wheels, taken out of the rows, count too: whether a
-        wheel slips was judged against the estimate, so that judgement cannot clear it.
+        constraints, against the corrected estimate, fail the gate by more than
+        ``speed_floor`` without a traction force to explain it (a wheel slips only the way it
+        pushes: ``r F_t`` above the deadband with the sign of the innovation), and tell one
+        story: innovations of one sign, the smallest at least half the largest (a rigid rover
+        whose estimate is off by dv sees about -t_i . dv at every wheel; wheels disagreeing
+        with each other are the terrain or slip, not the estimate). Slipping wheels, taken out
+        of the rows, count too: whether a wheel slips was judged against the estimate, so that
+        judgement cannot clear it.
         """
         p = self.params
         est = self.estimator
@@ -1640,6 +1665,10 @@ class TractionController:
         use = self._t - self._last_slip_time > p.trust_holdoff
         traction = self.loop.traction_torque      # r F_t: its sign is the way a wheel slips
         side = np.where(np.abs(traction) > TORQUE_DEADBAND, np.sign(traction), 0.0)
+        gate = p.slip_gate
+        if held:
+            use = np.ones(n, dtype=bool)
+            gate = math.inf
         # candidate rows per wheel: (rolling, side slip, normal), kept by `take`
         h = np.stack([h_roll, rows.axle, rows.normal], axis=1)              # (n, 3, 3)
         y = np.stack([rim - g_roll, -np.einsum('ij,ij->i', rows.axle, carried),
@@ -1654,7 +1683,7 @@ class TractionController:
         take[:, 2] = ~inferred
         take = take.reshape(-1)
         accepted = est.update(h.reshape(-1, 3)[take] @ rot.T, y.reshape(-1)[take],
-                              var.reshape(-1)[take], p.slip_gate, sides.reshape(-1)[take])
+                              var.reshape(-1)[take], gate, sides.reshape(-1)[take])
         trusted = np.zeros(3 * n, dtype=bool)
         trusted[np.flatnonzero(take)] = accepted
         # the rolling constraints against the corrected estimate: the innovation gate of the
@@ -1663,8 +1692,14 @@ class TractionController:
         nu = y[:, 0] - h_world @ est.x[:3]
         s = np.einsum('ij,jk,ik->i', h_world, est.P[:3, :3], h_world) + noise2
         explained = (side != 0.0) & (nu * side > 0.0)
-        unexplained = (nu * nu > p.slip_gate * s) & ~explained
-        return trusted.reshape(n, 3)[:, 0] & use, 2 * int(unexplained.sum()) >= n
+        unexplained = (nu * nu > p.slip_gate * s) & (np.abs(nu) > p.speed_floor) & ~explained
+        disagree = False
+        if 2 * int(unexplained.sum()) >= n:
+            off = nu[unexplained]
+            size = np.abs(off)
+            disagree = bool(np.all(off > 0.0) or np.all(off < 0.0)) and (
+                float(size.min()) >= 0.5 * float(size.max()))
+        return trusted.reshape(n, 3)[:, 0] & use, disagree
 
     def _motion_floor(self, sigma: float) -> float:
         """m/s: slower than this a wheel's direction of motion is noise, not the ground (sigma:

@@ -21,20 +21,36 @@ def imu(accel=(0.0, 0.0, 0.0)):
 
 
 class Drive:
-    """A rover rolling straight at ``speed`` without slip (its wheels say so), fed to a
-    TractionController tick by tick."""
+    """A rover on flat ground whose wheels roll without slip, fed to a TractionController
+    tick by tick. With ``follow`` it obeys: braked, the plant holds the wheels and the rover
+    stands from the next tick; driven, it speeds up towards ``speed`` at ACCEL; the IMU reads
+    its acceleration plus whatever a test adds. Without, the wheels turn at ``omega``
+    whatever the controller does (the IMU reads only what a test gives)."""
 
-    def __init__(self, model, speed=SPEED, **params):
+    ACCEL = 0.5      # m/s^2
+
+    def __init__(self, model, speed=SPEED, follow=True, **params):
         self.ctl = TractionController(model, TractionParams(**params))
         self.joints = [w.joint for w in model.wheels]
-        self.omega = np.full(6, speed / model.wheel_radius)
+        self.r = model.wheel_radius
+        self.speed = speed
+        self.v = speed                     # m/s, true, starting at speed
+        self.a = 0.0                       # m/s^2, true, over the last period
+        self.omega = np.full(6, speed / self.r)
         self.setpoints = straight_setpoints(model, speed)
+        self.follow = follow
         self.t = 0.0
 
     def step(self, accel=(0.0, 0.0, 0.0), setpoints=None, hold=None):
         self.t += DT
-        return self.ctl.step(self.t, {}, dict(zip(self.joints, self.omega)), imu(accel),
-                             self.setpoints if setpoints is None else setpoints, hold=hold)
+        f = np.array(accel) + [self.a, 0.0, 0.0]
+        out = self.ctl.step(self.t, {}, dict(zip(self.joints, self.omega)), imu(f),
+                            self.setpoints if setpoints is None else setpoints, hold=hold)
+        if self.follow:
+            v = 0.0 if out.brake else min(self.v + self.ACCEL * DT, self.speed)
+            self.a, self.v = (v - self.v) / DT, v
+            self.omega = np.full(6, v / self.r)
+        return out
 
     def run(self, seconds, **kw):
         return [self.step(**kw) for _ in range(int(round(seconds / DT)))]
@@ -129,29 +145,26 @@ def test_an_impact_sized_imu_sample_is_left_to_the_wheels(model):
 
 
 def test_a_wrong_but_plausible_acceleration_is_caught_by_the_wheels(model):
-    """0.3 s of -15 m/s^2 (below the 23.6 m/s^2 gate: the IMU passes it off as rover motion)
-    while the wheels roll on at 0.08 m/s: the estimate runs backwards. The wheels' story
-    (forward, faster than the estimate) cannot be slip, since they push no traction force
-    that way, so from the first tick the estimate is in doubt and the controller brakes
-    instead of following it (before, the braking-slip limiter drove the wheels backwards
-    after it at full torque); it is reset from the wheels (here once the bad speed passes
-    the rover's bound, and again after the glitch when the wheels have disagreed for
-    disagreement_time), then the controller drives at the wheels' speed again."""
+    """0.3 s of -15 m/s^2 more than the rover does (below the 23.6 m/s^2 gate: the IMU passes
+    it off as motion) while it rolls at 0.08 m/s: the estimate runs backwards and the
+    braking-slip limiter starts to pull the wheels after it. Within a few ticks the wheels'
+    story (the same at every wheel, and not slip: they push no traction force that way)
+    makes the estimate doubtful, and the controller brakes for the rest of the glitch (the
+    held wheels keep the estimate; the bias the glitch then pushes into it is reset as
+    implausible); once the IMU is sound again it drives up to speed and tracks the truth."""
     drive = Drive(model)
     drive.run(1.0)
     bad = drive.run(0.3, accel=(-15.0, 0.0, 0.0))
-    assert min(o.body_velocity[0] for o in bad) < -1.0         # the estimate ran off
-    assert all(np.all(o.torque >= 0.0) for o in bad)             # never after it backwards
-    # braked but for the tick a reset re-anchors the estimate (the glitch then goes on)
-    assert sum(o.brake != 'estimate' for o in bad) <= 2
+    assert min(o.body_velocity[0] for o in bad) < -0.2            # the estimate ran off
+    first = next(k for k, o in enumerate(bad) if o.brake)
+    assert first * DT <= 0.05, first
+    assert all(o.brake == 'estimate' and not o.torque.any() for o in bad[first:])
+    assert drive.ctl.resets >= 1
     outs = drive.run(1.0)
-    ctl = drive.ctl
-    assert ctl.resets >= 1 and 'wheels disagreed' in ctl.reset_reason, ctl.reset_reason
-    assert all(not o.torque.any() for o in outs if o.body_velocity[0] < 0.0)
     driving = [k for k, o in enumerate(outs) if o.brake == '']
-    assert driving and driving[0] * DT <= ctl.params.disagreement_time + 0.05
-    assert all(o.body_velocity[0] == pytest.approx(SPEED, abs=0.003)
-               for o in outs[driving[0]:])
+    assert driving and driving[0] * DT <= 0.1
+    assert all(o.brake == '' for o in outs[driving[0]:])
+    assert outs[-1].body_velocity[0] == pytest.approx(SPEED, abs=0.003) and drive.v == SPEED
 
 
 def test_an_implausible_speed_is_reset_from_the_wheels(model):
@@ -172,7 +185,7 @@ def test_genuine_all_wheel_slip_is_not_a_disagreement(model):
     """Stuck, every wheel pushed and spinning at 0.05 m/s rim speed: explained by traction,
     so the estimate keeps the IMU's zero and nothing is reset (the designed behaviour,
     test_traction.test_estimate_rides_the_imu_when_every_wheel_spins)."""
-    drive = Drive(model, speed=0.0, mode='speed_pi')
+    drive = Drive(model, speed=0.0, follow=False, mode='speed_pi')
     drive.run(5.0)                              # at rest, idle: the filter learns the bias
     assert drive.ctl.resets == 0
     drive.setpoints = straight_setpoints(model, 0.05)
