@@ -243,6 +243,7 @@ class TractionNode(Node):
         self._commanding = False   # a non-zero command is standing at the plant
         self._stale_reason = 'waiting for inputs'
         self._last_status = None   # (level, message) last reported by a tick
+        self._braking = ''         # the supervisor's kind of brake on the last tick
         self._ticks = 0
         self.get_logger().info(
             f'traction_controller: {self.model.name}, mode {v.mode}, feedforward '
@@ -460,6 +461,9 @@ class TractionNode(Node):
         slip.velocity = out.ground_speed.tolist()
         slip.effort = out.rim_speed.tolist()
         self.pub_slip.publish(slip)
+        if out.brake in ('estimate', 'input') and out.brake != self._braking:
+            self.get_logger().warning(f'braking at {t:.3f} s: {out.brake_reason}')
+        self._braking = out.brake
         self._commanding = not out.brake
         self._stale_reason = ''
         self._ticks += 1
