@@ -35,5 +35,5 @@ traction_controller:
     trust_holdoff: 0.5             # s a wheel stays untrusted after slipping
     input_timeout: 0.2             # s: older wheel_setpoints / imu / joint_states stop the torques
     rejection_hold: 0.2            # s braked after a rejected joint_states / imu / wheel_setpoints
-    disagreement_time: 0.25        # s the wheels may disagree with the velocity filter, unexplained
+    disagreement_time: 0.25        # s every wheel may disagree alike with the velocity filter
     settled_sigma: 0.02            # m/s: after a filter reset, brake until its sigma is below this

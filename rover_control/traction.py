@@ -76,19 +76,21 @@ its limit. Inputs are now validated by physics before they get here
   positive definite, speed within ``PhysicalBounds.speed``, accelerometer bias within
   ``BIAS_LIMIT`` (1 m/s^2: 0.1 g, beyond any MEMS bias and the 6 deg attitude error the bias
   state could absorb);
-* innovation gate of the state (``TractionController._correct``): at least half of the wheels'
-  rolling constraints fail the chi-square gate against the corrected estimate, by more than
+* innovation gate of the state (``TractionController._correct``): every wheel's rolling
+  constraint fails the chi-square gate against the corrected estimate, by more than
   ``speed_floor``, with no traction force to explain it, and all tell the same story (one
-  sign, similar sizes: the signature of an estimate off by a velocity, where terrain and
-  slip make wheels disagree with each other). Lasting ``DOUBT_TIME`` (three ticks in a row at
-  100 Hz: a contact shock, or an IMU sample a period late, lasts one), the estimate is in
-  doubt (the supervisor
-  brakes; the held wheels re-anchor it, below); it is reset if that lasts
-  ``disagreement_time`` s. A wheel can only slip the way it pushes (``r F_t`` above
-  ``TORQUE_DEADBAND`` with the innovation's sign), so a wheel that does not push and
-  disagrees says the estimate is wrong (so do wheels taken out as slipping: that judgement
-  was made against the estimate). Genuine all-wheel slip (stuck, every wheel pushing) is
-  explained and left to the IMU, as designed above.
+  sign, similar sizes: the signature of an estimate off by a velocity; terrain, slip and the
+  contact model make some wheels disagree, or disagree with each other: on the demo course
+  both wheels of a pair against the step face disagree alike). Lasting ``DOUBT_TIME`` (three
+  ticks in a row at 100 Hz: a contact shock, or an IMU sample a period late, lasts one), the
+  estimate is in doubt (the supervisor brakes; the held wheels re-anchor it, below); it is
+  reset if that lasts ``disagreement_time`` s. A wheel can only slip the way it pushes
+  (``r F_t`` above ``TORQUE_DEADBAND`` with the innovation's sign), so a wheel that does not
+  push and disagrees says the estimate is wrong (so do wheels taken out as slipping: that
+  judgement was made against the estimate). Genuine all-wheel slip (stuck, every wheel
+  pushing) is explained and left to the IMU, as designed above. Held wheels do not slip (none
+  is explained then); otherwise nothing is judged while the traction-torque observer warms
+  up after a reset of the wheel loop.
 * held wheels: while the plant holds the wheels (the supervisor braked the last tick) the
   rover stands unless it skids, so every wheel row is taken ungated: a braked rover's
   estimate stays on the wheels it stands on instead of drifting off on the IMU because an
@@ -695,6 +697,11 @@ class WheelLoop:
         self._omega = None                # wheel rates of the tick before, rad/s
         self.traction_torque = np.zeros(n)   # observed r F_t, N m
         self._observed = 0                # observer updates since the reset
+
+    @property
+    def observer_ready(self) -> bool:
+        """The traction-torque observer has settled since the last reset (OBSERVER_WARMUP)."""
+        return self._observed >= OBSERVER_WARMUP
 
     @property
     def applied(self) -> np.ndarray:
@@ -1552,23 +1559,24 @@ class TractionController:
             self._reset_estimate(t, problem)
         r = self.wheel_model.radius
         rim = r * omega
-        disagree = False
+        disagree = ''
         if dt > 0.0:
             trusted, disagree = self._correct(rows, rot, gyro, rim, self._held)
             problem = est.problem(self.bounds.speed)
             if problem:
                 self._reset_estimate(t, problem)
-                disagree = False
+                disagree = ''
             elif not disagree:
                 self._disagree_since = None
             elif self._disagree_since is None:
                 self._disagree_since = t
             elif t - self._disagree_since >= p.disagreement_time:
                 self._reset_estimate(t, f'the wheels disagreed with it for {p.disagreement_time:g}'
-                                     ' s with no traction force to explain it')
-                disagree = False
+                                     f' s with no traction force to explain it ({disagree})')
+                disagree = ''
             elif t - self._disagree_since >= DOUBT_TIME - 1e-9 and not self.settling:
-                self._unverified('the wheels disagree with it, no traction force explains it')
+                self._unverified(f'the wheels disagree with it, no traction force explains it '
+                                 f'({disagree})')
         else:
             trusted = np.zeros(n, dtype=bool)
         sigma = est.speed_sigma
@@ -1641,15 +1649,18 @@ class TractionController:
         pins the estimate to them (a braked rover's filter must not drift off on the IMU
         because its gate refuses the wheels it is standing on).
 
-        Returns (trusted (n,), disagree): disagree when at least half of the wheels' rolling
-        constraints, against the corrected estimate, fail the gate by more than
+        Returns (trusted (n,), disagree): disagree (what they say, or '') when every wheel's
+        rolling constraint, against the corrected estimate, fails the gate by more than
         ``speed_floor`` without a traction force to explain it (a wheel slips only the way it
-        pushes: ``r F_t`` above the deadband with the sign of the innovation), and tell one
+        pushes: ``r F_t`` above the deadband with the sign of the innovation), and all tell one
         story: innovations of one sign, the smallest at least half the largest (a rigid rover
-        whose estimate is off by dv sees about -t_i . dv at every wheel; wheels disagreeing
-        with each other are the terrain or slip, not the estimate). Slipping wheels, taken out
-        of the rows, count too: whether a wheel slips was judged against the estimate, so that
-        judgement cannot clear it.
+        whose estimate is off by dv sees about -t_i . dv at every wheel; some wheels
+        disagreeing, or disagreeing with each other, are the terrain, slip or the contact
+        model: a pair of wheels against a step face). Slipping wheels, taken out of the rows,
+        count too: whether a wheel slips was judged against the estimate, so that judgement
+        cannot clear it. Held wheels do not slip, so none is explained then; otherwise it is
+        not judged while the traction-torque observer warms up (what the wheels push is not
+        known).
         """
         p = self.params
         est = self.estimator
@@ -1693,12 +1704,16 @@ class TractionController:
         s = np.einsum('ij,jk,ik->i', h_world, est.P[:3, :3], h_world) + noise2
         explained = (side != 0.0) & (nu * side > 0.0)
         unexplained = (nu * nu > p.slip_gate * s) & (np.abs(nu) > p.speed_floor) & ~explained
-        disagree = False
-        if 2 * int(unexplained.sum()) >= n:
-            off = nu[unexplained]
-            size = np.abs(off)
-            disagree = bool(np.all(off > 0.0) or np.all(off < 0.0)) and (
-                float(size.min()) >= 0.5 * float(size.max()))
+        disagree = ''
+        # held wheels do not slip; else what they push must be known (the observer settled)
+        if held:
+            unexplained = (nu * nu > p.slip_gate * s) & (np.abs(nu) > p.speed_floor)
+        if (held or self.loop.observer_ready) and unexplained.all():
+            size = np.abs(nu)
+            if (np.all(nu > 0.0) or np.all(nu < 0.0)) and (
+                    float(size.min()) >= 0.5 * float(size.max())):
+                disagree = (f'every wheel {float(nu.min()):+.3f} to {float(nu.max()):+.3f} m/s '
+                            'from it')
         return trusted.reshape(n, 3)[:, 0] & use, disagree
 
     def _motion_floor(self, sigma: float) -> float:

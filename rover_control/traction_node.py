@@ -147,8 +147,8 @@ _TEXT = {
     'input_timeout': 'wheel_setpoints / imu / joint_states older than this stop the torques',
     'rejection_hold': 'brake this long (data time) after a rejected joint_states, imu or '
                       'wheel_setpoints message',
-    'disagreement_time': 'velocity filter: reset it when half the wheels disagree with it, with '
-                         'no traction force to explain it, this long',
+    'disagreement_time': 'velocity filter: reset it when every wheel disagrees with it alike, '
+                         'with no traction force to explain it, this long',
     'settled_sigma': 'velocity filter: after a reset, brake until its 1-sigma is below this',
 }
 PARAMS = [
