@@ -35,9 +35,8 @@ or specific force beyond the rover's, an attitude jump, a stamp out of order: re
 saying it has no orientation, REP 145, is used as a level body). ``joint_states`` stamps must
 continue the data time (``plausibility.Timeline``): a stamp from the past or far ahead is
 rejected and answered with nothing; a restarted clock (a restarted simulation) is accepted after
-a few messages and resets the odometry and the command. A stamped ``cmd_vel`` older than
-``cmd_timeout`` of data time, or older than the previous stamped one, is refused (a zero stamp
-counts as now).
+a few messages and resets the odometry and the command. A stamped ``cmd_vel`` older than the
+previous stamped one is refused (a zero stamp counts as now).
 """
 
 from __future__ import annotations
@@ -204,23 +203,16 @@ class KinematicsNode(Node):
         if any(o != 0.0 for o in others if math.isfinite(o)):
             self._extra_components += 1   # a rocker-bogie cannot strafe, roll or pitch at will
         if isinstance(msg, TwistStamped) and (msg.header.stamp.sec or msg.header.stamp.nanosec):
-            reason = self._stale_command(stamp_seconds(msg.header.stamp))
+            # a stamped command must not be older than the previous stamped one (an unstamped
+            # one counts as now); how old it is counts from its arrival (cmd_timeout), as a
+            # slow commander's latest command is still its command
+            reason = self._cmd_order.check(stamp_seconds(msg.header.stamp), None)
             if reason:
                 self.diag.reject('cmd_vel', reason)
                 return
         reason = self.shaper.set_command(v, w, self._now())
         if reason:
             self.diag.reject('cmd_vel', reason)
-
-    def _stale_command(self, stamp: float):
-        """Why a stamped command is refused (out of order, or older than cmd_timeout of data
-        time: it has timed out already), or None. An unstamped one (zero stamp) counts as
-        now."""
-        timeout = self.params.values.cmd_timeout
-        if self._data_time is not None and stamp < self._data_time - timeout:
-            return (f'cmd_vel stamp {stamp:.3f} s older than cmd_timeout {timeout:g} s at '
-                    f'{self._data_time:.3f} s (from the past)')
-        return self._cmd_order.check(stamp, None)
 
     def _on_imu(self, msg: Imu):
         stamp, quat, gyro, accel = imu_values(msg)

@@ -174,10 +174,12 @@ class Rover:
         return self.latest
 
     def command(self, speed=SPEED):
-        """One cmd_vel, at most every 50 ms (20 Hz)."""
+        """One cmd_vel, at most every 50 ms (20 Hz), stamped with the latest state heard (as
+        rover_scenario's driver does)."""
         if time.monotonic() - self._last_cmd >= 0.05:
             c = TwistStamped()
             c.header.frame_id = 'base_link'
+            c.header.stamp = stamp_msg(self.latest)
             c.twist.linear.x = speed
             self.cmd.publish(c)
             self._last_cmd = time.monotonic()
@@ -308,7 +310,7 @@ def bad_message(topic: str, k: int, now: float, js: JointState):
                   (0.3, 0.0), (math.inf, 0.0), (0.0, -1e9)]
         m.twist.linear.x, m.twist.angular.z = values[v]
         if v == 5:
-            m.header.stamp = stamp_msg(max(now - 2.0, 1e-3))    # a plausible command, stale
+            m.header.stamp = stamp_msg(max(now - 2.0, 1e-3))    # a plausible command, old
         return m
     names, field, good = {
         'wheel_setpoints': (WHEELS, 'velocity', SPEED / MODEL.wheel_radius),
