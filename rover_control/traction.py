@@ -99,9 +99,10 @@ its limit. Inputs are now validated by physics before they get here
 A state that fails is reset from the sensors still trusted (``_reset_estimate``): velocity
 zero with the start-up uncertainty and the slip history forgotten, so the next correction takes
 every wheel's rows; the validated IMU attitude and gyro stay in use. The estimate then
-*settles*: until its sigma is below ``settled_sigma`` and the wheels agree with it nothing is
-driven on it, and no wheel is judged to slip against it (the held wheels are what re-anchors
-it).
+*settles*: until its sigma is below ``settled_sigma`` and the wheels have agreed with it for
+``SETTLE_TIME`` (0.1 s: an IMU still bad shows again within it) nothing is driven on it, and
+no wheel is judged to slip against it (the held wheels are what re-anchors it). At start-up or
+after a restart the sigma alone decides.
 
 ``supervise`` decides each tick, before the wheel loop, whether to brake (the plant's brake
 request: wheels held at zero speed): while the estimate settles (after a reset, a restart or
@@ -304,6 +305,9 @@ BIAS_LIMIT = 1.0         # m/s^2, largest plausible accelerometer bias estimate 
 # s of the wheels disagreeing with the estimate before it is in doubt: a contact shock, or an
 # IMU sample a period late, makes them disagree for a tick or two
 DOUBT_TIME = 0.02
+# s the wheels must then agree with a reset or doubted estimate before it is driven on: long
+# enough for an IMU still bad to show again (the bias it pushes in passes BIAS_LIMIT)
+SETTLE_TIME = 0.1
 _EPS = 1e-12
 _DIAG6 = np.arange(6)
 _LEVI_CIVITA = np.zeros((3, 3, 3))
@@ -1443,6 +1447,9 @@ class TractionController:
         # estimator health (module docstring, "Estimator health")
         self.settling = True           # re-establishing the estimate (start-up, reset)
         self._settle_reason = ''       # why ('' after a start or restart)
+        self._settle_time = 0.0        # s it must agree with the wheels before it is used
+        self._doubted = -math.inf      # s, when it was last put in doubt
+        self._agree_since = -math.inf  # s since the wheels agree with it (inf: they do not)
         self.resets = 0                # resets for an implausible or inconsistent estimate
         self.reset_reason = ''         # why the last of them
         self.reset_time = -math.inf    # s, when
@@ -1474,7 +1481,9 @@ class TractionController:
         self._last_slip_time[:] = -math.inf
         self.settling = True
         self._settle_reason = ''
+        self._settle_time = 0.0
         self._disagree_since = None
+        self._agree_since = -math.inf
         self._held = False
 
     def _reset_estimate(self, t: float, reason: str):
@@ -1490,11 +1499,14 @@ class TractionController:
         self._disagree_since = None
 
     def _unverified(self, reason: str):
-        """Settle the estimate again (``supervise`` brakes meanwhile): whether a wheel slipped
-        was judged against an estimate now in doubt, so every wheel's rows are taken again."""
+        """Settle the estimate again (``supervise`` brakes meanwhile), until the wheels have
+        agreed with it for SETTLE_TIME: whether a wheel slipped was judged against an estimate
+        now in doubt, so every wheel's rows are taken again."""
         self._last_slip_time[:] = -math.inf
         self.settling = True
         self._settle_reason = reason
+        self._settle_time = SETTLE_TIME
+        self._doubted = self._t if self._t is not None else -math.inf
 
     def step(self, t: float, position: Mapping[str, float], velocity: Mapping[str, float],
              imu: ImuReading, setpoints, feedforward=None, contact_angles=None,
@@ -1554,17 +1566,15 @@ class TractionController:
             # an impact or a glitch: the estimate is unverified until the wheels confirm it
             self.gated_samples += 1
             self._unverified('IMU acceleration beyond what the motors can give: not integrated')
-        problem = est.problem(self.bounds.speed)
-        if problem:
-            self._reset_estimate(t, problem)
         r = self.wheel_model.radius
         rim = r * omega
         disagree = ''
         if dt > 0.0:
             trusted, disagree = self._correct(rows, rot, gyro, rim, self._held)
-            problem = est.problem(self.bounds.speed)
-            if problem:
+            problem = est.problem(self.bounds.speed)     # the corrected state
+            if problem:      # reset, and re-anchored on the wheels at once
                 self._reset_estimate(t, problem)
+                trusted, disagree = self._correct(rows, rot, gyro, rim, self._held)
                 disagree = ''
             elif not disagree:
                 self._disagree_since = None
@@ -1580,7 +1590,12 @@ class TractionController:
         else:
             trusted = np.zeros(n, dtype=bool)
         sigma = est.speed_sigma
-        if self.settling and sigma <= p.settled_sigma and not disagree:
+        if disagree:
+            self._agree_since = math.inf
+        elif self._agree_since == math.inf:
+            self._agree_since = t
+        if (self.settling and sigma <= p.settled_sigma
+                and t - max(self._agree_since, self._doubted) >= self._settle_time):
             self.settling = False
         v_body = rot.T @ est.x[:3]
         ground, _ = rows.travel_speeds(v_body, gyro, rim, self._motion_floor(sigma))

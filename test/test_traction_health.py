@@ -8,8 +8,8 @@ import pytest
 
 from rover_control.plausibility import PhysicalBounds
 from rover_control.traction import (BIAS_LIMIT, BodyVelocityEstimator, IDLE_RATE, ImuReading,
-                                    straight_setpoints, supervise, TractionController,
-                                    TractionParams)
+                                    SETTLE_TIME, straight_setpoints, supervise,
+                                    TractionController, TractionParams)
 
 DT = 0.01
 SPEED = 0.08
@@ -135,13 +135,20 @@ def test_a_hold_brakes_for_as_long_as_it_lasts(model):
 def test_an_impact_sized_imu_sample_is_left_to_the_wheels(model):
     """One 50 m/s^2 sample while the wheels roll steadily: not integrated, its claim goes into
     the covariance, and the wheels, all trusted again, re-anchor the estimate in the same
-    tick: the estimate never leaves the truth and at most a tick is braked."""
+    tick; it never leaves the truth. The controller brakes until they have agreed with it for
+    SETTLE_TIME, then drives on."""
     drive = Drive(model)
     drive.run(1.0)
-    outs = [drive.step(accel=(50.0, 0.0, 0.0))] + drive.run(0.1)
+    outs = []
+    for k in range(40):
+        truth = drive.v                 # what the wheels said this tick
+        outs.append(drive.step(accel=(50.0, 0.0, 0.0) if k == 0 else (0.0, 0.0, 0.0)))
+        assert outs[-1].body_velocity[0] == pytest.approx(truth, abs=0.003), k
     assert drive.ctl.gated_samples == 1 and drive.ctl.resets == 0
-    assert all(o.body_velocity[0] == pytest.approx(SPEED, abs=0.003) for o in outs)
-    assert sum(o.brake != '' for o in outs) <= 1 and outs[-1].brake == ''
+    braked = [k for k, o in enumerate(outs) if o.brake]
+    assert braked == list(range(len(braked)))                    # from the sample on
+    assert SETTLE_TIME <= len(braked) * DT <= SETTLE_TIME + 0.02
+    assert all(o.brake == 'estimate' and 'IMU' in o.brake_reason for o in outs[:len(braked)])
 
 
 def test_a_wrong_but_plausible_acceleration_is_caught_by_the_wheels(model):
@@ -162,7 +169,7 @@ def test_a_wrong_but_plausible_acceleration_is_caught_by_the_wheels(model):
     assert drive.ctl.resets >= 1
     outs = drive.run(1.0)
     driving = [k for k, o in enumerate(outs) if o.brake == '']
-    assert driving and driving[0] * DT <= 0.1
+    assert driving and driving[0] * DT <= SETTLE_TIME + 0.05
     assert all(o.brake == '' for o in outs[driving[0]:])
     assert outs[-1].body_velocity[0] == pytest.approx(SPEED, abs=0.003) and drive.v == SPEED
 
@@ -171,11 +178,14 @@ def test_an_implausible_speed_is_reset_from_the_wheels(model):
     drive = Drive(model)
     drive.run(1.0)
     drive.ctl.estimator.x[0] = 5.0              # faster than anything the rover can do
-    outs = drive.run(0.05)
+    outs = []
+    for _ in range(50):
+        truth = drive.v
+        outs.append(drive.step())
+        # reset to zero with the start-up sigma and re-anchored by the wheels in the same tick
+        assert outs[-1].body_velocity[0] == pytest.approx(truth, abs=0.003)
     assert drive.ctl.resets == 1 and 'speed' in drive.ctl.reset_reason
-    # reset to zero with the start-up sigma, re-anchored by the wheels at once
-    assert all(o.body_velocity[0] == pytest.approx(SPEED, abs=0.003) for o in outs)
-    assert outs[-1].brake == ''
+    assert outs[0].brake == 'estimate' and outs[-1].brake == ''
     drive.ctl.estimator.P[0, 0] = -1.0          # a broken covariance
     drive.step()
     assert drive.ctl.resets == 2 and 'positive definite' in drive.ctl.reset_reason
