@@ -78,7 +78,7 @@ its limit. Inputs are now validated by physics before they get here
   state could absorb);
 * innovation gate of the state (``TractionController._correct``): every wheel's rolling
   constraint fails the chi-square gate against the corrected estimate, by more than
-  ``speed_floor``, with no traction force to explain it, and all tell the same story (one
+  ``DISAGREE_SPEED``, with no traction force to explain it, and all tell the same story (one
   sign, similar sizes: the signature of an estimate off by a velocity; terrain, slip and the
   contact model make some wheels disagree, or disagree with each other: on the demo course
   both wheels of a pair against the step face disagree alike). Lasting ``DOUBT_TIME`` (three
@@ -308,6 +308,10 @@ DOUBT_TIME = 0.02
 # s the wheels must then agree with a reset or doubted estimate before it is driven on: long
 # enough for an IMU still bad to show again (the bias it pushes in passes BIAS_LIMIT)
 SETTLE_TIME = 0.1
+# m/s: the wheels disagree with the estimate only beyond this. On the demo course the
+# estimate lagged or led the wheels by up to 0.03 m/s at every wheel alike as the rover
+# started from rest; one 15 m/s^2 glitch makes 0.15 m/s of it.
+DISAGREE_SPEED = 0.05
 _EPS = 1e-12
 _DIAG6 = np.arange(6)
 _LEVI_CIVITA = np.zeros((3, 3, 3))
@@ -1666,7 +1670,7 @@ class TractionController:
 
         Returns (trusted (n,), disagree): disagree (what they say, or '') when every wheel's
         rolling constraint, against the corrected estimate, fails the gate by more than
-        ``speed_floor`` without a traction force to explain it (a wheel slips only the way it
+        ``DISAGREE_SPEED`` without a traction force to explain it (a wheel slips only the way it
         pushes: ``r F_t`` above the deadband with the sign of the innovation), and all tell one
         story: innovations of one sign, the smallest at least half the largest (a rigid rover
         whose estimate is off by dv sees about -t_i . dv at every wheel; some wheels
@@ -1718,11 +1722,11 @@ class TractionController:
         nu = y[:, 0] - h_world @ est.x[:3]
         s = np.einsum('ij,jk,ik->i', h_world, est.P[:3, :3], h_world) + noise2
         explained = (side != 0.0) & (nu * side > 0.0)
-        unexplained = (nu * nu > p.slip_gate * s) & (np.abs(nu) > p.speed_floor) & ~explained
+        unexplained = (nu * nu > p.slip_gate * s) & (np.abs(nu) > DISAGREE_SPEED) & ~explained
         disagree = ''
         # held wheels do not slip; else what they push must be known (the observer settled)
         if held:
-            unexplained = (nu * nu > p.slip_gate * s) & (np.abs(nu) > p.speed_floor)
+            unexplained = (nu * nu > p.slip_gate * s) & (np.abs(nu) > DISAGREE_SPEED)
         if (held or self.loop.observer_ready) and unexplained.all():
             size = np.abs(nu)
             if (np.all(nu > 0.0) or np.all(nu < 0.0)) and (
