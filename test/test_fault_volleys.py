@@ -41,6 +41,7 @@ from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from sensor_msgs.msg import Imu, JointState
+from test_faults import numbers    # the finiteness checks' flattening, shared
 
 from rover_control.geometry import load_rover
 from rover_control.scenario import NODES, start_stack
@@ -87,16 +88,6 @@ def stamp_msg(seconds: float):
     from builtin_interfaces.msg import Time
     ns = max(int(round(seconds * 1e9)), 0)
     return Time(sec=ns // 1000000000, nanosec=ns % 1000000000)
-
-
-def numbers(msg) -> np.ndarray:
-    if isinstance(msg, Odometry):
-        p, o, t = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
-        return np.array([p.x, p.y, p.z, o.x, o.y, o.z, o.w, t.linear.x, t.linear.y,
-                         t.linear.z, t.angular.x, t.angular.y, t.angular.z,
-                         *msg.pose.covariance, *msg.twist.covariance])
-    return np.concatenate([np.asarray(msg.position, float), np.asarray(msg.velocity, float),
-                           np.asarray(msg.effort, float)])
 
 
 class Rover:

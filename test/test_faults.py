@@ -277,7 +277,7 @@ def test_garbage_on_every_input_leaves_every_node_up_and_every_output_finite(pro
         mine = [m for m in rec.messages if stamp(m) > 0.0]
         assert len(mine) > 0, f'no {topic} at all'
         for msg in mine:
-            values = _numbers(msg)
+            values = numbers(msg)
             assert np.all(np.isfinite(values)), f'non-finite value on {topic}'
     rejected = {name: {k: v for k, v in vals.items() if k.startswith('rejected.')}
                 for name, (_, _, vals) in stack.diag.items()}
@@ -287,7 +287,8 @@ def test_garbage_on_every_input_leaves_every_node_up_and_every_output_finite(pro
         assert rejected.get(node), f'{node} reported no rejected input: {stack.diag.get(node)}'
 
 
-def _numbers(msg):
+def numbers(msg) -> np.ndarray:
+    """Every number a JointState or Odometry carries, flattened (the finiteness checks)."""
     if isinstance(msg, Odometry):
         p, o, t = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
         return np.array([p.x, p.y, p.z, o.x, o.y, o.z, o.w, t.linear.x, t.linear.y,
