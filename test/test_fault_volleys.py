@@ -22,8 +22,9 @@ a last volley and 20 s with no command. Asserted on the rover's ground truth
 
 Three volleys per topic because the outcome of one differed between runs before the inputs
 were validated (issue 22). One stack serves every topic (its start-up costs 10-20 s): each
-test first checks that the rover tracks the command, so a test that left the stack broken
-fails its successor's check by name rather than silently.
+test first drives until the rover tracks the command (at least 1.5 s, at most 20 s: a fresh
+stack settles its estimate braked first), so a test that left the stack broken fails its
+successor's check by name rather than silently.
 
 Not part of the volleys: a well-formed, in-range message stamped like the real one (a torque
 command stamped with the current state, a plausible set-point): that is a second publisher,
@@ -103,6 +104,7 @@ class Rover:
         self.nonfinite = []       # (topic, stamp) of any non-finite output
         self.outputs = {t: 0 for t in OUTPUTS}
         self.statuses = {}        # node -> [(level, message, values)] since clear()
+        self.sent = []            # sim s (as last heard) of each good cmd_vel this test sent
         node = ros.node
         node.create_subscription(Odometry, 'ground_truth/odom', self._on_truth, 200)
         node.create_subscription(JointState, 'joint_states', self._on_js, 200)
@@ -157,6 +159,7 @@ class Rover:
         self.applied.clear()
         self.nonfinite.clear()
         self.statuses.clear()
+        self.sent.clear()
         self.outputs = {t: 0 for t in OUTPUTS}
 
     # -- driving ------------------------------------------------------------------------------
@@ -174,6 +177,7 @@ class Rover:
             c.twist.linear.x = speed
             self.cmd.publish(c)
             self._last_cmd = time.monotonic()
+            self.sent.append(self.latest)
 
     def drive_until(self, sim_time: float, deadline: float = 60.0):
         """Drive at SPEED until the plant's time reaches ``sim_time``."""
@@ -202,6 +206,12 @@ class Rover:
             if driving:
                 self.command()
             self.ros.spin_for(0.01)
+
+    def command_gap(self, t0: float, t1: float) -> float:
+        """Longest sim-time gap (s) between this test's good commands in [t0, t1]: beyond the
+        kinematics' cmd_timeout (0.5 s) the driver, not the rover, stopped the rover."""
+        sent = [t for t in self.sent if t0 <= t <= t1]
+        return float(np.max(np.diff([t0, *sent, t1])))
 
     def speeds(self, t0: float, t1: float, step: float = 0.25) -> list:
         """(window start, mean forward speed) over consecutive windows in [t0, t1]."""
@@ -355,22 +365,22 @@ def rover(rclpy_session, tmp_path_factory):
         client.close()
 
 
-# Known to miss (issue 22 stays open): on the merged code, with the nodes on sim time, a quiet
-# run of the cmd_vel case took 2.25 s (> RECOVERY) to track again in one of two runs, and on a
-# machine running two suites at once five of the eight topics missed a bound. Run, reported,
-# not yet a gate.
-@pytest.mark.xfail(strict=False, reason='issue 22: recovery and distance bounds missed in some '
-                   'runs since the nodes moved to sim time (see the comment above)')
 @pytest.mark.parametrize('topic', list(SUBSCRIBERS))
 def test_a_volley_leaves_the_rover_tracking_and_idle_braked(rover, topic):
     import gc
     gc.collect()        # the full collection conftest holds back, before measuring anything
     rover.clear()
-    rover.drive_until(rover.now() + 1.5)
-    tracking = [s for _, s in rover.speeds(rover.now() - 0.5, rover.now())]
-    assert tracking and all(abs(s - SPEED) < 0.2 * SPEED for s in tracking), (
-        f'the rover does not track {SPEED} m/s before the volleys on {topic} '
-        f'(a previous test left the stack broken?): {tracking}')
+    # drive until it tracks (a fresh stack first settles its estimate and steering, braked)
+    t_start = rover.now()
+    while True:
+        rover.drive_until(rover.now() + 0.25)
+        tracking = [s for _, s in rover.speeds(rover.now() - 0.5, rover.now())]
+        if rover.now() - t_start >= 1.5 and tracking and all(
+                abs(s - SPEED) < 0.2 * SPEED for s in tracking):
+            break
+        assert rover.now() - t_start < 20.0, (
+            f'the rover does not track {SPEED} m/s in 20 s of driving before the volleys on '
+            f'{topic} (a previous test left the stack broken?): {tracking}')
     report = []
     for rep in range(3):
         rover.drive_until(rover.now() + 0.5)
@@ -382,7 +392,8 @@ def test_a_volley_leaves_the_rover_tracking_and_idle_braked(rover, topic):
         off = [a for a, s in windows if abs(s - SPEED) >= 0.2 * SPEED]
         recovery = (off[-1] + 0.25 - t0) if off else 0.0
         report.append(f'volley {rep + 1}: {distance:.3f} m in {WINDOW:g} s, back to tracking '
-                      f'{recovery:.2f} s after it')
+                      f'{recovery:.2f} s after it (longest gap between commands '
+                      f'{rover.command_gap(t0, t0 + WINDOW):.2f} s)')
         assert abs(distance - SPEED * WINDOW) <= 0.2 * SPEED * WINDOW, (topic, report, windows)
         assert recovery <= RECOVERY, (topic, report, windows)
     # idle: a last volley as the command stops, then nothing
