@@ -16,7 +16,7 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m rover_control.demo
+	$(PY) -m rover_control.tools.demo
 
 test: $(STAMP)
 	$(PY) -m pytest
@@ -29,7 +29,7 @@ test-loaded: $(STAMP)
 	$(PY) -m pytest
 
 bench: $(STAMP)
-	$(PY) -m rover_control.bench all
+	$(PY) -m rover_control.tools.bench all
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -13,7 +13,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
-        ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml'))),
+        ('share/' + PACKAGE + '/config/nodes', sorted(glob('config/nodes/*.yaml'))),
+        ('share/' + PACKAGE + '/config/vehicles', sorted(glob('config/vehicles/*.yaml'))),
         ('share/' + PACKAGE + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     install_requires=['setuptools'],
@@ -29,13 +30,13 @@ setup(
     entry_points={
         'console_scripts': [
             'plant = rover_sim.plant_node:main',
-            'contact_angle_estimator = rover_control.contact_angle_node:main',
-            'kinematics = rover_control.kinematics_node:main',
-            'traction_controller = rover_control.traction_node:main',
-            'torque_optimizer = rover_control.torque_optimizer_node:main',
-            'rover_bench = rover_control.bench.cli:main',
-            'rover_scenario = rover_control.scenario:main',
-            'rover_demo = rover_control.demo:main',
+            'contact_angle_estimator = rover_control.nodes.contact_angle_node:main',
+            'kinematics = rover_control.nodes.kinematics_node:main',
+            'traction_controller = rover_control.nodes.traction_node:main',
+            'torque_optimizer = rover_control.nodes.torque_optimizer_node:main',
+            'rover_bench = rover_control.tools.bench.cli:main',
+            'rover_scenario = rover_control.tools.scenario:main',
+            'rover_demo = rover_control.tools.demo:main',
         ],
     },
 )

@@ -4,7 +4,7 @@
     ros2 launch rover_control rover.launch.py namespace:=/rover1
 
 Each node is started as ``ros2 run rover_control <executable> --ros-args --params-file
-share/rover_control/config/<executable>.yaml`` would start it. The params files are keyed
+share/rover_control/config/nodes/<executable>.yaml`` would start it. The params files are keyed
 ``/**`` and so apply under any namespace; every node runs on the plant's ``/clock``
 (``use_sim_time: true`` in the files). A second simulated rover on the same ROS domain also
 needs its own clock topic (each plant is a clock): see the README, "Namespaces".
@@ -14,7 +14,8 @@ The imports are inside ``generate_launch_description``, so the file can be read 
 """
 
 PACKAGE = 'rover_control'
-# (executable, params file in share/rover_control/config); the node names are the executables'
+# (executable, params file in share/rover_control/config/nodes); the node names are the
+# executables'
 NODES = (
     ('contact_angle_estimator', 'contact_angle_estimator.yaml'),
     ('kinematics', 'kinematics.yaml'),
@@ -33,7 +34,7 @@ def generate_launch_description():
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
-    config = os.path.join(get_package_share_directory(PACKAGE), 'config')
+    config = os.path.join(get_package_share_directory(PACKAGE), 'config', 'nodes')
     namespace = LaunchConfiguration('namespace')
     actions = [DeclareLaunchArgument('namespace', default_value='',
                                      description='namespace of every node and topic (but /clock), '

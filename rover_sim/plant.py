@@ -44,8 +44,9 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from rover_control.geometry import RoverModel
-from rover_control.urdf import rover_urdf
+from rover_control.model.description import RoverModel
+from rover_control.model.spatial import cross, matrix_quaternion, quaternion_matrix, rpy_matrix
+from rover_control.model.urdf import rover_urdf
 from rover_sim.c_output import captured_c_output
 from rover_sim.terrain import Terrain
 
@@ -139,7 +140,7 @@ class BaseState:
     @property
     def rotation(self) -> np.ndarray:
         """3x3 rotation body -> world."""
-        return np.array(pb.getMatrixFromQuaternion(self.orientation.tolist())).reshape(3, 3)
+        return quaternion_matrix(self.orientation)
 
 
 @dataclass
@@ -196,53 +197,11 @@ class CommandReport:
     clamped: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
 
-def _cross(a, b) -> np.ndarray:
-    """a x b for 3-vectors (numpy's cross is slow for single vectors)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
-
-
-def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise a x b for (n, 3) arrays."""
-    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
-
-
-def quat_to_matrix(q) -> np.ndarray:
-    """3x3 rotation from a unit quaternion (x, y, z, w)."""
-    return np.array(pb.getMatrixFromQuaternion(list(q))).reshape(3, 3)
-
-
-def matrix_to_quat(r: np.ndarray) -> np.ndarray:
-    """Unit quaternion (x, y, z, w) of a 3x3 rotation matrix (Shepperd's method)."""
-    m = np.asarray(r, dtype=float)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0.0:
-        s = math.sqrt(tr + 1.0) * 2.0
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2.0
-        q = [s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2.0
-        q = [(m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
-    else:
-        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2.0
-        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4, (m[1, 0] - m[0, 1]) / s]
-    q = np.array(q)
-    return q / np.linalg.norm(q)
-
-
-def euler_from_quat(q) -> np.ndarray:
-    """(roll, pitch, yaw), rad, of a quaternion (x, y, z, w); REP 103 fixed-axis convention."""
-    return np.array(pb.getEulerFromQuaternion(list(q)))
-
-
 class RoverPlant:
     """The rover on a terrain in pybullet.
 
     Args:
-        model: the rover description (rover_control.geometry.RoverModel).
+        model: the rover description (rover_control.model.description.RoverModel).
         terrain: the ground (rover_sim.terrain.Terrain).
         config: PlantConfig; validated here.
     """
@@ -396,12 +355,12 @@ class RoverPlant:
         coeffs, *_ = np.linalg.lstsq(np.c_[np.ones(len(local)), local], ground, rcond=None)
         pitch = -math.atan(coeffs[1])
         roll = math.atan(coeffs[2] * math.cos(pitch))
-        rot = quat_to_matrix(pb.getQuaternionFromEuler([roll, pitch, cfg.start_yaw]))
+        rot = rpy_matrix([roll, pitch, cfg.start_yaw])
         world = (rot @ centres.T).T + np.array([cfg.start_x, cfg.start_y, 0.0])
         clearance = min(world[k, 2] - r - self.terrain.height(world[k, 0], world[k, 1])
                         for k in range(len(world)))
         origin = np.array([cfg.start_x, cfg.start_y, 0.003 - clearance])
-        quat = matrix_to_quat(rot)
+        quat = matrix_quaternion(rot)
         self.client.resetBasePositionAndOrientation(
             self.body, (origin + rot @ self._base_com_local).tolist(), quat.tolist())
         for jid in self._joint_ids:
@@ -443,11 +402,6 @@ class RoverPlant:
         applied = np.clip(a, self._steer_lo, self._steer_hi)
         self._steer_target = applied
         return CommandReport(applied=applied.copy(), clamped=applied != a)
-
-    @property
-    def wheel_torques(self) -> np.ndarray:
-        """The drive torques being applied, N m (zeros while holding)."""
-        return self._torque.copy()
 
     # -- stepping -----------------------------------------------------------------------------
     # The hot path calls pybullet's functions with the client id directly: BulletClient's
@@ -558,11 +512,11 @@ class RoverPlant:
             return self._base_cache[1]
         com, quat = pb.getBasePositionAndOrientation(self.body, physicsClientId=self._cid)
         v_com, w = pb.getBaseVelocity(self.body, physicsClientId=self._cid)
-        rot = quat_to_matrix(quat)
+        rot = quaternion_matrix(quat)
         offset = rot @ self._base_com_local
         w = np.array(w)
         state = BaseState(position=np.array(com) - offset, orientation=np.array(quat),
-                          linear_velocity=np.array(v_com) - _cross(w, offset),
+                          linear_velocity=np.array(v_com) - cross(w, offset),
                           angular_velocity=w)
         self._base_cache = (self.steps, state)
         return state
@@ -603,7 +557,7 @@ class RoverPlant:
                                                 if cfg.accel_noise else 0.0)
             if cfg.orientation_noise:
                 d = self.rng.normal(0.0, cfg.orientation_noise, 3)
-                quat = matrix_to_quat(rot @ quat_to_matrix(pb.getQuaternionFromEuler(d)))
+                quat = matrix_quaternion(rot @ rpy_matrix(d))
         return ImuSample(orientation=np.asarray(quat, dtype=float), angular_velocity=gyro,
                          linear_acceleration=accel)
 
@@ -626,8 +580,8 @@ class RoverPlant:
         # heading f = axle x z (horizontal), up u = f x axle, tangent t = axle x n
         heading = np.stack([axle[:, 1], -axle[:, 0], np.zeros(len(axle))], axis=1)
         heading /= np.maximum(np.hypot(axle[:, 0], axle[:, 1]), 1e-12)[:, None]
-        up = _cross_rows(heading, axle)
-        tangent = _cross_rows(axle, nvec)
+        up = cross(heading, axle)
+        tangent = cross(axle, nvec)
         tangent /= np.maximum(np.linalg.norm(tangent, axis=1), 1e-12)[:, None]
         friction = acc[:, 4:7] / steps
         angle = np.where(in_contact,
@@ -677,7 +631,7 @@ class RoverPlant:
                                     point=rot_t @ (np.array(cp[6]) - origin),
                                     normal=rot_t @ np.array(cp[7]), normal_force=float(cp[9]),
                                     distance=float(cp[8]),
-                                    velocity=rot_t @ (v + np.cross(w, on_rover - ref))))
+                                    velocity=rot_t @ (v + cross(w, on_rover - ref))))
         return out
 
     def joint_positions(self) -> dict:
@@ -696,9 +650,9 @@ class RoverPlant:
         """
         body_rot = self.base_state().rotation
         y_b = body_rot[:, 1]
-        h = np.cross(y_b, [0.0, 0.0, 1.0])
+        h = cross(y_b, [0.0, 0.0, 1.0])
         h /= np.linalg.norm(h)
-        u = np.cross(h, y_b)
+        u = cross(h, y_b)
 
         def angle(x_axis):
             return -math.atan2(x_axis @ u, x_axis @ h)
@@ -706,7 +660,7 @@ class RoverPlant:
         rockers = []
         for name, joint in self.model.joints.items():
             if joint.parent == self.model.root and joint.kind == 'passive':
-                rot = quat_to_matrix(self.client.getLinkState(
+                rot = quaternion_matrix(self.client.getLinkState(
                     self.body, self._index[name], computeForwardKinematics=1)[5])
                 rockers.append(angle(rot[:, 0]))
         return angle(body_rot[:, 0]), np.array(rockers)

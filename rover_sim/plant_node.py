@@ -86,11 +86,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
 
-from rover_control.geometry import load_rover
-from rover_control.node_common import (Diagnostics, ERROR, OK, Param, ParamSet,
-                                       REALTIME_PRIORITY, run, stamp_seconds, WARN)
-from rover_control.plausibility import StampOrder
-from rover_control.wheel_msgs import read_wheel_array, wheel_array, WheelArrayError
+from rover_control.model.description import DEFAULT_VEHICLE, load_rover
+from rover_control.model.plausibility import StampOrder
+from rover_control.ros.node_common import (Diagnostics, ERROR, OK, Param, ParamSet,
+                                           REALTIME_PRIORITY, run, stamp_seconds, WARN)
+from rover_control.ros.wheel_msgs import read_wheel_array, wheel_array, WheelArrayError
 from rover_sim.plant import PlantConfig, PlantError, RoverPlant
 from rover_sim.terrain import named_course, Terrain, TerrainError
 
@@ -99,7 +99,8 @@ TERRAINS = ('flat', 'slope', 'step', 'ditch', 'rough', 'hills', 'course')
 TIMINGS = ('arrival', 'period')   # command_timing: see the module docstring, "Pacing"
 
 PARAMS = [
-    Param('rover_config', 'rover_6w.yaml', 'rover description file (path or name in config/)',
+    Param('vehicle', DEFAULT_VEHICLE, 'vehicle description: a file name in config/vehicles/ '
+          '(without .yaml) or a path to one',
           read_only=True),
     Param('terrain', 'flat', 'terrain kind', choices=TERRAINS, read_only=True),
     Param('terrain_course', '', "course string when terrain is 'course' (see rover_sim.terrain)",
@@ -215,11 +216,11 @@ class PlantNode(Node):
 
     def __init__(self, **kwargs):
         """Publishes the initial state; the stepping is ``run_loop(executor)`` (``main``) or
-        the caller's ``tick()`` (rover_control.inprocess). ``kwargs`` go to rclpy's Node."""
+        the caller's ``tick()`` (rover_control.tools.inprocess). ``kwargs`` go to rclpy's Node."""
         super().__init__('plant', **kwargs)
         self.params = ParamSet(self, PARAMS, validate=check_period)
         v = self.params.values
-        self.model = load_rover(v.rover_config)
+        self.model = load_rover(v.vehicle)
         try:
             terrain = make_terrain(v)
         except TerrainError as exc:

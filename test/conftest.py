@@ -14,7 +14,7 @@ import os
 
 import pytest
 
-from rover_control.launching import claim_ros_domain, ProcessGroup, ros_env
+from rover_control.tools.launching import claim_ros_domain, ProcessGroup, ros_env
 
 # Before anything initialises rclpy: the whole session (and its children) use this domain.
 _DOMAIN = claim_ros_domain()
@@ -26,15 +26,15 @@ gc.set_threshold(_threshold0, _threshold1, 1_000_000)   # no automatic full coll
 
 @pytest.fixture(scope='module')
 def model():
-    """The six-wheel rover description (config/rover_6w.yaml)."""
-    from rover_control.geometry import load_rover
-    return load_rover('rover_6w.yaml')
+    """The six-wheel rover description (config/vehicles/rocker_bogie_6w.yaml)."""
+    from rover_control.model.description import load_rover
+    return load_rover('rocker_bogie_6w')
 
 
 @pytest.fixture(scope='module')
 def qs(model):
-    """Its quasi-static model (rover_control.quasi_static)."""
-    from rover_control.quasi_static import QuasiStaticModel
+    """Its quasi-static model (rover_control.optimization.quasi_static)."""
+    from rover_control.optimization.quasi_static import QuasiStaticModel
     return QuasiStaticModel(model)
 
 
@@ -58,7 +58,7 @@ def rclpy_session():
 @pytest.fixture
 def ros(rclpy_session):
     """A RosClient (what `ros2 topic` / `ros2 param` do), closed after the test."""
-    from rover_control.ros_client import RosClient
+    from rover_control.tools.ros_client import RosClient
     client = RosClient(f'test_client_{os.getpid()}')
     try:
         yield client
@@ -80,7 +80,7 @@ def processes(tmp_path, request):
 
 
 @pytest.fixture(scope='session')
-def config_dir():
-    """The package's config directory (source checkout)."""
-    from rover_control.resources import config_path
-    return config_path('plant.yaml').parent
+def params_dir():
+    """The directory of the nodes' shipped params files (config/nodes, source checkout)."""
+    from rover_control.model.resources import node_config
+    return node_config('plant').parent

@@ -1,5 +1,5 @@
-"""Idle runs of the in-process stack (``rover_control.inprocess``: the five node classes and the
-plant, lock-stepped), for ``test_idle.py``. Run as a script, it prints one JSON line per case:
+"""Idle runs of the in-process stack (``rover_control.tools.inprocess``: the five node classes and
+the plant, lock-stepped), for ``test_idle.py``. Run as a script, it prints one JSON line per case:
 
     python test/idle_run.py lq:flat speed_pi:slope ...
 
@@ -40,7 +40,7 @@ GROUNDS = {
 def run_case(mode: str, ground: str) -> dict:
     from geometry_msgs.msg import TwistStamped
 
-    from rover_control.inprocess import InProcessStack
+    from rover_control.tools.inprocess import InProcessStack
 
     overrides = {'plant': {**GROUNDS[ground], 'real_time_factor': 0.0},
                  'traction_controller': {'mode': mode}}
@@ -107,7 +107,7 @@ def run_case(mode: str, ground: str) -> dict:
 
 
 def main(argv) -> int:
-    from rover_control.launching import claim_ros_domain, ros_env
+    from rover_control.tools.launching import claim_ros_domain, ros_env
     claim = claim_ros_domain()    # the node classes create DDS participants: keep them private
     os.environ.update(ros_env(claim.domain_id))
     for case in argv:

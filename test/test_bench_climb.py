@@ -5,9 +5,9 @@ import math
 
 import pytest
 
-from rover_control.bench import climb
-from rover_control.geometry import load_rover
-from rover_control.quasi_static import QuasiStaticModel, up_from_quaternion
+from rover_control.model.description import load_rover
+from rover_control.optimization.quasi_static import QuasiStaticModel, up_from_quaternion
+from rover_control.tools.bench import climb
 
 NAN = float('nan')
 
@@ -67,7 +67,7 @@ def test_the_bound_is_the_path_maximum_without_transients_and_joint_limits():
 
 _END_TO_END = '''
 import json
-from rover_control.bench import climb
+from rover_control.tools.bench import climb
 res = climb._attempt(climb.OBSTACLES['step_0.5D'], 'lq', True, 0.8, 0.1, 10.0, True)
 path = res['path']
 b = climb._bound(path, friction=0.8)
@@ -128,8 +128,8 @@ def test_killing_the_climb_bench_leaves_no_worker_behind():
     import subprocess
     import sys
     import time
-    proc = subprocess.Popen([sys.executable, '-m', 'rover_control.bench', 'climb', '--obstacles',
-                             'step_0.5D', '--modes', 'speed_pi,lq_ff'],
+    proc = subprocess.Popen([sys.executable, '-m', 'rover_control.tools.bench', 'climb',
+                             '--obstacles', 'step_0.5D', '--modes', 'speed_pi,lq_ff'],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     workers = []
     try:

@@ -4,12 +4,12 @@ import math
 import subprocess
 import sys
 
-from rover_control.bench import pipeline
-from rover_control.scenario import NODES
+from rover_control.tools.bench import pipeline
+from rover_control.tools.scenario import NODES
 
 
 def test_relay_refuses_an_unknown_role():
-    out = subprocess.run([sys.executable, '-m', 'rover_control.bench.relay', 'planner'],
+    out = subprocess.run([sys.executable, '-m', 'rover_control.tools.bench.relay', 'planner'],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
     assert 'usage' in out.stderr and 'traction_controller' in out.stderr

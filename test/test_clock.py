@@ -25,9 +25,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
-from rover_control.scenario import NODES, start_stack
+from rover_control.tools.scenario import NODES, start_stack
 
-PERIOD = 0.01       # s, the plant's control period (control_rate 100 Hz in config/plant.yaml)
+PERIOD = 0.01       # s, the plant's control period (control_rate 100 Hz: config/nodes/plant.yaml)
 WARM_UP = 0.6       # s of sim time before the messages are judged
 STAMPED = {
     'joint_states': JointState, 'imu': Imu, 'ground_truth/odom': Odometry,

@@ -54,8 +54,11 @@ def test_ament_index_marker_and_config_are_installed(workspace):
     share = workspace / 'install' / 'rover_control' / 'share'
     assert (share / 'ament_index' / 'resource_index' / 'packages' / 'rover_control').is_file()
     assert (share / 'rover_control' / 'package.xml').is_file()
-    installed = {p.name for p in (share / 'rover_control' / 'config').glob('*.yaml')}
-    assert installed == {p.name for p in (ROOT / 'config').glob('*.yaml')}
+    config = share / 'rover_control' / 'config'
+    installed = {str(p.relative_to(config)) for p in config.glob('*/*.yaml')}
+    assert installed == {str(p.relative_to(ROOT / 'config'))
+                         for p in (ROOT / 'config').glob('*/*.yaml')}
+    assert {'nodes/plant.yaml', 'vehicles/rocker_bogie_6w.yaml'} <= installed
 
 
 def test_launch_file_is_installed_where_ros2_launch_finds_it(workspace):
@@ -73,8 +76,8 @@ def test_installed_plant_starts_and_joins_the_graph(workspace, processes, ros):
     processes.env = env
     # the installed copy, not this checkout, is what runs: config from share/ via ament_index
     probe = subprocess.run(
-        [sys.executable, '-c', 'import rover_sim, rover_control.resources as r; '
-         "print(rover_sim.__file__); print(r.config_path('rover_6w.yaml'))"],
+        [sys.executable, '-c', 'import rover_sim, rover_control.model.resources as r; '
+         "print(rover_sim.__file__); print(r.vehicle_path('rocker_bogie_6w'))"],
         env=env, cwd=workspace, capture_output=True, text=True, timeout=60)
     assert probe.returncode == 0, probe.stderr
     module_file, config_file = probe.stdout.split()
@@ -82,6 +85,6 @@ def test_installed_plant_starts_and_joins_the_graph(workspace, processes, ros):
     proc = processes.start('plant', [str(prefix / 'lib' / 'rover_control' / 'plant'),
                                      '--ros-args', '--params-file',
                                      str(prefix / 'share' / 'rover_control' / 'config' /
-                                         'plant.yaml')])
+                                         'nodes' / 'plant.yaml')])
     assert ros.wait_for_node('plant', 30.0), proc.log_text()
     assert proc.running

@@ -18,9 +18,9 @@ import pytest
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 
-from rover_control.contact_angles import ContactAngleEstimator, EstimatorConfig
-from rover_control.geometry import load_rover
-from rover_control.wheel_msgs import wheel_array
+from rover_control.estimation.contact_angles import ContactAngleEstimator, EstimatorConfig
+from rover_control.model.description import load_rover
+from rover_control.ros.wheel_msgs import wheel_array
 from rover_sim.plant_node import sim_time_msg
 
 # the exact synthetic tracks of the pure tests
@@ -29,7 +29,7 @@ _tracks = importlib.import_module('test_contact_angles')
 imu_of, SineProfile, Track = _tracks.imu_of, _tracks.SineProfile, _tracks.Track
 track_samples = _tracks.track_samples
 
-MODEL = load_rover('rover_6w.yaml')
+MODEL = load_rover('rocker_bogie_6w')
 WHEELS = MODEL.wheel_names
 JOINTS = list(MODEL.movable_joints)
 NODE = 'contact_angle_estimator'
@@ -60,9 +60,9 @@ def set_params(ros, **values):
         return ros.set_parameters(NODE, timeout=10.0, **values)
 
 
-def start(processes, config_dir, **params):
+def start(processes, params_dir, **params):
     params.setdefault('use_sim_time', False)
-    return processes.start_node(NODE, params_files=[config_dir / f'{NODE}.yaml'], params=params)
+    return processes.start_node(NODE, params_files=[params_dir / f'{NODE}.yaml'], params=params)
 
 
 @pytest.fixture(scope='module')
@@ -124,9 +124,9 @@ class Feeder:
         return t + t_offset
 
 
-def test_output_is_the_pure_estimators_message_for_message(processes, ros, config_dir,
+def test_output_is_the_pure_estimators_message_for_message(processes, ros, params_dir,
                                                            samples):
-    start(processes, config_dir)
+    start(processes, params_dir)
     out = ros.record('contact_angles', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)
     assert ros.wait_for_node(NODE, 30.0), processes.logs()
@@ -160,9 +160,9 @@ def test_output_is_the_pure_estimators_message_for_message(processes, ros, confi
     assert level(st) == 0 and values['estimator'] == 'filter' and values['status'] == 'ok'
 
 
-def test_bad_input_is_reported_and_the_output_stays_defined(processes, ros, config_dir,
+def test_bad_input_is_reported_and_the_output_stays_defined(processes, ros, params_dir,
                                                             samples):
-    start(processes, config_dir)
+    start(processes, params_dir)
     out = ros.record('contact_angles', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)
     assert ros.wait_for_node(NODE, 30.0), processes.logs()
@@ -215,8 +215,8 @@ def test_bad_input_is_reported_and_the_output_stays_defined(processes, ros, conf
                for m in out.messages)
 
 
-def test_parameters_are_ranged_and_live(processes, ros, config_dir, samples):
-    start(processes, config_dir)
+def test_parameters_are_ranged_and_live(processes, ros, params_dir, samples):
+    start(processes, params_dir)
     out = ros.record('contact_angles', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)
     assert ros.wait_for_node(NODE, 30.0), processes.logs()
@@ -248,13 +248,13 @@ def test_parameters_are_ranged_and_live(processes, ros, config_dir, samples):
     assert ros.wait_for(lambda: status(diag)[1].get('estimator') == 'closed_form', 3.0)
 
 
-def test_with_the_plant_on_a_20_degree_slope(processes, ros, config_dir):
+def test_with_the_plant_on_a_20_degree_slope(processes, ros, params_dir):
     """Plant node (sim time, real-time pacing) on a 20 deg slope, driven up at about
     0.05 m/s by a speed loop in this test; the estimator sees only joint_states and imu."""
-    processes.start_node('plant', params_files=[config_dir / 'plant.yaml'],
+    processes.start_node('plant', params_files=[params_dir / 'plant.yaml'],
                          params={'terrain': 'slope', 'terrain_feature_x': 0.0,
                                  'terrain_slope_deg': 20.0, 'start_x': 1.5})
-    start(processes, config_dir, use_sim_time=True)
+    start(processes, params_dir, use_sim_time=True)
     # deep queues: this client must not drop a joint_states the stamp check below needs (the
     # plant runs SCHED_FIFO and this process may be the last to get a core)
     out = ros.record('contact_angles', JointState, depth=2000)

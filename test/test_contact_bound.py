@@ -1,5 +1,5 @@
-"""The contact-point quasi-static bound (rover_control.contact_bound) and what feeds it: the
-equilibrium of forces anywhere on the rover (QuasiStaticModel.point_equilibrium) and the
+"""The contact-point quasi-static bound (rover_control.optimization.contact_bound) and what feeds
+it: the equilibrium of forces anywhere on the rover (QuasiStaticModel.point_equilibrium) and the
 plant's contact points (RoverPlant.contact_points)."""
 
 import math
@@ -8,9 +8,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from rover_control.contact_bound import ContactProgram, least_wheel_friction
-from rover_control.quasi_static import QuasiStaticError, up_from_quaternion
-from rover_control.torque_optimizer import OptimizerSettings, TorqueFeedforward
+from rover_control.optimization.contact_bound import ContactProgram, least_wheel_friction
+from rover_control.optimization.quasi_static import QuasiStaticError, up_from_quaternion
+from rover_control.optimization.torque_optimizer import OptimizerSettings, TorqueFeedforward
 from rover_sim.plant import PlantConfig, RoverPlant
 from rover_sim.terrain import Terrain
 

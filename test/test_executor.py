@@ -12,7 +12,7 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 from std_msgs.msg import Float64
 
-from rover_control.executor import LeanExecutor
+from rover_control.ros.executor import LeanExecutor
 
 
 @pytest.fixture

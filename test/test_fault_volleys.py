@@ -44,8 +44,8 @@ import pytest
 from sensor_msgs.msg import Imu, JointState
 from test_faults import numbers    # the finiteness checks' flattening, shared
 
-from rover_control.geometry import load_rover
-from rover_control.scenario import NODES, start_stack
+from rover_control.model.description import load_rover
+from rover_control.tools.scenario import NODES, start_stack
 
 pytestmark = pytest.mark.slow
 
@@ -353,8 +353,8 @@ def bad_message(topic: str, k: int, now: float, js: JointState):
 
 @pytest.fixture(scope='module')
 def rover(rclpy_session, tmp_path_factory):
-    from rover_control.launching import ProcessGroup
-    from rover_control.ros_client import RosClient
+    from rover_control.tools.launching import ProcessGroup
+    from rover_control.tools.ros_client import RosClient
     group = ProcessGroup(tmp_path_factory.mktemp('volleys') / 'logs', os.environ)
     client = RosClient(f'volley_client_{os.getpid()}')
     try:

@@ -27,8 +27,8 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import Imu, JointState
 
-from rover_control.geometry import load_rover
-from rover_control.scenario import NODES, start_stack
+from rover_control.model.description import load_rover
+from rover_control.tools.scenario import NODES, start_stack
 
 MODEL = load_rover()
 WHEELS = MODEL.wheel_names
@@ -206,8 +206,8 @@ def _truth_flow(truth, start, t0):
 
 
 def _config(node):
-    from rover_control.resources import config_path
-    return config_path(f'{node}.yaml')
+    from rover_control.model.resources import node_config
+    return node_config(node)
 
 
 def _garbage_joint_states(k):

@@ -6,8 +6,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from rover_control.geometry import load_rover, rover_from_dict, RoverConfigError
-from rover_control.urdf import rover_urdf
+from rover_control.model.description import load_rover, rover_from_dict, RoverConfigError
+from rover_control.model.urdf import rover_urdf
 
 
 def test_six_wheels_named_in_config_order(model):

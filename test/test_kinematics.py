@@ -1,7 +1,7 @@
 """Kinematics (seed 002 sections 4-5) against hand-computed closed forms, and odometry.
 
-The closed forms use the rover_6w.yaml numbers (checked first): corner wheels and steering axes
-at x = +-0.26 m, middle wheels at x = 0, all at y = +-0.215 m, wheel radius 0.06 m, so the
+The closed forms use the rocker_bogie_6w.yaml numbers (checked first): corner wheels and steering
+axes at x = +-0.26 m, middle wheels at x = 0, all at y = +-0.215 m, wheel radius 0.06 m, so the
 turning-centre line is x_c = 0. For a left turn of radius R = v / w the seed 002 steering angle
 of a corner wheel at (x, y) is atan(x / (R - y)) and its speed |w| * hypot(x, R - y).
 """
@@ -11,11 +11,13 @@ import math
 import numpy as np
 import pytest
 
-from rover_control.kinematics import (CommandLimits, CommandShaper, FKNoise, KinematicsError,
-                                      Odometry, rotation_from_attitude, RoverKinematics,
-                                      steering_settled, wheel_ground_speeds, yaw_of)
+from rover_control.control.kinematics import (CommandLimits, CommandShaper, FKNoise,
+                                              KinematicsError, Odometry, rotation_from_attitude,
+                                              RoverKinematics, steering_settled,
+                                              wheel_ground_speeds)
+from rover_control.model.spatial import yaw_of
 
-X, Y, R_W = 0.26, 0.215, 0.06     # rover_6w.yaml: corner x, half track, wheel radius
+X, Y, R_W = 0.26, 0.215, 0.06     # rocker_bogie_6w.yaml: corner x, half track, wheel radius
 TOL = 1e-6
 # steered-wheel order: front_left, rear_left, front_right, rear_right
 # wheel order: front_left, middle_left, rear_left, front_right, middle_right, rear_right
@@ -33,14 +35,6 @@ def rates_dict(model, ik):
 
 def steering_dict(kin, ik):
     return dict(zip(kin.steering_joints, (float(a) for a in ik.steering)))
-
-
-def test_fast_rotation_matches_the_geometry_module():
-    from rover_control.geometry import axis_angle_matrix
-    from rover_control.kinematics import rodrigues
-    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
-    for angle in (-2.0, 0.0, 0.4, 3.0):
-        assert rodrigues(axis, angle) == pytest.approx(axis_angle_matrix(axis, angle), abs=1e-15)
 
 
 def test_the_closed_forms_use_the_config_geometry(model, kin):
@@ -569,7 +563,7 @@ def test_steering_settled():
 # --------------------------------------------------------------------------------------------
 
 def test_odometry_in_the_plant_flat_drive_and_turn(model, kin):
-    from rover_control.bench.kinematics import _plant, drive, Segment
+    from rover_control.tools.bench.kinematics import _plant, drive, Segment
     segments = [Segment('line', 0.8, v=0.3), Segment('turn', math.pi / 2.0, w=0.8),
                 Segment('arc', 0.5, v=0.3, w=0.4)]
     with _plant(model, 'flat:30', seed=2) as plant:
@@ -582,7 +576,7 @@ def test_odometry_in_the_plant_flat_drive_and_turn(model, kin):
 
 
 def test_odometry_in_the_plant_rough(model, kin):
-    from rover_control.bench.kinematics import _plant, drive, ROUGH_COURSE, Segment
+    from rover_control.tools.bench.kinematics import _plant, drive, ROUGH_COURSE, Segment
     with _plant(model, ROUGH_COURSE, seed=2, start_x=0.8) as plant:
         result = drive(plant, kin, [Segment('line', 1.2, v=0.3)])
     assert result.distance > 1.1

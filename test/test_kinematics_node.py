@@ -22,14 +22,15 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
-from rover_control.bench.kinematics import WheelSpeedLoop
-from rover_control.geometry import load_rover
-from rover_control.kinematics import rotation_from_attitude, yaw_of
-from rover_control.node_common import ERROR
-from rover_control.wheel_msgs import wheel_array
+from rover_control.control.kinematics import rotation_from_attitude
+from rover_control.model.description import load_rover
+from rover_control.model.spatial import yaw_of
+from rover_control.ros.node_common import ERROR
+from rover_control.ros.wheel_msgs import wheel_array
+from rover_control.tools.bench.kinematics import WheelSpeedLoop
 from rover_sim.plant_node import sim_time_msg
 
-MODEL = load_rover('rover_6w.yaml')
+MODEL = load_rover('rocker_bogie_6w')
 WHEELS = MODEL.wheel_names
 STEERED = tuple(w.name for w in MODEL.steered_wheels)
 WHEEL_JOINTS = [w.joint for w in MODEL.wheels]
@@ -47,8 +48,8 @@ def status(diag):
     return None, {}
 
 
-def start_kinematics(processes, config_dir, **params):
-    return processes.start_node('kinematics', params_files=[config_dir / 'kinematics.yaml'],
+def start_kinematics(processes, params_dir, **params):
+    return processes.start_node('kinematics', params_files=[params_dir / 'kinematics.yaml'],
                                 params=params)
 
 
@@ -173,8 +174,8 @@ class Driver:
         self.pub.publish(cmd(v, w))
 
 
-def start_plant_lockstep(processes, config_dir, **params):
-    return processes.start_node('plant', params_files=[config_dir / 'plant.yaml'],
+def start_plant_lockstep(processes, params_dir, **params):
+    return processes.start_node('plant', params_files=[params_dir / 'plant.yaml'],
                                 params={'real_time_factor': 0.0, 'lockstep': True,
                                         'lockstep_timeout': 5.0, **params})
 
@@ -203,13 +204,13 @@ def truth_error(odom_rec, truth_rec):
     return err, path, abs(math.atan2(math.sin(dyaw), math.cos(dyaw)))
 
 
-def drive_and_compare(processes, ros, config_dir, segments, timeout, kin_params=None,
+def drive_and_compare(processes, ros, params_dir, segments, timeout, kin_params=None,
                       driver_params=None, **plant_params):
-    start_kinematics(processes, config_dir, **(kin_params or {}))
+    start_kinematics(processes, params_dir, **(kin_params or {}))
     truth = RawRecorder(ros, 'ground_truth/odom', Odometry)
     Bridge(ros)
     driver = Driver(ros, segments, **(driver_params or {}))
-    start_plant_lockstep(processes, config_dir, **plant_params)
+    start_plant_lockstep(processes, params_dir, **plant_params)
     assert ros.wait_for(lambda: driver.done, timeout), (driver.segments, processes.logs())
     ros.spin_for(0.3)
     return truth_error(driver, truth)
@@ -220,12 +221,12 @@ def drive_and_compare(processes, ros, config_dir, segments, timeout, kin_params=
 # --------------------------------------------------------------------------------------------
 
 @pytest.mark.slow   # about 22 s of simulated driving through three processes in lock-step
-def test_drives_a_2m_square_on_flat_ground_within_2_percent(processes, ros, config_dir):
+def test_drives_a_2m_square_on_flat_ground_within_2_percent(processes, ros, params_dir):
     # briskly, so the square is about 22 s of simulated time: 0.8 m/s of the wheels' 0.9,
     # in-place turns at 2 rad/s (corner wheels at 11 of their 15 rad/s), 2 m/s^2 at the
     # corner wheels either way, and each segment ramped down over its last 0.27 m / 0.5 rad
     side = [('line', 2.0, 0.8, 0.0), ('turn', math.pi / 2.0, 0.0, 2.0)]
-    err, path, dyaw = drive_and_compare(processes, ros, config_dir, side * 4, 150.0,
+    err, path, dyaw = drive_and_compare(processes, ros, params_dir, side * 4, 150.0,
                                         kin_params={'max_linear_speed': 0.8,
                                                     'max_linear_accel': 2.0,
                                                     'max_angular_speed': 2.0,
@@ -238,21 +239,21 @@ def test_drives_a_2m_square_on_flat_ground_within_2_percent(processes, ros, conf
     assert math.degrees(dyaw) < 2.0
 
 
-def test_drives_over_rough_ground_within_5_percent(processes, ros, config_dir):
-    err, path, dyaw = drive_and_compare(processes, ros, config_dir, [('line', 1.5, 0.4, 0.0)],
+def test_drives_over_rough_ground_within_5_percent(processes, ros, params_dir):
+    err, path, dyaw = drive_and_compare(processes, ros, params_dir, [('line', 1.5, 0.4, 0.0)],
                                         90.0, terrain='rough', terrain_feature_x=0.3)
     assert path > 1.4
     assert 100.0 * err / path < 5.0, (err, path)
 
 
-def test_outputs_carry_the_joint_states_stamp_and_names(processes, ros, config_dir):
-    start_kinematics(processes, config_dir)
+def test_outputs_carry_the_joint_states_stamp_and_names(processes, ros, params_dir):
+    start_kinematics(processes, params_dir)
     sp = ros.record('wheel_setpoints', JointState)
     st = ros.record('steering_cmd', JointState)
     od = ros.record('odom', Odometry)
     js = ros.record('joint_states', JointState)
     pub = ros.publisher('cmd_vel', TwistStamped)
-    processes.start_node('plant', params_files=[config_dir / 'plant.yaml'])
+    processes.start_node('plant', params_files=[params_dir / 'plant.yaml'])
     # (discovery of the plant by this process may lag the node's: wait for both)
     assert ros.wait_for(lambda: len(od) > 20 and len(js) > 20, 60.0), processes.logs()
     for _ in range(40):
@@ -320,10 +321,10 @@ class Feed:
 
 
 @pytest.mark.parametrize('use_sim_time', [False, True])
-def test_command_timeout_decelerates_to_zero(processes, ros, config_dir, use_sim_time):
+def test_command_timeout_decelerates_to_zero(processes, ros, params_dir, use_sim_time):
     # every age is measured on the joint_states stamps: with use_sim_time and no /clock at all
     # (the node's clock stands still) the node behaves exactly the same
-    start_kinematics(processes, config_dir, use_sim_time=use_sim_time)
+    start_kinematics(processes, params_dir, use_sim_time=use_sim_time)
     feed = Feed(ros)
     feed.wait_ready(processes)
     feed.step(80, command=(0.3, 0.0))
@@ -337,8 +338,8 @@ def test_command_timeout_decelerates_to_zero(processes, ros, config_dir, use_sim
     assert feed.sp.last.velocity == pytest.approx([0.0] * 6, abs=1e-9)
 
 
-def test_bad_commands_are_rejected_with_a_diagnostic(processes, ros, config_dir):
-    start_kinematics(processes, config_dir)
+def test_bad_commands_are_rejected_with_a_diagnostic(processes, ros, params_dir):
+    start_kinematics(processes, params_dir)
     feed = Feed(ros)
     feed.wait_ready(processes)
     feed.step(60, command=(0.2, 0.0))
@@ -359,8 +360,8 @@ def test_bad_commands_are_rejected_with_a_diagnostic(processes, ros, config_dir)
     assert feed.sp.last.velocity == pytest.approx([0.0] * 6, abs=1e-9)
 
 
-def test_missing_joint_is_named_and_the_last_output_held(processes, ros, config_dir):
-    start_kinematics(processes, config_dir)
+def test_missing_joint_is_named_and_the_last_output_held(processes, ros, params_dir):
+    start_kinematics(processes, params_dir)
     feed = Feed(ros)
     feed.wait_ready(processes)
     feed.step(60, command=(0.2, 0.4))
@@ -382,8 +383,8 @@ def test_missing_joint_is_named_and_the_last_output_held(processes, ros, config_
     assert s.level != ERROR
 
 
-def test_plain_twist_when_selected(processes, ros, config_dir):
-    start_kinematics(processes, config_dir, use_stamped_cmd_vel=False)
+def test_plain_twist_when_selected(processes, ros, params_dir):
+    start_kinematics(processes, params_dir, use_stamped_cmd_vel=False)
     feed = Feed(ros, stamped=False)
     feed.wait_ready(processes)
     feed.step(60, command=(0.0, 1.0), stamped=False)               # in place, left
@@ -395,8 +396,8 @@ def test_plain_twist_when_selected(processes, ros, config_dir):
          -math.atan(0.26 / 0.215)], abs=1e-6)
 
 
-def test_steering_settle_holds_the_drive(processes, ros, config_dir):
-    start_kinematics(processes, config_dir)
+def test_steering_settle_holds_the_drive(processes, ros, params_dir):
+    start_kinematics(processes, params_dir)
     feed = Feed(ros, servo=False)
     feed.wait_ready(processes)
     # the steering angles stay at 0: an in-place turn never settles
@@ -407,8 +408,8 @@ def test_steering_settle_holds_the_drive(processes, ros, config_dir):
                                                if status(feed.diag)[0] else ''), 3.0)
 
 
-def test_parameters_are_checked_and_live(processes, ros, config_dir):
-    start_kinematics(processes, config_dir)
+def test_parameters_are_checked_and_live(processes, ros, params_dir):
+    start_kinematics(processes, params_dir)
     feed = Feed(ros)
     feed.wait_ready(processes)
     res = ros.set_parameters('kinematics', max_linear_speed=50.0)['max_linear_speed']

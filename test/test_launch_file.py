@@ -39,7 +39,7 @@ def test_every_executable_and_params_file_it_names_exists():
     assert set(executables) == FIVE and len(executables) == 5
     assert set(executables) <= set(console_scripts())        # setup.py entry points
     for _, params_file in nodes:
-        assert (ROOT / 'config' / params_file).is_file(), params_file
+        assert (ROOT / 'config' / 'nodes' / params_file).is_file(), params_file
 
 
 def test_it_builds_one_node_per_executable_with_its_params_file(monkeypatch):
@@ -79,7 +79,7 @@ def test_it_builds_one_node_per_executable_with_its_params_file(monkeypatch):
         assert n['package'] == 'rover_control' and n['name'] == n['executable']
         assert n['namespace'].name == 'namespace' and n['output'] == 'screen'
         (params_file,) = n['parameters']
-        assert Path(params_file) == ROOT / 'config' / f'{n["executable"]}.yaml'
+        assert Path(params_file) == ROOT / 'config' / 'nodes' / f'{n["executable"]}.yaml'
         assert Path(params_file).is_file()
 
 

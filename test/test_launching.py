@@ -1,10 +1,10 @@
-"""The launch-free environment children get (``rover_control.launching.ros_env``)."""
+"""The launch-free environment children get (``rover_control.tools.launching.ros_env``)."""
 
 import os
 import subprocess
 import sys
 
-from rover_control.launching import ros_env
+from rover_control.tools.launching import ros_env
 
 
 def test_children_get_the_domain_localhost_discovery_and_udp():

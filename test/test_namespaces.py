@@ -15,7 +15,7 @@ from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 
-from rover_control.scenario import NODES, start_stack
+from rover_control.tools.scenario import NODES, start_stack
 
 PLANT = {'real_time_factor': 0.5, 'lockstep': True}
 ROOT_TOPICS = {'/clock', '/parameter_events', '/rosout'}

@@ -6,10 +6,10 @@ from rcl_interfaces.msg import ParameterType
 import rclpy
 from rclpy.parameter import Parameter
 
-from rover_control.geometry import load_rover
-from rover_control.node_common import Param, ParamSet
+from rover_control.model.description import load_rover
+from rover_control.ros.node_common import Param, ParamSet
 
-MODEL = load_rover('rover_6w.yaml')
+MODEL = load_rover('rocker_bogie_6w')
 
 
 def test_paramset_takes_an_integer_for_a_double(rclpy_session):
@@ -39,15 +39,15 @@ def test_paramset_takes_an_integer_for_a_double(rclpy_session):
 
 
 def test_the_nodes_take_integers_for_doubles_and_advertise_the_real_ranges(
-        processes, ros, config_dir, tmp_path):
+        processes, ros, params_dir, tmp_path):
     """``ros2 param set /traction_controller speed_kp 1`` (an INTEGER over the service) and
     ``speed_kp: 1`` in a params file both give 1.0; ``ros2 param describe`` shows the motor
     limit of the rover config as the torque ranges and the choices as constraints."""
     extra = tmp_path / 'integers.yaml'
     extra.write_text('/**:\n  ros__parameters:\n    speed_kp: 1\n    speed_ki: 2\n')
     processes.start_node('traction_controller',
-                         params_files=[config_dir / 'traction_controller.yaml', extra])
-    processes.start_node('torque_optimizer', params_files=[config_dir / 'torque_optimizer.yaml'],
+                         params_files=[params_dir / 'traction_controller.yaml', extra])
+    processes.start_node('torque_optimizer', params_files=[params_dir / 'torque_optimizer.yaml'],
                          params={'torque_max': 2})
     for node in ('traction_controller', 'torque_optimizer'):
         assert ros.wait_for_node(node, 30.0), processes.logs()
@@ -82,3 +82,23 @@ def test_the_nodes_take_integers_for_doubles_and_advertise_the_real_ranges(
         assert (rng.from_value, rng.to_value) == (-limit, limit)
     assert desc['objective'].additional_constraints.startswith('one of: ')
     assert 'min_friction_ratio' in desc['objective'].additional_constraints
+
+
+def test_every_shipped_params_file_sets_only_declared_parameters_to_allowed_values():
+    """config/nodes/<node>.yaml against the one declaration of each parameter: a misspelt name
+    or an out-of-range value in a shipped file fails here, not at a user's start-up."""
+    from rover_control.model.resources import node_parameters
+    from rover_control.tools.docs import node_params
+    for node, params in node_params().items():
+        declared = {p.name: p for p in params}
+        values = node_parameters(node)
+        assert values, f'config/nodes/{node}.yaml sets nothing'
+        for name, value in values.items():
+            if name == 'use_sim_time':          # rclpy's own
+                assert value is True, (node, name, value)
+                continue
+            assert name in declared, f'config/nodes/{node}.yaml: {name} is not a parameter'
+            p = declared[name]
+            if p.is_double and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)            # as ParamSet takes it
+            assert p.problem(value) is None, (node, p.problem(value))

@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from rover_sim.plant import euler_from_quat, GRAVITY, PlantConfig, PlantError, RoverPlant
+from rover_control.model.spatial import euler_from_quaternion
+from rover_sim.plant import GRAVITY, PlantConfig, PlantError, RoverPlant
 from rover_sim.terrain import Terrain
 
 QUIET = dict(gyro_noise=0.0, gyro_bias=0.0, accel_noise=0.0, accel_bias=0.0,
@@ -75,7 +76,7 @@ def test_contact_angles_equal_a_20_degree_slope(model):
         assert c.normal_force.sum() == pytest.approx(weight * math.cos(math.radians(20)),
                                                      rel=0.02)
         # the body pitches nose up: REP 103 pitch is negative
-        pitch = euler_from_quat(plant.base_state().orientation)[1]
+        pitch = euler_from_quaternion(plant.base_state().orientation)[1]
         assert math.degrees(pitch) == pytest.approx(-20.0, abs=0.5)
 
 
@@ -111,7 +112,7 @@ def test_equal_torques_drive_it_straight(model):
         state = plant.base_state()
         assert state.position[0] >= 2.0
         assert abs(state.position[1]) < 0.01
-        assert abs(math.degrees(euler_from_quat(state.orientation)[2])) < 0.5
+        assert abs(math.degrees(euler_from_quaternion(state.orientation)[2])) < 0.5
         js = plant.joint_state(noisy=False)
         rates = [js.velocity[js.names.index(w.joint)] for w in model.wheels]
         assert np.all(np.array(rates) > 0)      # positive wheel rate rolls forward

@@ -15,17 +15,17 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
 
-from rover_control.geometry import load_rover
-from rover_control.urdf import rover_urdf
-from rover_control.wheel_msgs import wheel_array
+from rover_control.model.description import load_rover
+from rover_control.model.urdf import rover_urdf
+from rover_control.ros.wheel_msgs import wheel_array
 from rover_sim.plant_node import fitting_time_step
 
-MODEL = load_rover('rover_6w.yaml')
+MODEL = load_rover('rocker_bogie_6w')
 WHEELS = MODEL.wheel_names
 
 
-def start_plant(processes, config_dir, **params):
-    return processes.start_node('plant', params_files=[config_dir / 'plant.yaml'],
+def start_plant(processes, params_dir, **params):
+    return processes.start_node('plant', params_files=[params_dir / 'plant.yaml'],
                                 params=params)
 
 
@@ -45,8 +45,8 @@ def wheel_rates(js_msg):
     return np.array([js_msg.velocity[js_msg.name.index(w.joint)] for w in MODEL.wheels])
 
 
-def test_publishes_documented_topics_at_the_control_rate(processes, ros, config_dir):
-    start_plant(processes, config_dir)
+def test_publishes_documented_topics_at_the_control_rate(processes, ros, params_dir):
+    start_plant(processes, params_dir)
     topics = {'joint_states': JointState, 'imu': Imu, 'ground_truth/odom': Odometry,
               'ground_truth/contacts': JointState, '/clock': Clock}
     rec = {t: ros.record(t, m) for t, m in topics.items()}
@@ -79,11 +79,11 @@ def test_publishes_documented_topics_at_the_control_rate(processes, ros, config_
     assert np.all(np.diff(clock) > 0)
 
 
-def test_robot_description_is_the_urdf_latched_for_late_joiners(processes, ros, config_dir):
+def test_robot_description_is_the_urdf_latched_for_late_joiners(processes, ros, params_dir):
     """robot_description (std_msgs/String, reliable, transient local: what robot_state_publisher
     and RViz expect) carries the URDF the plant loaded, to a subscriber that joins after it was
     published; its joints are the names joint_states carries."""
-    start_plant(processes, config_dir)
+    start_plant(processes, params_dir)
     js = ros.record('joint_states', JointState)
     assert ros.wait_for(lambda: len(js) > 5, 30.0), processes.logs()   # published long ago
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -100,10 +100,10 @@ def test_robot_description_is_the_urdf_latched_for_late_joiners(processes, ros, 
     assert {link.get('name') for link in robot.iter('link')} >= {'base_link', MODEL.root}
 
 
-def test_pybullet_start_up_output_is_kept_off_the_console(processes, ros, config_dir):
+def test_pybullet_start_up_output_is_kept_off_the_console(processes, ros, params_dir):
     """pybullet prints its build time and 'argv[0]=' from C at every start: none of it reaches
     the plant's stdout or stderr; it is in the log at debug level."""
-    proc = start_plant(processes, config_dir)
+    proc = start_plant(processes, params_dir)
     assert ros.wait_for_node('plant', 30.0), processes.logs()
     js = ros.record('joint_states', JointState)
     assert ros.wait_for(lambda: len(js) > 0, 30.0), processes.logs()
@@ -112,7 +112,7 @@ def test_pybullet_start_up_output_is_kept_off_the_console(processes, ros, config
     assert 'plant: rocker_bogie_6w' in text     # the start-up log line (INFO) is there
     processes.stop('plant')
     proc = processes.start_node('plant', name='plant_debug',
-                                params_files=[config_dir / 'plant.yaml'],
+                                params_files=[params_dir / 'plant.yaml'],
                                 extra_ros_args=['--log-level', 'plant:=debug'])
     assert ros.wait_for(lambda: 'pybullet start-up output' in proc.log_text(), 30.0), \
         proc.log_text()
@@ -122,8 +122,8 @@ def test_pybullet_start_up_output_is_kept_off_the_console(processes, ros, config
 
 
 def test_stale_commands_hold_the_wheels_and_fresh_ones_release_them(
-        processes, ros, config_dir):
-    start_plant(processes, config_dir)
+        processes, ros, params_dir):
+    start_plant(processes, params_dir)
     js = ros.record('joint_states', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)
     pub = ros.publisher('wheel_torque_cmd', JointState)
@@ -151,9 +151,9 @@ def test_stale_commands_hold_the_wheels_and_fresh_ones_release_them(
     (WHEELS, [0.5] * 4, 'values for'),
     (WHEELS[:5] + ('spare_wheel',), [0.5] * 6, 'unknown'),
 ])
-def test_bad_commands_are_rejected_and_never_applied(processes, ros, config_dir, names, effort,
+def test_bad_commands_are_rejected_and_never_applied(processes, ros, params_dir, names, effort,
                                                      reason):
-    start_plant(processes, config_dir)
+    start_plant(processes, params_dir)
     js = ros.record('joint_states', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)
     pub = ros.publisher('wheel_torque_cmd', JointState)
@@ -169,8 +169,8 @@ def test_bad_commands_are_rejected_and_never_applied(processes, ros, config_dir,
     assert reason in values['last_rejection']
 
 
-def test_parameters_are_checked_and_live(processes, ros, config_dir):
-    start_plant(processes, config_dir)
+def test_parameters_are_checked_and_live(processes, ros, params_dir):
+    start_plant(processes, params_dir)
     assert ros.wait_for_node('plant', 30.0), processes.logs()
     res = ros.set_parameters('plant', friction=7.0)['friction']
     assert not res.successful and 'range' in res.reason
@@ -183,8 +183,8 @@ def test_parameters_are_checked_and_live(processes, ros, config_dir):
     assert ros.wait_for(lambda: plant_status(diag)[1].get('friction') == '0.3', 5.0)
 
 
-def test_bad_start_up_parameters_exit_with_a_reason(processes, ros, config_dir):
-    proc = start_plant(processes, config_dir, terrain='course', terrain_course='wobble:1')
+def test_bad_start_up_parameters_exit_with_a_reason(processes, ros, params_dir):
+    proc = start_plant(processes, params_dir, terrain='course', terrain_course='wobble:1')
     proc.proc.wait(30)
     assert proc.returncode == 2
     assert 'unknown feature' in proc.log_text()
@@ -197,16 +197,16 @@ def test_fitting_time_step_is_the_largest_that_divides_the_period():
     assert fitting_time_step(400.0, 0.01) == pytest.approx(0.0025)   # never above the period
 
 
-def test_a_control_period_of_uneven_steps_is_refused(processes, ros, config_dir):
+def test_a_control_period_of_uneven_steps_is_refused(processes, ros, params_dir):
     """250 Hz with 2.5 ms steps would publish every 2.5 or 5 ms: refused, with the fix."""
-    proc = start_plant(processes, config_dir, control_rate=250.0, time_step=0.0025)
+    proc = start_plant(processes, params_dir, control_rate=250.0, time_step=0.0025)
     proc.proc.wait(30)
     assert proc.returncode == 2
     assert 'not a whole number' in proc.log_text() and 'use time_step 0.002 s' in proc.log_text()
 
 
 @pytest.mark.parametrize('timing', ['arrival', 'period'])
-def test_a_late_answer_acts_when_the_command_timing_says(processes, ros, config_dir, timing):
+def test_a_late_answer_acts_when_the_command_timing_says(processes, ros, params_dir, timing):
     """A controller that answers each state 30 ms late, at 5 Hz (200 ms periods of eighty
     2.5 ms steps: the answer has 170 ms to spare, for a loaded machine). 'arrival': the plant
     applies each answer from the first physics step after it arrives, so the actuation delay it
@@ -214,7 +214,7 @@ def test_a_late_answer_acts_when_the_command_timing_says(processes, ros, config_
     the next period's start and acts over the whole period, with no delay in sim time. Either
     way the answer beat the next period: no missed cycles (a few allowed for a loaded
     machine)."""
-    start_plant(processes, config_dir, control_rate=5.0, time_step=0.0025,
+    start_plant(processes, params_dir, control_rate=5.0, time_step=0.0025,
                 command_timing=timing)
     pub = ros.publisher('wheel_torque_cmd', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)
@@ -249,14 +249,14 @@ def test_a_late_answer_acts_when_the_command_timing_says(processes, ros, config_
 
 @pytest.mark.parametrize('timing', ['arrival', 'period'])
 def test_a_stalled_plant_resumes_in_real_time_without_replaying_what_it_lost(
-        processes, ros, config_dir, timing):
+        processes, ros, params_dir, timing):
     """The plant's process stopped for 0.3 s (SIGSTOP, then SIGCONT), as a starved or
     preempted process is: the 0.3 s are lost, not replayed. Sim time resumes at the real-time
     rate: between any two /clock messages received after the stall it advanced at most as
     much as the wall clock between their receipts (a replay would advance it 0.3 s in a
     burst; 0.1 s allowed for this process's own receipt jitter), across the stall by the wall
     time less the stall, and the plant reports the overrun and the sim time it lost."""
-    proc = start_plant(processes, config_dir, command_timing=timing)
+    proc = start_plant(processes, params_dir, command_timing=timing)
     clock = ros.record('/clock', Clock)
     diag = ros.record('diagnostics', DiagnosticArray)
     assert ros.wait_for(lambda: len(clock) > 0, 30.0), processes.logs()
@@ -287,7 +287,7 @@ def test_a_stalled_plant_resumes_in_real_time_without_replaying_what_it_lost(
     assert int(plant_status(diag)[1]['overruns']) >= 1
 
 
-def test_lockstep_runs_are_reproducible(processes, ros, config_dir):
+def test_lockstep_runs_are_reproducible(processes, ros, params_dir):
     """Same seed, same command policy -> the same trajectory, at any speed."""
     pub = ros.publisher('wheel_torque_cmd', JointState)
     js = ros.record('joint_states', JointState)
@@ -300,7 +300,7 @@ def test_lockstep_runs_are_reproducible(processes, ros, config_dir):
     def run(name):
         js.clear()
         # a long lock-step timeout: a loaded machine must not make the plant step unanswered
-        start_plant(processes, config_dir, real_time_factor=0.0, lockstep=True,
+        start_plant(processes, params_dir, real_time_factor=0.0, lockstep=True,
                     lockstep_timeout=10.0, terrain='rough', terrain_feature_x=0.3)
         assert ros.wait_for(lambda: len(js) >= 150, 60.0), processes.logs()
         processes.stop('plant')
@@ -314,8 +314,8 @@ def test_lockstep_runs_are_reproducible(processes, ros, config_dir):
     assert a[common[-1]] != a[common[0]]   # it moved
 
 
-def test_a_brake_request_holds_at_once_and_torque_releases(processes, ros, config_dir):
-    start_plant(processes, config_dir)
+def test_a_brake_request_holds_at_once_and_torque_releases(processes, ros, params_dir):
+    start_plant(processes, params_dir)
     js = ros.record('joint_states', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)
     pub = ros.publisher('wheel_torque_cmd', JointState)
@@ -349,10 +349,10 @@ def test_a_brake_request_holds_at_once_and_torque_releases(processes, ros, confi
     assert np.all(wheel_rates(js.last) > 0.2)
 
 
-def test_normal_scheduling_by_default(processes, ros, config_dir):
-    """Real-time priority is opt-in: config/plant.yaml leaves it at 0, and every thread of a
+def test_normal_scheduling_by_default(processes, ros, params_dir):
+    """Real-time priority is opt-in: config/nodes/plant.yaml leaves it at 0, and every thread of a
     real-time plant runs under the normal scheduler; diagnostics and /proc say so."""
-    proc = start_plant(processes, config_dir)
+    proc = start_plant(processes, params_dir)
     diag = ros.record('diagnostics', DiagnosticArray)
     assert ros.wait_for(lambda: 'scheduling' in plant_status(diag)[1], 30.0), processes.logs()
     assert plant_status(diag)[1]['scheduling'] == 'normal (realtime_priority 0)'
@@ -361,12 +361,12 @@ def test_normal_scheduling_by_default(processes, ros, config_dir):
 
 
 @pytest.mark.parametrize('real_time_factor', [1.0, 0.0])
-def test_realtime_priority_only_when_pacing_in_real_time(processes, ros, config_dir,
+def test_realtime_priority_only_when_pacing_in_real_time(processes, ros, params_dir,
                                                          real_time_factor):
     """Opted in (realtime_priority 50): SCHED_FIFO applied (when the machine grants it) to
     every thread of a real-time plant, waived in a batch run; diagnostics and /proc say
     which."""
-    proc = start_plant(processes, config_dir, real_time_factor=real_time_factor,
+    proc = start_plant(processes, params_dir, real_time_factor=real_time_factor,
                        realtime_priority=50)
     diag = ros.record('diagnostics', DiagnosticArray)
     assert ros.wait_for(lambda: 'scheduling' in plant_status(diag)[1], 30.0), processes.logs()

@@ -1,15 +1,14 @@
-"""rover_control.plausibility: the bounds derived from the vehicle file, the imu and stamp checks
-(pure: no rclpy.init)."""
+"""rover_control.model.plausibility: the bounds derived from the vehicle file, the imu and stamp
+checks (pure: no rclpy.init)."""
 
 import math
 
 import numpy as np
 import pytest
 
-from rover_control.plausibility import (ATTITUDE_NOISE, GRAVITY, ImuCheck, MARGIN,
-                                        PhysicalBounds, quaternion_angle, quaternion_problem,
-                                        RESTART_CONFIRM, STAMP_AHEAD, StampOrder, T_STOP,
-                                        Timeline)
+from rover_control.model.plausibility import (ATTITUDE_NOISE, GRAVITY, ImuCheck, MARGIN,
+                                              PhysicalBounds, quaternion_problem, RESTART_CONFIRM,
+                                              STAMP_AHEAD, StampOrder, T_STOP, Timeline)
 
 LEVEL = (0.0, 0.0, 0.0, 1.0)
 REST = (0.0, 0.0, GRAVITY)
@@ -63,12 +62,6 @@ def test_bounds_hold_what_the_plant_does(bounds):
 def test_a_quaternion_is_an_orientation_only_when_unit(q, problem):
     got = quaternion_problem(q)
     assert (got is None) if problem is None else (problem in got)
-
-
-def test_quaternion_angle():
-    half = math.sin(0.25), math.cos(0.25)
-    assert quaternion_angle(LEVEL, (0.0, 0.0, half[0], half[1])) == pytest.approx(0.5)
-    assert quaternion_angle(LEVEL, (0.0, 0.0, 0.0, -1.0)) == pytest.approx(0.0, abs=1e-6)
 
 
 @pytest.mark.parametrize('change, reason', [
@@ -144,7 +137,7 @@ def test_timeline_rejects_the_past_and_jumps_and_confirms_a_restart():
 def test_joint_bounds_reach_the_joint_state_reader(model, bounds):
     from sensor_msgs.msg import JointState
 
-    from rover_control.wheel_msgs import read_joint_state, WheelArrayError
+    from rover_control.ros.wheel_msgs import read_joint_state, WheelArrayError
     names = list(model.movable_joints)
     limits = bounds.joint_bounds(model)
     good = JointState(name=names, position=[0.0] * len(names), velocity=[1.0] * len(names))

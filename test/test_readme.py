@@ -3,7 +3,7 @@ declared parameter tables, and the README the two commands and a link to those t
 
 from pathlib import Path
 
-from rover_control.docs import params_table
+from rover_control.tools.docs import params_table
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / 'README.md').read_text()
@@ -14,7 +14,8 @@ def test_parameter_tables_match_the_declared_parameters():
     for block in params_table().split('#### ')[1:]:
         block = '#### ' + block.strip()
         assert block in PARAMETERS, ('docs/parameters.md out of date; regenerate with '
-                                     '`python -m rover_control.docs params --write`:\n' + block)
+                                     '`python -m rover_control.tools.docs params --write`:\n' +
+                                     block)
 
 
 def test_two_commands_are_documented():

@@ -13,12 +13,12 @@ import sys
 import pytest
 import yaml
 
-from rover_control.node_common import REALTIME_PRIORITY
-from rover_control.resources import config_path
+from rover_control.model.resources import node_config
+from rover_control.ros.node_common import REALTIME_PRIORITY
 
 CHILD = r'''
 import json, os, threading, time
-from rover_control.node_common import set_realtime_priority
+from rover_control.ros.node_common import set_realtime_priority
 stop = threading.Event()
 workers = [threading.Thread(target=stop.wait) for _ in range(3)]
 for w in workers:
@@ -74,7 +74,7 @@ def test_refused_without_the_right():
 def test_off_by_default_and_in_every_shipped_params_file():
     assert REALTIME_PRIORITY.default == 0
     found = 0
-    for path in sorted(config_path('plant.yaml').parent.glob('*.yaml')):
+    for path in sorted(node_config('plant').parent.glob('*.yaml')):
         for section in (yaml.safe_load(path.read_text()) or {}).values():
             if isinstance(section, dict) and 'ros__parameters' in section:
                 values = section['ros__parameters']

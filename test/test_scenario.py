@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from rover_control.scenario import _summary, Scenario, summary_table
+from rover_control.tools.scenario import _summary, Scenario, summary_table
 
 
 @pytest.fixture(scope='module')

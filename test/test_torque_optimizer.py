@@ -19,13 +19,14 @@ import pytest
 from scipy.optimize import linprog
 import yaml
 
-from rover_control.geometry import rover_from_dict
-from rover_control.quasi_static import (load_per_unit_mass, QuasiStaticError, QuasiStaticModel,
-                                        up_from_quaternion)
-from rover_control.resources import config_path
-from rover_control.torque_optimizer import (friction_gauge, friction_polygon, OBJECTIVES,
-                                            OptimizerError, OptimizerSettings,
-                                            TorqueFeedforward, TorqueOptimizer)
+from rover_control.model.description import rover_from_dict
+from rover_control.model.resources import vehicle_path
+from rover_control.optimization.quasi_static import (load_per_unit_mass, QuasiStaticError,
+                                                     QuasiStaticModel, up_from_quaternion)
+from rover_control.optimization.torque_optimizer import (friction_gauge, friction_polygon,
+                                                         OBJECTIVES, OptimizerError,
+                                                         OptimizerSettings, TorqueFeedforward,
+                                                         TorqueOptimizer)
 from rover_sim.plant import GRAVITY, PlantConfig, RoverPlant
 from rover_sim.terrain import Terrain
 
@@ -39,7 +40,7 @@ QUIET = dict(gyro_noise=0.0, gyro_bias=0.0, accel_noise=0.0, accel_bias=0.0,
 
 def _variant(scale_x: float, scale_z: float, body_mass: float, com_x: float):
     """The six-wheel rover with its suspension stretched and its body re-massed."""
-    with open(config_path('rover_6w.yaml'), encoding='utf-8') as f:
+    with open(vehicle_path('rocker_bogie_6w'), encoding='utf-8') as f:
         cfg = copy.deepcopy(yaml.safe_load(f))
     for link in cfg['links']:
         joint = link.get('joint')
@@ -102,7 +103,7 @@ def test_fast_equilibrium_with_rotated_joint_frames_and_the_pose_cache(model):
     """Joint origins with non-zero rpy (a tilted bogie pivot, a canted steering fork, a
     cambered middle wheel) exercise every rotation of the forward-kinematics walk and of the
     batched leaf joints; the one-entry pose cache must never serve stale angles."""
-    with open(config_path('rover_6w.yaml'), encoding='utf-8') as f:
+    with open(vehicle_path('rocker_bogie_6w'), encoding='utf-8') as f:
         cfg = copy.deepcopy(yaml.safe_load(f))
     tilt = {'left_bogie_joint': [0.05, -0.1, 0.08], 'front_left_steering_joint': [0.0, 0.12, 0.0],
             'middle_left_wheel_joint': [0.07, 0.0, 0.0]}

@@ -14,11 +14,11 @@ import pytest
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64, Header
 
-from rover_control.geometry import load_rover
-from rover_control.wheel_msgs import wheel_array
+from rover_control.model.description import load_rover
+from rover_control.ros.wheel_msgs import wheel_array
 from rover_sim.plant_node import sim_time_msg
 
-MODEL = load_rover('rover_6w.yaml')
+MODEL = load_rover('rocker_bogie_6w')
 WHEELS = MODEL.wheel_names
 WEIGHT = MODEL.total_mass * 9.81
 
@@ -53,10 +53,10 @@ def level(s) -> int:
     return s.level[0] if isinstance(s.level, bytes) else int(s.level)
 
 
-def start(processes, config_dir, **params):
+def start(processes, params_dir, **params):
     params.setdefault('use_sim_time', False)
     return processes.start_node('torque_optimizer',
-                                params_files=[config_dir / 'torque_optimizer.yaml'],
+                                params_files=[params_dir / 'torque_optimizer.yaml'],
                                 params=params)
 
 
@@ -103,10 +103,10 @@ class Feeder:
         return True
 
 
-def test_feedforward_on_a_slope(processes, ros, config_dir):
+def test_feedforward_on_a_slope(processes, ros, params_dir):
     """A body at rest pitched 20 degrees, no contact_angles: the ground is taken parallel to
     the body, the least friction is tan(20 deg), the loads follow the slope."""
-    start(processes, config_dir)
+    start(processes, params_dir)
     ff = ros.record('wheel_torque_feedforward', JointState)
     req = ros.record('required_friction', Float64)
     diag = ros.record('diagnostics', DiagnosticArray)
@@ -134,8 +134,8 @@ def test_feedforward_on_a_slope(processes, ros, config_dir):
     assert 'parallel to the body' in values['contact_angles']
 
 
-def test_contact_angles_rate_and_live_parameters(processes, ros, config_dir):
-    start(processes, config_dir, rate=20.0)
+def test_contact_angles_rate_and_live_parameters(processes, ros, params_dir):
+    start(processes, params_dir, rate=20.0)
     ff = ros.record('wheel_torque_feedforward', JointState)
     req = ros.record('required_friction', Float64)
     diag = ros.record('diagnostics', DiagnosticArray)
@@ -181,8 +181,8 @@ def test_contact_angles_rate_and_live_parameters(processes, ros, config_dir):
     assert status(diag)[1]['status'] == 'optimal'
 
 
-def test_bad_input_is_rejected_and_nothing_wrong_is_published(processes, ros, config_dir):
-    start(processes, config_dir)
+def test_bad_input_is_rejected_and_nothing_wrong_is_published(processes, ros, params_dir):
+    start(processes, params_dir)
     ff = ros.record('wheel_torque_feedforward', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)
     assert ros.wait_for_node('torque_optimizer', 30.0), processes.logs()
@@ -209,14 +209,14 @@ def test_bad_input_is_rejected_and_nothing_wrong_is_published(processes, ros, co
     assert all(np.all(np.isfinite(m.effort + m.position + m.velocity)) for m in ff.messages)
 
 
-def test_normal_forces_match_the_plant_on_a_slope(processes, ros, config_dir):
+def test_normal_forces_match_the_plant_on_a_slope(processes, ros, params_dir):
     """Next to the plant (sim time, sensor noise on): the rover braked on a 20 degree slope.
     No contact-angle estimator runs, so the node assumes the ground parallel to the body,
     which on a uniform slope is right."""
-    processes.start_node('plant', params_files=[config_dir / 'plant.yaml'],
+    processes.start_node('plant', params_files=[params_dir / 'plant.yaml'],
                          params={'terrain': 'slope', 'terrain_feature_x': 0.0,
                                  'terrain_slope_deg': 20.0, 'start_x': 1.0})
-    start(processes, config_dir, use_sim_time=True)
+    start(processes, params_dir, use_sim_time=True)
     ff = ros.record('wheel_torque_feedforward', JointState)
     truth = ros.record('ground_truth/contacts', JointState)
     req = ros.record('required_friction', Float64)

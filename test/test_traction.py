@@ -6,12 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from rover_control.kinematics import RoverKinematics
-from rover_control.traction import (augmented_system, body_projection, BodyVelocityEstimator,
-                                    GainSchedule, ImuReading, lq_gains, lq_gains_closed_form,
-                                    quaternion_matrix, slip_linearisation, slip_ratio,
-                                    straight_setpoints, TractionController, TractionError,
-                                    TractionParams, WheelGeometry, WheelLoop, WheelSlipModel)
+from rover_control.control.kinematics import RoverKinematics
+from rover_control.control.traction import (augmented_system, body_projection,
+                                            BodyVelocityEstimator, GainSchedule, ImuReading,
+                                            lq_gains, lq_gains_closed_form, quaternion_matrix,
+                                            slip_linearisation, slip_ratio, straight_setpoints,
+                                            TractionController, TractionError, TractionParams,
+                                            WheelGeometry, WheelLoop, WheelSlipModel)
 
 DT = 0.01   # s, the plant's control period
 

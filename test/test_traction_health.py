@@ -1,15 +1,16 @@
 """The velocity filter's health checks and the traction controller's supervisor (pure: no
-rclpy.init). The rover model of config/rover_6w.yaml, inputs made by hand at 100 Hz."""
+rclpy.init). The rover model of config/vehicles/rocker_bogie_6w.yaml, inputs made by hand at 100
+Hz."""
 
 import math
 
 import numpy as np
 import pytest
 
-from rover_control.plausibility import PhysicalBounds
-from rover_control.traction import (BIAS_LIMIT, BodyVelocityEstimator, IDLE_RATE, ImuReading,
-                                    SETTLE_TIME, straight_setpoints, supervise,
-                                    TractionController, TractionParams)
+from rover_control.control.traction import (BIAS_LIMIT, BodyVelocityEstimator, IDLE_RATE,
+                                            ImuReading, SETTLE_TIME, straight_setpoints, supervise,
+                                            TractionController, TractionParams)
+from rover_control.model.plausibility import PhysicalBounds
 
 DT = 0.01
 SPEED = 0.08

@@ -14,12 +14,12 @@ import pytest
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 
-from rover_control.geometry import load_rover
-from rover_control.traction import quaternion_matrix, slip_ratio, WheelGeometry
-from rover_control.wheel_msgs import wheel_array
+from rover_control.control.traction import quaternion_matrix, slip_ratio, WheelGeometry
+from rover_control.model.description import load_rover
+from rover_control.ros.wheel_msgs import wheel_array
 from rover_sim.plant_node import sim_time_msg
 
-MODEL = load_rover('rover_6w.yaml')
+MODEL = load_rover('rocker_bogie_6w')
 WHEELS = MODEL.wheel_names
 R = MODEL.wheel_radius
 SPEED = 0.055
@@ -47,10 +47,10 @@ def level(s) -> int:
     return s.level[0] if isinstance(s.level, bytes) else int(s.level)
 
 
-def start(processes, config_dir, **params):
+def start(processes, params_dir, **params):
     params.setdefault('use_sim_time', False)
     return processes.start_node('traction_controller',
-                                params_files=[config_dir / 'traction_controller.yaml'],
+                                params_files=[params_dir / 'traction_controller.yaml'],
                                 params=params)
 
 
@@ -91,8 +91,8 @@ class Feeder:
         self.ros.spin_for(0.01)
 
 
-def test_torques_stamps_stale_inputs_and_parameters(processes, ros, config_dir):
-    start(processes, config_dir)
+def test_torques_stamps_stale_inputs_and_parameters(processes, ros, params_dir):
+    start(processes, params_dir)
     cmd = ros.record('wheel_torque_cmd', JointState)
     slip = ros.record('slip', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)
@@ -175,20 +175,20 @@ def test_torques_stamps_stale_inputs_and_parameters(processes, ros, config_dir):
     assert ros.wait_for(lambda: status(diag)[1].get('mode') == 'speed_pi', 5.0)
 
 
-def _slope_run(processes, ros, config_dir, mode, until=10.0, window=(7.5, 10.0)):
+def _slope_run(processes, ros, params_dir, mode, until=10.0, window=(7.5, 10.0)):
     """A 45 degree slope 0.35 m ahead, friction 0.4, set-points 0.055 m/s: the front wheels
     climb onto it, and once the middle wheels reach its foot (about 7 s) the rover is stuck.
     Returns, over ``window`` (sim s): the true slip of the wheels in contact, computed from the
     plant's ground truth (base twist, contact angles) and joint_states; the node's slip
     estimates; the mean rim speed over the ground (|r omega - v|, m/s); the x progress (m)."""
     plant = processes.start_node('plant', name=f'plant_{mode}',
-                                 params_files=[config_dir / 'plant.yaml'],
+                                 params_files=[params_dir / 'plant.yaml'],
                                  params={'terrain': 'slope', 'terrain_feature_x': 0.35,
                                          'terrain_slope_deg': 45.0, 'friction': 0.4,
                                          'lockstep': True, 'real_time_factor': 0.0,
                                          'seed': 3})
     node = processes.start_node('traction_controller', name=f'traction_{mode}',
-                                params_files=[config_dir / 'traction_controller.yaml'],
+                                params_files=[params_dir / 'traction_controller.yaml'],
                                 params={'use_sim_time': True, 'mode': mode,
                                         'input_timeout': 5.0})
     js = ros.record('joint_states', JointState)
@@ -236,7 +236,7 @@ def _slope_run(processes, ros, config_dir, mode, until=10.0, window=(7.5, 10.0))
     return np.array(s_true), np.array(est), float(np.mean(excess)), float(x[-1] - x[0])
 
 
-def test_on_a_slope_lq_holds_slip_where_speed_pi_spins(processes, ros, config_dir):
+def test_on_a_slope_lq_holds_slip_where_speed_pi_spins(processes, ros, params_dir):
     """Same slope, friction, noise seed and set-points; the rover gets stuck at the foot of a 45
     degree slope with its middle wheels against it (no controller climbs it at mu 0.4). The
     speed PI spins the wheels up to the set-point (true slip 1, rim speed 0.055 m/s over the
@@ -244,8 +244,8 @@ def test_on_a_slope_lq_holds_slip_where_speed_pi_spins(processes, ros, config_di
     the IMU alone (every wheel slips), so its estimate is good to a few mm/s and the true
     slip of the held wheels, guarded by the 0.02 m/s floor, is about twice S*; the wheels
     turn a sixth as fast over the ground as the baseline's."""
-    s_pi, _, rim_pi, moved_pi = _slope_run(processes, ros, config_dir, 'speed_pi')
-    s_lq, est_lq, rim_lq, moved_lq = _slope_run(processes, ros, config_dir, 'lq')
+    s_pi, _, rim_pi, moved_pi = _slope_run(processes, ros, params_dir, 'speed_pi')
+    s_lq, est_lq, rim_lq, moved_lq = _slope_run(processes, ros, params_dir, 'lq')
     assert len(s_pi) > 600 and len(s_lq) > 600
     mean_pi, mean_lq = np.mean(np.abs(s_pi)), np.mean(np.abs(s_lq))
     print(f'at the foot of the slope: true mean |slip| speed_pi {mean_pi:.3f}, lq {mean_lq:.3f}'
@@ -261,8 +261,8 @@ def test_on_a_slope_lq_holds_slip_where_speed_pi_spins(processes, ros, config_di
 
 
 @pytest.mark.parametrize('bad', ['names', 'nan'])
-def test_bad_joint_states_stop_the_torques(processes, ros, config_dir, bad):
-    start(processes, config_dir)
+def test_bad_joint_states_stop_the_torques(processes, ros, params_dir, bad):
+    start(processes, params_dir)
     cmd = ros.record('wheel_torque_cmd', JointState)
     diag = ros.record('diagnostics', DiagnosticArray)
     assert ros.wait_for_node('traction_controller', 30.0), processes.logs()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
 
-from rover_control.wheel_msgs import observed_contact_angles, WheelArrayError
+from rover_control.ros.wheel_msgs import observed_contact_angles, WheelArrayError
 
 NAMES = ['a', 'b', 'c']
 

@@ -1,0 +1,1696 @@
+"""Slip estimation and LQ traction control of a wheeled rover (seed 002 section 6).
+
+Pure module (numpy / scipy, no rclpy): ``rover_control.nodes.traction_node`` wraps it, the
+benchmark ``rover_bench traction`` runs it against the pybullet plant in-process. Units SI (m, s,
+rad, N, N m); vectors in ``base_link`` (REP 103) unless named ``_world``. Per-wheel arrays follow
+the rover config's wheel order.
+
+What is here, and why it is built this way
+==========================================
+
+1. ``BodyVelocityEstimator``: the rover's velocity, not trusting slipping wheels. Seed 002
+   integrates its accelerometer; alone that drifts (a 0.01 m/s^2 bias is 0.05 m/s after 5 s,
+   the whole commanded speed, and the plant's white noise alone walks about 3 mm/s per
+   sqrt(s)). Here a Kalman filter integrates the gravity-compensated specific force,
+   ``dv/dt = R (f - b) + g`` (attitude R from the IMU), and is corrected per wheel by the rolling
+   constraint ``t_i . (v_b + w_b x c_i + J_i qdot) = r omega_i`` (FK-1 of
+   ``rover_control.control.kinematics``: contact point c_i, tangent t_i, joint rates qdot; where no
+   contact angle is given, the tangent is the direction of the wheel centre's own predicted
+   motion, an extended-Kalman row), and by the constraints that hold however much a wheel slips
+   along its track: no side slip (``a_i . c_dot_i = 0``) and no penetration
+   (``n_i . c_dot_i = 0``). Not trusting slipping wheels means three rules
+   (``TractionController._correct``): a wheel that slipped within ``trust_holdoff`` s (every
+   wheel a slip limiter holds, which slips on purpose) gives no rolling row; a rolling row must
+   pass a chi-square gate against the IMU-propagated prediction on the side its traction force
+   would make it slip; and an innovation of the other sign (a wheel slower than the estimate
+   while it pushes forward) cannot be slip, so it is always taken: that is how a wrong
+   estimate corrects itself. The traction force's sign comes from the wheel loop's observer
+   ``r F_t = tau - J domega/dt``. When every wheel slips, the IMU carries the estimate alone,
+   with the bias it learned while the wheels agreed, until its own uncertainty covers the
+   wheels' story (seconds at the plant's noise). State: world-frame velocity of the base_link
+   origin (3) and body-frame accelerometer bias (3).
+
+2. ``slip_ratio``: Yoshida & Hamano (seed 002 eq. (20)),
+   ``S = (r omega - v) / (r omega)`` when ``r omega > v`` (driving, S in (0, 1]) and
+   ``S = (r omega - v) / v`` when ``r omega < v`` (braking, S in [-1, 0)), taken in the
+   direction of travel so reversing works the same way; the denominator never falls below
+   ``speed_floor`` (guard near zero speed: at standstill S stays finite and small, a wheel
+   turning at rim speed ``u`` on a stuck rover reads ``u / speed_floor``, clipped to [-1, 1]).
+   ``v`` is the wheel's travelling speed along the ground, from the body velocity estimate by
+   the rigid-body transfer along the wheel's chain (``WheelGeometry``); the floor is widened by
+   twice the filter's sigma, so an uncertain standstill reads as small slip, not as braking.
+
+3. Slip dynamics of one wheel, linearised, augmented with the slip-error integral; LQ gains from
+   the continuous algebraic Riccati equation (``scipy.linalg.solve_continuous_are``), with the
+   2x2 closed form alongside (``lq_gains_closed_form``, compared in the tests); scheduled on the
+   wheel's ground speed (``GainSchedule``: the closed form on the 25-point grid, checked against
+   scipy's CARE at the reference speed on every re-design, because 50 scipy solves would stall a
+   live parameter change for up to a second).
+
+4. ``WheelLoop``: per wheel a speed PI that tracks the wheel-speed set-point, and two slip
+   limiters (driving and braking) that take over only when the slip passes its set-point; the
+   optional feedforward torque is added to the speed PI; the output is clamped to the motor
+   limit, and every integrator is kept consistent with the torque actually applied
+   (anti-windup, below). ``mode``: ``speed_pi`` (the baseline: the speed PI alone) or ``lq``.
+
+5. ``TractionController``: 1 + 2 + 4 for the whole rover, one ``step`` per joint_states sample
+   (with the IMU sample of the same period: the node waits for it), with the estimator's health
+   checks and a supervisor (below) that brakes instead of driving on a bad estimate.
+
+Estimator health and the supervisor
+-----------------------------------
+Why they are needed. The slip limiters hold each wheel near the ground speed the filter
+estimates, so the wheels follow the estimate: an estimate that is wrong in a way that looks
+like slip drives the rover at the wrong speed, and what the wheels then say is refused as slip
+(the one-sided gate) or not asked (``trust_holdoff``, judged against that estimate), so
+nothing corrects it. One IMU sample of 1e12 m/s^2 (finite, so it got through) put the estimate
+at -3e8 m/s with a 1 mm/s sigma; the rover drove 59 m in 20 s with no command, every motor at
+its limit. Inputs are now validated by physics before they get here
+(``rover_control.model.plausibility``), and the filter checks itself every tick:
+
+* innovation gate of the IMU (``BodyVelocityEstimator.predict``): a sample whose acceleration
+  ``|R (f - b) + g|`` exceeds what the motors can give (``PhysicalBounds.acceleration``,
+  23.6 m/s^2 here) is not integrated; the velocity change it claims goes into the covariance,
+  and the estimate settles again (below), so the wheels decide;
+* plausibility (``BodyVelocityEstimator.problem``): state and covariance finite, covariance
+  positive definite, speed within ``PhysicalBounds.speed``, accelerometer bias within
+  ``BIAS_LIMIT`` (1 m/s^2: 0.1 g, beyond any MEMS bias and the 6 deg attitude error the bias
+  state could absorb);
+* innovation gate of the state (``TractionController._correct``): every wheel's rolling
+  constraint fails the chi-square gate against the corrected estimate, by more than
+  ``DISAGREE_SPEED``, with no traction force to explain it, and all tell the same story (one
+  sign, similar sizes: the signature of an estimate off by a velocity; terrain, slip and the
+  contact model make some wheels disagree, or disagree with each other: on the demo course
+  both wheels of a pair against the step face disagree alike). Lasting ``DOUBT_TIME`` (three
+  ticks in a row at 100 Hz: a contact shock, or an IMU sample a period late, lasts one), the
+  estimate is in doubt (the supervisor brakes; the held wheels re-anchor it, below); it is
+  reset if that lasts ``disagreement_time`` s. A wheel can only slip the way it pushes
+  (``r F_t`` above ``TORQUE_DEADBAND`` with the innovation's sign), so a wheel that does not
+  push and disagrees says the estimate is wrong (so do wheels taken out as slipping: that
+  judgement was made against the estimate). Genuine all-wheel slip (stuck, every wheel
+  pushing) is explained and left to the IMU, as designed above. Held wheels do not slip (none
+  is explained then); otherwise nothing is judged while the traction-torque observer warms
+  up after a reset of the wheel loop.
+* held wheels: while the plant holds the wheels (the supervisor braked the last tick) the
+  rover stands unless it skids, so every wheel row is taken ungated: a braked rover's
+  estimate stays on the wheels it stands on instead of drifting off on the IMU because an
+  overconfident gate refuses them.
+
+A state that fails is reset from the sensors still trusted (``_reset_estimate``): velocity
+zero with the start-up uncertainty and the slip history forgotten, so the next correction takes
+every wheel's rows; the validated IMU attitude and gyro stay in use. The estimate then
+*settles*: until its sigma is below ``settled_sigma`` and the wheels have agreed with it for
+``SETTLE_TIME`` (0.1 s: an IMU still bad shows again within it) nothing is driven on it, and
+no wheel is judged to slip against it (the held wheels are what re-anchors it). At start-up or
+after a restart the sigma alone decides.
+
+``supervise`` decides each tick, before the wheel loop, whether to brake (the plant's brake
+request: wheels held at zero speed): while the estimate settles (after a reset, a restart or
+start-up), while the node's required inputs are not to be trusted (a joint_states, imu or
+wheel_setpoints message rejected within ``rejection_hold``), and whenever the set-points are
+all zero (``IDLE_RATE``: no command, or it timed out): idle means brake, whatever the estimator
+says. While braking the estimator keeps running (the held wheels are then good evidence: the
+rover stands), and the wheel loop is reset, so no integrator winds up against the brake and
+driving resumes from a clean loop on the first tick nothing holds it.
+
+Slip dynamics (seed 002 eq. (18)-(22), derived again because the OCR is garbled)
+------------------------------------------------------------------------------
+One wheel of radius ``r`` and spin inertia ``J`` (wheel plus reflected rotor) carries a share
+``m`` of the rover's mass at ground speed ``v`` and turns at ``omega``::
+
+    m dv/dt = F_t - F_load            J domega/dt = tau - r F_t          F_t = F_z mu(S)
+
+``F_load`` (grade, the rest of the rover) is what the paper leaves out; it is unknown, as is
+``mu``, and the integral action below removes both. Driving (``r omega > v > 0``):
+``S = 1 - v / (r omega)`` and, with ``r omega = v / (1 - S)``,
+
+    dS/dt = (1/v) [ (1-S)^2 r tau / J - (1-S) ((1-S) r^2/J + 1/m) F_t + (1-S) F_load / m ]
+
+Braking (``v > r omega >= 0``): ``S = r omega / v - 1`` and
+
+    dS/dt = (1/v) [ r tau / J - (r^2/J + (1+S)/m) F_t + (1+S) F_load / m ]
+
+(the paper's eq. (21) is the braking line with ``F_load = 0``). ``v`` is treated as a parameter
+(the whole rover's inertia is behind it; the slip loop is much faster than the rover's speed
+changes). Linearised about an equilibrium ``(S*, tau*)`` at steady speed (``F_t* = F_load``):
+
+    d(S - S*)/dt = a(v) (S - S*) + b(v) (tau - tau*)                             (22)
+
+    driving:  b = (1-S*)^2 r / (J v),   a = -(1/v) ((1-S*)^2 r^2/J + (1-S*)/m) F_z mu'(S*)
+    braking:  b = r / (J v),            a = -(1/v) (r^2/J + (1+S*)/m) F_z mu'(S*)
+
+(checked against a finite difference of the full equations in the tests).
+
+Which friction law the linearisation assumes. ``mu'(S*)`` is the slope of the friction curve at
+the set-point: the parameter ``friction_slope``. The paper's smooth curve (rising to a peak, then
+falling) has ``mu' > 0`` below the peak (``a < 0``: slip settles by itself) and ``mu' < 0`` past
+it (``a > 0``: the unstable spin-up the controller must prevent). The default is
+``friction_slope = 0``: Coulomb friction while sliding, which is what pybullet's contact is
+(traction ``mu N`` whatever the slip, any traction up to ``mu N`` while sticking). Then ``a = 0``:
+a sliding wheel's slip is a pure integrator of the torque excess ``tau - tau*`` with
+``tau* = r mu N``, the slowest open loop of the family, so gains designed for it keep their
+margin on any rising curve (a more negative ``a`` only adds damping).
+
+How it behaves on pybullet's Coulomb contact. Below the friction limit the wheel sticks: ``S``
+stays at 0 whatever the torque (``b`` is effectively 0), the slip limiters are idle and the speed
+PI drives the wheel. When the torque exceeds ``r mu N`` the wheel breaks away, ``S`` rises at
+``b (tau - tau*)``, the limiter engages at ``S*`` and holds the wheel just above its ground speed,
+``r omega = v / (1 - S*)``, instead of letting it spin up to the speed set-point. What this buys
+on a Coulomb contact: the same traction (``mu N`` for any slip > 0) at a fraction of the wheel
+speed: less slip, less energy, no wound-up speed loop when grip returns. What it cannot buy: a
+lower friction at which a quasi-static rover holds a grade. On a uniform 30 deg slope no torque
+distribution gets past ``mu = tan 30 deg = 0.577``; on a rising-then-falling ``mu(S)`` curve (seed
+002's Visual Nastran simulation) holding the peak slip gives more traction than spinning at
+``S = 1``; on pybullet's flat-topped law it does not.
+
+LQ design with integral action (seed 002 eq. (24)-(27))
+-------------------------------------------------------
+State ``x = (e, z)`` with ``e = S - S*`` and ``z = integral of e dt`` (the integrator removes the
+steady error due to the unknown ``mu``, ``F_z`` and ``F_load``); input ``u = tau - tau*``::
+
+    dx/dt = A x + B u,   A = [[a, 0], [1, 0]],   B = [[b], [0]]
+    J = int (x' Q x + R u^2) dt,   Q = diag(q_slip, q_integral)
+    A'P + PA - P B R^-1 B' P + Q = 0,   K = R^-1 B' P,   u = -K x
+
+Closed form of this 2x2 Riccati equation (``beta = b^2 / R``; ``P = [[p1, p2], [p2, p3]]``)::
+
+    (2,2)  q2 - beta p2^2 = 0                  ->  p2 = sqrt(q2 R) / |b|
+    (1,1)  2 (a p1 + p2) - beta p1^2 + q1 = 0   ->  p1 = (a + sqrt(a^2 + beta (q1 + 2 p2))) / beta
+    (1,2)  a p2 + p3 - beta p1 p2 = 0           ->  p3 = p2 (beta p1 - a)
+    K1 = b p1 / R = (a + sqrt(a^2 + beta q1 + 2 |b| sqrt(q2 / R))) / b
+    K2 = b p2 / R = sign(b) sqrt(q2 / R)
+
+(the paper's ``K_2 = (Q_22 / R)^(1/2)``). The closed loop is
+``s^2 + (b K1 - a) s + b K2 = 0``: stable for ``q2 > 0``.
+
+Gain scheduling on speed. ``b`` grows as ``1/v``, so fixed weights would make the slip loop
+faster the slower the rover (its natural frequency goes as ``1/sqrt(v)``) until the 100 Hz
+sampling breaks it. The paper's weights are speed dependent (``Q(v)``); here
+``Q(v) = Q (v / v_ref)^2`` with ``v_ref = reference_speed``, which for ``a = 0`` keeps the closed
+loop's poles where they are at ``v_ref`` (the gains then scale with ``v``). The defaults put
+them at about 15 rad/s, damping 0.8, for this rover's J (the tests check the sampled loop at
+100 Hz over the whole schedule). The Riccati equation is solved on a grid of speeds from
+``speed_floor`` to ``max_schedule_speed`` (closed form, checked against scipy's CARE) and the
+gains interpolated; the wheel's estimated ground speed (at least ``speed_floor``) selects them.
+
+The wheel loop, and anti-windup that is right when the motor saturates
+-----------------------------------------------------------------------
+In the direction of travel (``d = +1`` forward, ``-1`` reverse; ``'`` marks quantities multiplied
+by ``d``)::
+
+    tau_spd   = tau_ff + kp (omega_sp - omega) + I                 speed PI (both modes)
+    tau_hi'   = tau_obs' - K1 (S - S*)   - K2 z_hi                 driving-slip limiter (lq)
+    tau_lo'   = tau_obs' - K1b (S + S_b*) - K2b z_lo                braking-slip limiter (lq)
+    tau'      = max(tau_lo', min(tau_hi', tau_spd'))               selector
+    tau_a     = clip(tau, -limit, +limit)                          what the motor gets
+
+``tau*``, the operating point of the linearisation, is the traction torque the wheel transmits
+now, from a disturbance observer on the wheel's own dynamics (as in Hori's maximum transmissible
+torque estimation): ``tau_obs = r F_t = tau_a - J domega/dt`` over the last period, low-passed
+(``observer_time``). On a sliding Coulomb wheel that is ``r mu N``, exactly the equilibrium torque
+the paper's integral would otherwise have to find from zero; the integral ``z`` only removes what
+the observer misses (``J`` error, the wheel's share of the rover's acceleration).
+
+Engaging and releasing. A limiter engages when its slip passes the set-point (``S >= S*``
+driving, ``S <= -S_b*`` braking), with ``z = 0``: the torque drops to the observed traction
+torque at once, because the excess above it is exactly what is spinning the wheel up. It releases
+when the speed PI asks for less than the limit (the limit no longer binds) or when the wheel grips
+again (``|S|`` below ``RELEASE_FRACTION`` of its set-point): a sticking wheel's slip carries no
+information about its torque (``b = 0``), so only the speed loop can drive it, which is why the
+structure is a selector and not the LQ law alone.
+
+Anti-windup by back-calculation against the applied torque ``tau_a``, so it is right both when
+the selector hands control to the other loop and when the motor saturates: each acting loop's
+integrator is driven by ``(tau_a - tau_loop) / T_t`` besides its error::
+
+    dI/dt  = ki (omega_sp - omega) + (tau_a - tau_spd) / T_t
+    dz/dt  = e - (tau_a' - tau_lim') / (K2 T_t)
+
+so no integrator runs away while its loop is not the one acting (its output stays within ``T_t``
+of the applied torque), and torque returns at once when the demand falls back inside the limit.
+``T_t = tracking_time``, never below the control period.
+
+Integral action in the space that moves the rover
+---------------------------------------------------
+A rigid rover whose wheels neither slip nor side-slip has one free motion at a time: the one its
+steering is set for (every wheel's axle through one instantaneous centre of rotation; with the
+steering straight, straight ahead). Along it the wheels turn at rates ``omega = g s`` (``s`` its
+speed, ``g`` the wheel rates per unit speed: exactly the direction of the kinematics node's
+set-point vector ``omega_sp``, which is computed for that motion). By virtual work the wheel
+torques drive it only through ``f = g' tau`` (``f s = tau . omega``); the other ``n - 1``
+directions of torque move nothing the rover is free to do: they push the wheels against each
+other through the chassis, against the ground's side and rolling constraints (yaw with the
+steering straight is such a direction too: the side friction of the front and rear wheels holds
+it). Six independent integrators ``dI_i/dt = ki e_i`` see speed errors ``e = g s_e`` that are
+equal on every wheel once the rover rolls rigidly again, so whatever their differences wound up
+to in a transient (a wheel climbing a step, a slope, a slipping wheel) they keep for ever: after
+a 5 cm step on flat ground the plant showed front -0.25 N m, middle +0.14, rear +0.12 on each
+side at constant speed (the integrator fight), energy spent on nothing.
+
+So the speed PI's integral is split into a common part, the body demand along the motion, and a
+per-wheel part::
+
+    W = diag(w_i)   load shares: the torque optimiser's predicted normal forces with the
+                    feedforward, else equal
+    D = W g (g' W g)^-1     a demand f along the motion -> torques, g' D f = f, with the least
+                            sum tau_i^2 / w_i (torque in proportion to load: equal friction use)
+    Pi = D g'               projection: the same drive along the motion, shared by load
+    u  = dt (ki e + (tau_a - tau_spd) / T_t)             the old per-wheel integrator's increment
+    I_c <- Pi (I_c + u)                                   common part: drives the rover
+    I_d <- (I_d + I_c_old + u - I_c) exp(-dt / T_leak)    per-wheel part, g' I_d = 0: leaks
+    tau_spd = tau_ff + kp e + I_c + I_d
+
+``g = omega_sp`` (``body_map``); with the set-points at zero, the contact tangents' forward
+components (straight ahead). ``I_c + I_d`` evolves exactly as the old per-wheel integral but for
+the leak, and the leak acts only on torque that does not drive the motion (``g' (I - Pi) = 0``),
+so it changes neither the drive nor the speed: the body demand keeps full integral action (zero
+steady speed error, the same anti-windup), while the push-pull part decays with
+``T_leak = integral_leak_time``. In a transient the per-wheel part is still an integrator on the
+time scale of ``T_leak`` (it shifts torque to a wheel that needs more than its load share, e.g.
+at a step face); in a steady state it holds only what a persistent wheel-specific speed error
+sustains. ``I_c`` is re-projected each tick, so it follows the loads and the motion direction,
+and what a new projection leaves out goes to ``I_d`` (the total is kept). With one wheel, or
+speed errors along the motion, this is the old per-wheel PI.
+
+Feedforward (the torque optimiser's ``wheel_torque_feedforward``, with ``use_feedforward``) is
+added to the speed PI: it is the optimiser's prediction of the torque each wheel needs, so the
+speed PI's integrator only supplies its error. The slip limiters' operating point stays the
+observed traction torque (measured, so better than any prediction of the friction).
+"""
+
+from __future__ import annotations
+
+from bisect import bisect_right
+from dataclasses import dataclass, field
+import math
+from typing import Mapping, Optional
+
+import numpy as np
+from scipy.linalg import solve_continuous_are
+
+from rover_control.model.description import RoverModel
+from rover_control.model.plausibility import PhysicalBounds
+from rover_control.model.settings import check, setting
+from rover_control.model.spatial import (cross, cross_each,
+                                         quaternion_matrix as spatial_quaternion_matrix,
+                                         SpatialError)
+from rover_control.model.tree import TreeWalk
+
+GRAVITY = 9.81                   # m/s^2
+MODES = ('speed_pi', 'lq')
+KNOWN_ANGLE_SIGMA = 0.05     # rad, assumed error of a given contact angle
+UNKNOWN_ANGLE_SIGMA = 0.5    # rad, of the ground-parallel-to-the-body fallback
+TORQUE_DEADBAND = 0.02       # N m: below this a wheel's traction says nothing about its slip
+RELEASE_FRACTION = 0.5   # a slip limiter lets go when |S| falls below this share of its set-point
+OBSERVER_WARMUP = 3      # ticks before the traction-torque observer is used
+MOTION_RATE = 1e-3       # rad/s: rms wheel set-point below which the motion is taken straight
+IDLE_RATE = 1e-3         # rad/s: every set-point at most this is no command: brake
+BIAS_LIMIT = 1.0         # m/s^2, largest plausible accelerometer bias estimate (module docstring)
+# s of the wheels disagreeing with the estimate before it is in doubt: a contact shock, or an
+# IMU sample a period late, makes them disagree for a tick or two
+DOUBT_TIME = 0.02
+# s the wheels must then agree with a reset or doubted estimate before it is driven on: long
+# enough for an IMU still bad to show again (the bias it pushes in passes BIAS_LIMIT)
+SETTLE_TIME = 0.1
+# m/s: the wheels disagree with the estimate only beyond this. On the demo course the
+# estimate lagged or led the wheels by up to 0.03 m/s at every wheel alike as the rover
+# started from rest; one 15 m/s^2 glitch makes 0.15 m/s of it.
+DISAGREE_SPEED = 0.05
+_EPS = 1e-12
+_DIAG6 = np.arange(6)
+
+
+class TractionError(ValueError):
+    """A traction setting or input is invalid; the message says which and why."""
+
+
+# --------------------------------------------------------------------------------------------
+# Parameters
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TractionParams:
+    """Every tunable number of the traction controller: each field is the traction_controller
+    node's parameter of that name (``rover_control.model.settings``).
+
+    ``validated()`` returns self or raises TractionError naming the first bad field.
+    """
+
+    mode: str = setting('lq', 'speed_pi: per-wheel speed PI (baseline); lq: with LQ slip '
+                        'limiters', choices=MODES)
+    use_feedforward: bool = setting(False, 'add wheel_torque_feedforward (torque optimiser) to '
+                                    'the speed loop when fresh')
+    slip_setpoint: float = setting(0.2, 'driving slip S* the limiter holds a slipping wheel at',
+                                   '', 0.02, 0.8)
+    brake_slip_setpoint: float = setting(0.2, 'braking slip magnitude the limiter allows', '',
+                                         0.02, 0.8)
+    q_slip: float = setting(0.008, 'LQ weight Q11 on the slip error at reference_speed', '',
+                            0.0, 1e6)
+    q_integral: float = setting(3.3, 'LQ weight Q22 on the slip-error integral at '
+                                'reference_speed', '1/s^2', 1e-9, 1e6)
+    r_torque: float = setting(1.0, 'LQ weight R on the torque deviation', '1/(N m)^2',
+                              1e-6, 1e6)
+    friction_slope: float = setting(0.0, "slope mu'(S*) of the friction law the linearisation "
+                                    'assumes (0 = Coulomb, as in pybullet)', '', 0.0, 100.0)
+    reference_speed: float = setting(0.055, 'speed at which the Q weights apply (Q scales with '
+                                     '(v/v_ref)^2)', 'm/s', 0.005, 2.0)
+    speed_kp: float = setting(0.2, 'wheel speed PI proportional gain', 'N m s/rad', 0.0, 1.0)
+    speed_ki: float = setting(1.0, 'wheel speed PI integral gain', 'N m/rad', 0.0, 20.0)
+    integral_leak_time: float = setting(1.0, "decay time of the speed integral's push-pull part "
+                                        '(torque that moves nothing); the body-space part keeps '
+                                        'full integral action', 's', 0.01, 1e6)
+    # the node narrows the range to its vehicle's motor limit (TORQUE_LIMIT_RANGE)
+    torque_limit: float = setting(3.0, 'motor torque clamp (at most the vehicle file limit)',
+                                  'N m', 0.0, 100.0)
+    tracking_time: float = setting(0.05, 'anti-windup back-calculation time constant', 's',
+                                   1e-3, 10.0)
+    observer_time: float = setting(0.02, 'low-pass of the traction-torque observer', 's',
+                                   0.0, 1.0)
+    speed_floor: float = setting(0.02, 'slip-ratio denominator floor and lowest gain-schedule '
+                                 'speed', 'm/s', 1e-3, 0.5)
+    max_schedule_speed: float = setting(1.0, 'highest gain-schedule speed', 'm/s', 0.01, 10.0)
+    accel_noise: float = setting(0.03, 'velocity filter: IMU specific-force noise per sample',
+                                 'm/s^2', 1e-4, 10.0)
+    accel_bias_walk: float = setting(2e-4, 'velocity filter: accelerometer bias random walk',
+                                     'm/s^2/sqrt(s)', 0.0, 1.0)
+    wheel_speed_noise: float = setting(0.002, 'velocity filter: rolling-constraint noise',
+                                       'm/s', 1e-5, 1.0)
+    slip_gate: float = setting(9.0, 'velocity filter: chi-square gate of a wheel row', '',
+                               1.0, 1e4)
+    trust_slip: float = setting(0.1, 'velocity filter: |S| above which a wheel is not trusted',
+                                '', 0.01, 1.0)
+    trust_holdoff: float = setting(0.5, 'velocity filter: time a wheel stays untrusted after '
+                                   'slipping', 's', 0.0, 10.0)
+    input_timeout: float = setting(0.2, 'wheel_setpoints / imu / joint_states older than this '
+                                   'stop the torques', 's', 0.01, 10.0)
+    rejection_hold: float = setting(0.2, 'brake this long (data time) after a rejected '
+                                    'joint_states, imu or wheel_setpoints message', 's',
+                                    0.0, 10.0)
+    disagreement_time: float = setting(0.25, 'velocity filter: reset it when every wheel '
+                                       'disagrees with it alike, with no traction force to '
+                                       'explain it, this long', 's', 0.01, 10.0)
+    settled_sigma: float = setting(0.02, 'velocity filter: after a reset, brake until its '
+                                   '1-sigma is below this', 'm/s', 1e-4, 1.0)
+
+    def validated(self) -> 'TractionParams':
+        check(self, TractionError)
+        if self.speed_floor >= self.max_schedule_speed:
+            raise TractionError('speed_floor must be below max_schedule_speed')
+        return self
+
+
+@dataclass(frozen=True)
+class WheelSlipModel:
+    """The single-wheel model of the slip dynamics: radius (m), spin inertia J (kg m^2), the
+    mass the wheel carries (kg), its nominal normal force (N)."""
+
+    radius: float
+    inertia: float
+    mass: float
+    normal_force: float
+
+    @classmethod
+    def from_rover(cls, model: RoverModel) -> 'WheelSlipModel':
+        """Wheel radius and spin inertia (about its axle) from the description; each wheel
+        carries an equal share of the rover's weight."""
+        wheel = model.wheels[0]
+        link = model.links[wheel.link]
+        axis = np.asarray(model.joints[wheel.joint].axis, dtype=float)
+        inertia = float(axis @ link.inertial.inertia @ axis)
+        n = len(model.wheels)
+        mass = model.total_mass / n
+        return cls(radius=float(model.wheel_radius), inertia=inertia, mass=mass,
+                   normal_force=mass * GRAVITY)
+
+
+# --------------------------------------------------------------------------------------------
+# Slip ratio
+# --------------------------------------------------------------------------------------------
+
+def slip_ratio(rim_speed, ground_speed, speed_floor: float = 0.01) -> np.ndarray:
+    """Yoshida & Hamano slip ratio (seed 002 eq. (20)), in the direction of travel.
+
+    Args:
+        rim_speed: r * omega, m/s (array or scalar), + forward.
+        ground_speed: the wheel's travelling speed along the ground, m/s, + forward.
+        speed_floor: m/s > 0, the smallest denominator (guard near zero speed).
+    Returns:
+        S in [-1, 1]: (x - v) / x when driving (|x| > |v|), (x - v) / v when braking, both
+        taken in the direction of the larger of the two speeds, so reverse driving gives the
+        same signs; never NaN for finite inputs.
+
+    Example::
+
+        >>> slip_ratio([0.1, 0.05, 0.0], [0.05, 0.1, 0.0])
+        array([ 0.5, -0.5,  0. ])
+    """
+    if not speed_floor > 0:
+        raise TractionError(f'speed_floor must be > 0, got {speed_floor}')
+    x = np.asarray(rim_speed, dtype=float)
+    v = np.asarray(ground_speed, dtype=float)
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+        raise TractionError('slip_ratio needs finite speeds')
+    return _slip_and_direction(x, v, speed_floor)[0]
+
+
+# --------------------------------------------------------------------------------------------
+# Slip dynamics and LQ design
+# --------------------------------------------------------------------------------------------
+
+def slip_linearisation(speed: float, slip: float, wheel: WheelSlipModel,
+                       friction_slope: float = 0.0,
+                       normal_force: Optional[float] = None) -> tuple:
+    """(a, b) of the linearised slip dynamics dS/dt = a (S - S*) + b (tau - tau*), eq. (22).
+
+    Args:
+        speed: ground speed magnitude, m/s > 0 (the schedule variable).
+        slip: the equilibrium slip S* (> 0 driving, < 0 braking).
+        wheel: WheelSlipModel.
+        friction_slope: mu'(S*) of the assumed friction law (0: Coulomb while sliding).
+        normal_force: N; default the wheel model's nominal share.
+    Returns:
+        a (1/s), b (1/(N m s)).
+    """
+    if not speed > 0:
+        raise TractionError(f'speed must be > 0 for the slip linearisation, got {speed}')
+    if not -1.0 < slip < 1.0:
+        raise TractionError(f'equilibrium slip must lie in (-1, 1), got {slip}')
+    r, j, m = wheel.radius, wheel.inertia, wheel.mass
+    fz = wheel.normal_force if normal_force is None else float(normal_force)
+    if slip >= 0.0:
+        kappa = (1.0 - slip) ** 2 * r * r / j + (1.0 - slip) / m
+        b = (1.0 - slip) ** 2 * r / (j * speed)
+    else:
+        kappa = r * r / j + (1.0 + slip) / m
+        b = r / (j * speed)
+    a = -kappa * fz * friction_slope / speed
+    return a, b
+
+
+def augmented_system(a: float, b: float) -> tuple:
+    """(A, B) of the slip error augmented with its integral: x = (S - S*, int (S - S*) dt)."""
+    return np.array([[a, 0.0], [1.0, 0.0]]), np.array([[b], [0.0]])
+
+
+def _weights(q_slip, q_integral, r_torque):
+    if not (q_slip >= 0.0 and q_integral > 0.0 and r_torque > 0.0):
+        raise TractionError('LQ weights need q_slip >= 0, q_integral > 0, r_torque > 0; got '
+                            f'{q_slip}, {q_integral}, {r_torque}')
+    return np.diag([float(q_slip), float(q_integral)]), np.array([[float(r_torque)]])
+
+
+def lq_gains(a: float, b: float, q_slip: float, q_integral: float, r_torque: float) -> tuple:
+    """LQ gains of the augmented slip dynamics from scipy's continuous ARE.
+
+    Returns:
+        (K (2,), P (2, 2)): tau - tau* = -K @ (S - S*, z), P the Riccati solution.
+    """
+    if not (math.isfinite(a) and math.isfinite(b) and b != 0.0):
+        raise TractionError(f'need finite a and nonzero finite b, got a={a}, b={b}')
+    A, B = augmented_system(a, b)
+    Q, R = _weights(q_slip, q_integral, r_torque)
+    P = solve_continuous_are(A, B, Q, R)
+    K = np.linalg.solve(R, B.T @ P).reshape(-1)
+    return K, P
+
+
+def lq_gains_closed_form(a: float, b: float, q_slip: float, q_integral: float,
+                         r_torque: float) -> tuple:
+    """The same (K, P) from the 2x2 closed form in the module docstring (no solver)."""
+    _weights(q_slip, q_integral, r_torque)
+    if not (math.isfinite(a) and math.isfinite(b) and b != 0.0):
+        raise TractionError(f'need finite a and nonzero finite b, got a={a}, b={b}')
+    beta = b * b / r_torque
+    p2 = math.sqrt(q_integral * r_torque) / abs(b)
+    root = math.sqrt(a * a + beta * (q_slip + 2.0 * p2))
+    p1 = (a + root) / beta
+    p3 = p2 * (beta * p1 - a)
+    P = np.array([[p1, p2], [p2, p3]])
+    K = np.array([b * p1, b * p2]) / r_torque
+    return K, P
+
+
+@dataclass(frozen=True)
+class Gains:
+    """LQ gains at one speed: driving (k1, k2) and braking (k1b, k2b) limiters."""
+
+    k1: float
+    k2: float
+    k1b: float
+    k2b: float
+
+
+class GainSchedule:
+    """K(v) for the driving and braking slip limiters on a log-spaced grid of ground speeds.
+
+    The weights follow Q(v) = Q (v / reference_speed)^2 (see the module docstring) and the
+    Riccati equation is solved at every grid speed; ``gains(v)`` interpolates linearly in v,
+    clamping v to the grid.
+
+    solver: 'care' solves every grid point with scipy's ``solve_continuous_are``; the default
+    'closed_form' uses the 2x2 closed form there (equal to scipy's to 1e-8, see the tests) and
+    checks it against scipy's CARE at ``reference_speed`` here, raising TractionError if they
+    disagree. The reason: scipy takes 5-20 ms per solve, so 50 of them would stall a live
+    parameter change by up to a second of the 100 Hz loop; the closed form takes microseconds.
+    """
+
+    def __init__(self, params: TractionParams, wheel: WheelSlipModel,
+                 normal_force: Optional[float] = None, points: int = 25,
+                 solver: str = 'closed_form'):
+        if solver not in ('closed_form', 'care'):
+            raise TractionError(f"solver must be 'closed_form' or 'care', got {solver!r}")
+        p = params.validated()
+        self.params = p
+        self.wheel = wheel
+        self.normal_force = normal_force
+        self.speeds = np.geomspace(p.speed_floor, p.max_schedule_speed, points)
+        design = lq_gains if solver == 'care' else lq_gains_closed_form
+        self.table = np.array([self._design(v, design) for v in self.speeds])  # k1 k2 k1b k2b
+        self._columns = tuple(self.table[:, c].copy() for c in range(4))
+        self._speed_list = self.speeds.tolist()
+        self._rows = [tuple(row) for row in self.table.tolist()]
+        if solver == 'closed_form':
+            check = self._design(p.reference_speed, lq_gains)
+            ours = self._design(p.reference_speed, lq_gains_closed_form)
+            if not np.allclose(ours, check, rtol=1e-6, atol=1e-12):
+                raise TractionError(f'closed-form LQ gains {ours} differ from scipy CARE {check}')
+
+    def _design(self, v: float, design) -> list:
+        p = self.params
+        scale = (v / p.reference_speed) ** 2
+        row = []
+        for slip in (p.slip_setpoint, -p.brake_slip_setpoint):
+            a, b = slip_linearisation(v, slip, self.wheel, p.friction_slope, self.normal_force)
+            k, _ = design(a, b, p.q_slip * scale, p.q_integral * scale, p.r_torque)
+            row.extend(k)
+        return row
+
+    def gains(self, speed) -> np.ndarray:
+        """(n, 4) gains (k1, k2, k1b, k2b) at ground speeds ``speed`` (m/s, any sign)."""
+        return np.stack(self.gain_columns(np.atleast_1d(np.asarray(speed, dtype=float))),
+                        axis=-1)
+
+    def gains_at(self, speed: float) -> tuple:
+        """(k1, k2, k1b, k2b) at one ground speed (m/s, any sign), as ``gain_columns``
+        (np.interp's formula, the same floats) for a plain float: the wheel loop's path."""
+        x = abs(speed)
+        xs, rows = self._speed_list, self._rows
+        if x <= xs[0]:
+            return rows[0]
+        if x >= xs[-1]:
+            return rows[-1]
+        j = bisect_right(xs, x) - 1          # xs[j] <= x < xs[j + 1]
+        x0 = xs[j]
+        if x0 == x:
+            return rows[j]
+        dx = xs[j + 1] - x0
+        return tuple((hi - lo) / dx * (x - x0) + lo for lo, hi in zip(rows[j], rows[j + 1]))
+
+    def gain_columns(self, speed: np.ndarray) -> tuple:
+        """(k1, k2, k1b, k2b), each (n,), at ground speeds ``speed`` (m/s array, any sign);
+        np.interp holds the end values beyond the grid (the clamp)."""
+        v = np.abs(speed)
+        return tuple(np.interp(v, self.speeds, col) for col in self._columns)
+
+    def closed_loop_matrix(self, speed: float, braking: bool = False) -> np.ndarray:
+        """A - B K (2x2) of the linearised slip loop at ``speed`` for the assumed law."""
+        p = self.params
+        g = self.gains(speed)[0]
+        k = g[2:] if braking else g[:2]
+        slip = -p.brake_slip_setpoint if braking else p.slip_setpoint
+        v = float(np.clip(abs(speed), self.speeds[0], self.speeds[-1]))
+        a, b = slip_linearisation(v, slip, self.wheel, p.friction_slope, self.normal_force)
+        A, B = augmented_system(a, b)
+        return A - B @ k.reshape(1, 2)
+
+
+# --------------------------------------------------------------------------------------------
+# The wheel loop: speed PI + slip limiters, anti-windup, motor clamp
+# --------------------------------------------------------------------------------------------
+
+def _slip_and_direction(rim_speed: np.ndarray, ground_speed: np.ndarray, floor: float):
+    """(S, d): slip_ratio of finite arrays and the direction of travel it is taken in (+1 /
+    -1)."""
+    ax, av = np.abs(rim_speed), np.abs(ground_speed)
+    lead = np.where(ax >= av, rim_speed, ground_speed)
+    direction = np.where(lead < 0.0, -1.0, 1.0)
+    denom = np.maximum(np.maximum(ax, av), floor)
+    return np.clip(direction * (rim_speed - ground_speed) / denom, -1.0, 1.0), direction
+
+
+@dataclass
+class WheelLoopOutput:
+    """One tick of the wheel loop, per wheel.
+
+    torque: applied (clamped) torque, N m. request: before the clamp, N m. slip: S (-).
+    limited: +1 where the driving-slip limiter sets the torque, -1 the braking one, 0 the
+    speed PI. saturated: the request exceeded the torque limit. direction: +1 / -1, the
+    direction of travel S is taken in.
+    """
+
+    torque: np.ndarray
+    request: np.ndarray
+    slip: np.ndarray
+    limited: np.ndarray
+    saturated: np.ndarray
+    direction: np.ndarray
+
+
+class WheelLoop:
+    """Per-wheel torque from wheel-speed set-points, slip, optional feedforward (see the module
+    docstring: speed PI, traction-torque observer, driving and braking slip limiters,
+    selector, back-calculation anti-windup).
+
+    Args:
+        n: number of wheels.
+        params: TractionParams (mode, gains, set-points, limits).
+        wheel: WheelSlipModel (radius, inertia, mass share, normal force) for the LQ design.
+    """
+
+    def __init__(self, n: int, params: TractionParams, wheel: WheelSlipModel):
+        if n < 1:
+            raise TractionError(f'need at least one wheel, got {n}')
+        self.n = n
+        self.wheel = wheel
+        self.params = params.validated()
+        self.schedule = GainSchedule(self.params, wheel)
+        self.reset()
+
+    def configure(self, params: TractionParams):
+        """New parameters; re-designs the gain schedule (integrator states are kept)."""
+        self.params = params.validated()
+        self.schedule = GainSchedule(self.params, self.wheel)
+        if self.params.mode != 'lq':
+            self._active_hi[:] = False
+            self._active_lo[:] = False
+
+    def reset(self):
+        """Zero every integrator and release the limiters."""
+        n = self.n
+        self._i_common = np.zeros(n)      # speed PI integral, body-space part, N m
+        self._i_wheel = np.zeros(n)       # speed PI integral, push-pull part (leaks), N m
+        self._z_hi = np.zeros(n)          # driving limiter slip-error integral, s
+        self._z_lo = np.zeros(n)          # braking limiter slip-error integral, s
+        self._active_hi = np.zeros(n, dtype=bool)
+        self._active_lo = np.zeros(n, dtype=bool)
+        self._direction = np.ones(n)
+        self._applied = np.zeros(n)       # torque applied the tick before, N m
+        self._omega = None                # wheel rates of the tick before, rad/s
+        self.traction_torque = np.zeros(n)   # observed r F_t, N m
+        self._observed = 0                # observer updates since the reset
+
+    @property
+    def observer_ready(self) -> bool:
+        """The traction-torque observer has settled since the last reset (OBSERVER_WARMUP)."""
+        return self._observed >= OBSERVER_WARMUP
+
+    @property
+    def applied(self) -> np.ndarray:
+        """The torque applied on the last tick, N m."""
+        return self._applied.copy()
+
+    @property
+    def integral(self) -> np.ndarray:
+        """(n,) the speed PI's integral per wheel, N m: common (body-space) + per-wheel part."""
+        return self._i_common + self._i_wheel
+
+    @property
+    def integral_parts(self) -> tuple:
+        """(common, per-wheel) parts of the speed integral, (n,) N m each (module docstring)."""
+        return self._i_common.copy(), self._i_wheel.copy()
+
+    def _observe(self, dt: float, omega: np.ndarray):
+        """Traction-torque observer: over the last period the applied torque tau minus the
+        torque that changed the wheel's spin, r F_t = tau - J domega/dt, low-passed."""
+        if dt > 0.0 and self._omega is not None:
+            raw = self._applied - self.wheel.inertia * (omega - self._omega) / dt
+            alpha = dt / (self.params.observer_time + dt)
+            self.traction_torque += alpha * (raw - self.traction_torque)
+            self._observed += 1
+        self._omega = omega.copy()
+
+    def step(self, dt: float, omega_sp, omega, ground_speed, feedforward=None,
+             speed_uncertainty: float = 0.0, body_map=None, load=None) -> WheelLoopOutput:
+        """One control tick.
+
+        Args:
+            dt: s since the last tick (0: outputs only, no integration).
+            omega_sp: (n,) wheel rolling-rate set-points, rad/s.
+            omega: (n,) measured wheel rates, rad/s.
+            ground_speed: (n,) each wheel's estimated travelling speed, m/s.
+            feedforward: (n,) N m or None (no feedforward).
+            speed_uncertainty: 1-sigma of the ground speeds, m/s: the slip ratio's floor is
+                ``speed_floor + 2 sigma``, so an uncertain standstill reads as small slip
+                rather than as braking or spinning.
+            body_map: (n, k) G, wheel rates per unit motion (module docstring, "Integral
+                action"; k = 1: g); None: (n, 1) ones, the wheels' common mode.
+            load: (n,) load shares w_i >= 0 (e.g. predicted normal forces, N); None: equal.
+        Returns:
+            WheelLoopOutput.
+        """
+        n = self.n
+        w_sp = _vector('omega_sp', omega_sp, n)
+        w = _vector('omega', omega, n)
+        v = _vector('ground_speed', ground_speed, n)
+        ff = None if feedforward is None else _vector('feedforward', feedforward, n)
+        if not (math.isfinite(dt) and dt >= 0.0):
+            raise TractionError(f'dt must be finite and >= 0, got {dt}')
+        if body_map is not None:
+            body_map = np.asarray(body_map, dtype=float).reshape(n, -1)
+            if not np.isfinite(body_map).all():
+                raise TractionError('body_map must be finite')
+        if load is not None:
+            load = _vector('load', load, n)
+        return self.step_checked(dt, w_sp, w, v, ff, float(speed_uncertainty), body_map, load)
+
+    def step_checked(self, dt: float, w_sp: np.ndarray, w: np.ndarray, v: np.ndarray,
+                     ff: Optional[np.ndarray], speed_uncertainty: float,
+                     body_map: Optional[np.ndarray] = None,
+                     load: Optional[np.ndarray] = None) -> WheelLoopOutput:
+        """``step`` on inputs already validated ((n,) finite float arrays, dt >= 0).
+
+        Wheel by wheel on plain floats (the same IEEE operations as the array form, a few
+        times faster for six wheels: this is on the loop's path); only the speed integral's
+        body projection couples the wheels."""
+        p = self.params
+        n = self.n
+        self._observe(dt, w)
+        r = self.wheel.radius
+        floor = p.speed_floor + 2.0 * max(speed_uncertainty, 0.0)
+        lq = p.mode == 'lq'
+        ready = self._observed >= OBSERVER_WARMUP
+        star_src = (self.traction_torque if ready else self._applied).tolist()
+        kp, ki, limit = p.speed_kp, p.speed_ki, p.torque_limit
+        s_hi, s_lo = p.slip_setpoint, p.brake_slip_setpoint
+        release_hi, release_lo = RELEASE_FRACTION * s_hi, -RELEASE_FRACTION * s_lo
+        tt = max(p.tracking_time, dt)
+        active_hi, active_lo = self._active_hi.tolist(), self._active_lo.tolist()
+        z_hi, z_lo = self._z_hi.tolist(), self._z_lo.tolist()
+        direction = self._direction.tolist()
+        i_common, i_wheel = self._i_common.tolist(), self._i_wheel.tolist()
+        ffl = ff.tolist() if ff is not None else None
+        gains_at = self.schedule.gains_at
+        slip, request, applied, limited, saturated, u = ([0.0] * n for _ in range(6))
+        for i, (w_i, v_i, sp_i) in enumerate(zip(w.tolist(), v.tolist(), w_sp.tolist())):
+            # slip_ratio in the direction of travel (_slip_and_direction)
+            rim = r * w_i
+            ax, av = abs(rim), abs(v_i)
+            d = -1.0 if (rim if ax >= av else v_i) < 0.0 else 1.0
+            s_i = min(max(d * (rim - v_i) / max(max(ax, av), floor), -1.0), 1.0)
+            if d != direction[i]:
+                active_hi[i] = active_lo[i] = False
+                direction[i] = d
+            e_w = sp_i - w_i
+            tau_spd = kp * e_w + i_common[i] + i_wheel[i]
+            if ffl is not None:
+                tau_spd += ffl[i]
+            tau_d = d * tau_spd
+            lim = 0
+            if lq:
+                k1, k2, k1b, k2b = gains_at(max(av, p.speed_floor))
+                # tau*: the observed traction torque, once the observer has settled (until
+                # then the torque applied the tick before, which makes engaging bumpless)
+                star_d = d * star_src[i]
+                e_hi = s_i - s_hi
+                e_lo = s_i + s_lo
+                if not active_hi[i] and e_hi >= 0.0:
+                    z_hi[i], active_hi[i] = 0.0, True
+                if not active_lo[i] and e_lo <= 0.0:
+                    z_lo[i], active_lo[i] = 0.0, True
+                # A wheel that grips again (slip back below half its set-point) is the speed
+                # PI's once more: a sticking wheel's slip says nothing about its torque.
+                hi = active_hi[i] and s_i > release_hi
+                lo = active_lo[i] and s_i < release_lo
+                tau_hi = star_d - k1 * e_hi - k2 * z_hi[i]
+                tau_lo = star_d - k1b * e_lo - k2b * z_lo[i]
+                # Release a limiter once the speed PI asks for less than it allows.
+                hi = hi and tau_d > tau_hi
+                lo = lo and tau_d < tau_lo
+                if hi:
+                    tau_d = min(tau_d, tau_hi)
+                if lo:
+                    tau_d = max(tau_d, tau_lo)
+                active_hi[i], active_lo[i] = hi, lo
+                lim = -1 if lo else (1 if hi else 0)
+            req = d * tau_d
+            a_i = min(max(req, -limit), limit)
+            if dt > 0.0:
+                u[i] = dt * (ki * e_w + (a_i - tau_spd) / tt)
+                if lq:
+                    a_d = d * a_i
+                    if hi:
+                        z_hi[i] += dt * (e_hi - (a_d - tau_hi) / (k2 * tt))
+                    if lo:
+                        z_lo[i] += dt * (e_lo - (a_d - tau_lo) / (k2b * tt))
+            slip[i], request[i], applied[i] = s_i, req, a_i
+            limited[i], saturated[i] = lim, abs(req) > limit
+        self._active_hi, self._active_lo = np.array(active_hi), np.array(active_lo)
+        self._z_hi, self._z_lo = np.array(z_hi), np.array(z_lo)
+        self._direction = np.array(direction)
+        applied = np.array(applied)
+        if dt > 0.0:
+            self._integrate(dt, np.array(u), body_map, load)
+        self._applied = applied
+        return WheelLoopOutput(torque=applied.copy(), request=np.array(request),
+                               slip=np.array(slip), limited=np.array(limited),
+                               saturated=np.array(saturated), direction=self._direction.copy())
+
+    def _integrate(self, dt: float, u: np.ndarray, body_map, load):
+        """Add the speed integral's increment u (N m per wheel): body-space part by the
+        load-weighted projection, the rest to the per-wheel part, which leaks (module
+        docstring, "Integral action")."""
+        total = self._i_common + u
+        common = body_projection(body_map, load, total) if self.n > 1 else total
+        self._i_wheel = (self._i_wheel + total - common) * math.exp(
+            -dt / self.params.integral_leak_time)
+        self._i_common = common
+
+
+def body_projection(body_map: Optional[np.ndarray], load: Optional[np.ndarray],
+                    torque: np.ndarray) -> np.ndarray:
+    """``Pi tau = W G (G' W G)^+ G' tau``: the load-proportional torques (W = diag(load)) that
+    drive the motions G as ``tau`` does (``G' Pi tau = G' tau``); see the module docstring.
+
+    Args:
+        body_map: (n, k) G (g, k = 1, in the controller), or None for (n, 1) ones.
+        load: (n,) w_i >= 0 or None (equal); negative entries count as 0, all zero as equal.
+        torque: (n,) N m.
+    Returns:
+        (n,) N m. Rank-deficient ``G' W G`` (e.g. every loaded wheel on one line) uses the
+        pseudo-inverse: the directions the loaded wheels cannot act in are left out.
+    """
+    n = len(torque)
+    w = np.ones(n) if load is None else np.maximum(load, 0.0)
+    total = float(w.sum())
+    if not total > 0.0:
+        w = np.ones(n)
+        total = float(n)
+    w = w / total
+    if body_map is None:
+        return w * float(torque.sum())
+    G = body_map
+    wg = w[:, None] * G
+    M = G.T @ wg
+    return wg @ (_psd_pinv(M) @ (G.T @ torque))
+
+
+def _psd_pinv(M: np.ndarray, rcond: float = 1e-9) -> np.ndarray:
+    """Pseudo-inverse of a small symmetric positive semi-definite matrix (eigenvalues below
+    rcond times the largest are treated as zero)."""
+    if M.shape == (1, 1):
+        m = float(M[0, 0])
+        return np.array([[1.0 / m if m > 0.0 else 0.0]])
+    vals, vecs = np.linalg.eigh(M)
+    keep = vals > rcond * max(float(vals[-1]), 0.0)
+    inv = np.where(keep, 1.0 / np.where(keep, vals, 1.0), 0.0)
+    return (vecs * inv) @ vecs.T
+
+
+def _vector(name: str, values, n: int) -> np.ndarray:
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    if arr.shape != (n,):
+        raise TractionError(f'{name}: need {n} values, got {arr.size}')
+    # one reduction in the usual case; a non-finite sum may still be an overflow of finite values
+    if not math.isfinite(arr.sum()) and not np.isfinite(arr).all():
+        raise TractionError(f'{name}: values must be finite, got {arr}')
+    return arr
+
+
+# --------------------------------------------------------------------------------------------
+# Wheel contact geometry and ground speeds (rigid-body transfer along each wheel's chain)
+# --------------------------------------------------------------------------------------------
+
+def quaternion_matrix(q) -> np.ndarray:
+    """3x3 rotation (body -> world) of a quaternion (x, y, z, w); normalised here. Raises
+    TractionError for a non-finite or zero one."""
+    try:
+        return spatial_quaternion_matrix(_vector('orientation', q, 4))
+    except SpatialError:
+        raise TractionError('orientation quaternion has zero length') from None
+
+
+@dataclass
+class ContactRows:
+    """Per-wheel contact geometry at one instant, base_link frame, wheel order.
+
+    tangent: (n, 3) rolling direction along the ground (+ forward); normal: (n, 3) contact
+    normals (ground to wheel); axle: (n, 3); point: (n, 3) contact points, m; carried: (n, 3)
+    velocity of each contact point due to the suspension and steering joint rates (everything
+    on the wheel's chain but its own axle), m/s; centre, centre_carried: the same for the wheel
+    centres; carrier_rate: (n,) rad/s, the joint rates' share of the carrier's angular velocity
+    about the axle; known: (n,) the contact angle was given.
+    """
+
+    tangent: np.ndarray
+    normal: np.ndarray
+    axle: np.ndarray
+    point: np.ndarray
+    carried: np.ndarray
+    centre: np.ndarray
+    centre_carried: np.ndarray
+    carrier_rate: np.ndarray
+    known: np.ndarray
+    radius: float
+
+    _motion_cache: Optional[tuple] = field(default=None, repr=False, compare=False)
+
+    def _motion(self, w_body) -> tuple:
+        """The parts of the rolling model that depend on w_b only, for one w_b at a time (one
+        tick evaluates them at the prior and the posterior body velocity with the same gyro):
+        (contact-point velocity (n, 3), g along the tangent (n,), centre velocity (n, 3),
+        carrier spin about the axle (n,))."""
+        w_b = np.asarray(w_body, dtype=float)
+        key = (float(w_b[0]), float(w_b[1]), float(w_b[2]))
+        cache = self._motion_cache
+        if cache is not None and cache[0] == key:
+            return cache[1]
+        c_dot = cross_each(w_b, self.point) + self.carried
+        g = np.einsum('ij,ij->i', c_dot, self.tangent)
+        o_dot = cross_each(w_b, self.centre) + self.centre_carried
+        spin = self.axle @ w_b + self.carrier_rate
+        value = (c_dot, g, o_dot, spin)
+        self._motion_cache = (key, value)
+        return value
+
+    def ground_speeds(self, v_body, w_body) -> np.ndarray:
+        """(n,) m/s: t_i . (v_b + w_b x c_i + carried_i), each wheel's travelling speed."""
+        return self.tangent @ np.asarray(v_body, dtype=float) + self._motion(w_body)[1]
+
+    def offsets(self, w_body) -> np.ndarray:
+        """(n,) m/s: the part of ground_speeds that does not depend on v_b."""
+        return self._motion(w_body)[1].copy()
+
+    def rolling_model(self, v_ref, w_body, rim_speed, min_speed: float) -> tuple:
+        """Each wheel's travelling speed as an affine function of v_b, ``h_i . v_b + g_i``.
+
+        Known contact angle, or a wheel moving slower than ``min_speed``: the contact frame's
+        tangent, ``h_i = t_i``, ``g_i = t_i . (w_b x c_i + carried_i)`` (as ground_speeds).
+        Unknown angle: a wheel centre in contact moves parallel to the ground (seed 002's own
+        premise for contact angles), so the tangent is the direction of the centre's motion in
+        the wheel plane at the reference body velocity ``v_ref``,
+        ``t_i = s_i P o_dot_i / |P o_dot_i|``, and the speed the encoder compares with is
+
+            v_i = t_i . o_dot_i - r (w_b + joint rates) . a_i     (= t_i . c_dot_i, carried)
+
+        with ``s_i`` the sign of the body-parallel tangent's component, or of the rim speed when
+        the motion is nearly perpendicular to it (a wheel going up or down a wall).
+
+        Returns (h (n, 3), g (n,), inferred (n,) bool).
+        """
+        v_ref = np.asarray(v_ref, dtype=float)
+        _, g, carried_o, spin = self._motion(w_body)
+        h = self.tangent
+        inferred = np.zeros(len(g), dtype=bool)
+        if self.known.all():
+            return h.copy(), g.copy(), inferred
+        o_dot = v_ref[None, :] + carried_o
+        in_plane = o_dot - np.einsum('ij,ij->i', o_dot, self.axle)[:, None] * self.axle
+        speed = _norm_rows(in_plane)
+        inferred = ~self.known & (speed > min_speed)
+        if not inferred.any():
+            return h.copy(), g.copy(), inferred
+        along = np.einsum('ij,ij->i', in_plane, self.tangent)
+        sign = np.where(np.abs(along) > 0.3 * speed, np.sign(along),
+                        np.where(np.asarray(rim_speed) < 0.0, -1.0, 1.0))
+        t_inf = sign[:, None] * in_plane / np.maximum(speed, _EPS)[:, None]
+        g_inf = np.einsum('ij,ij->i', t_inf, carried_o) - self.radius * spin
+        return (np.where(inferred[:, None], t_inf, h), np.where(inferred, g_inf, g), inferred)
+
+    def travel_speeds(self, v_body, w_body, rim_speed, min_speed: float) -> tuple:
+        """Ground speeds, with each unknown-angle wheel's tangent taken from its own motion
+        (``rolling_model`` at v_ref = v_body). Returns (speeds (n,) m/s, inferred (n,))."""
+        h, g, inferred = self.rolling_model(v_body, w_body, rim_speed, min_speed)
+        return h @ np.asarray(v_body, dtype=float) + g, inferred
+
+
+class WheelGeometry:
+    """Contact frames, contact-point velocities and ground speeds of a RoverModel's wheels.
+
+    The contact frames (seed 002 contact frame C_i: tangent, normal, axle, contact point, with
+    the ground taken parallel to the body where a contact angle is unknown) are those of
+    ``rover_control.control.kinematics.RoverKinematics.contact_geometry``, computed here for all
+    wheels at once (the 100 Hz path; the tests assert both give the same ground speeds). What this
+    adds is each contact point's velocity carried by the suspension and steering joints (every
+    joint on the wheel's chain but its own axle), ``sum_j qdot_j k_j x (c_i - p_j)``, as a
+    3-vector, which the velocity filter needs for its side-slip and normal rows. A wheel's
+    travelling speed is then ``t_i . (v_b + w_b x c_i + carried_i)``, the same number as
+    ``kinematics.wheel_ground_speeds`` (asserted in the tests): rolling without slip makes it
+    ``r omega_i``, the ``v`` of seed 002's slip ratio.
+
+    Cost: which joints carry which wheel is derived once here; ``rows`` walks the tree once
+    (``rover_control.model.tree.TreeWalk``, plain floats) and does the rest as (n, 3) array
+    algebra.
+    """
+
+    def __init__(self, model: RoverModel):
+        self.model = model
+        self.n = len(model.wheels)
+        self.radius = float(model.wheel_radius)
+        chains = [tuple(j.name for j in model.chain(w.link)
+                        if j.kind != 'fixed' and j.name != w.joint) for w in model.wheels]
+        self._tree = TreeWalk(model)
+        self._wheel_joints = tuple(w.joint for w in model.wheels)
+        self._carrier_joints = tuple(dict.fromkeys(j for chain in chains for j in chain))
+        self._on_chain = np.zeros((self.n, len(self._carrier_joints)))   # (n, joints): 0 / 1
+        for k, chain in enumerate(chains):
+            for j in chain:
+                self._on_chain[k, self._carrier_joints.index(j)] = 1.0
+        self._e_z = np.array([0.0, 0.0, 1.0])
+
+    def frames(self, q: Mapping[str, float]) -> dict:
+        """Per joint: (origin point, unit axis) as 3-tuples in base_link at joint angles q
+        (rad), as ``RoverModel.joint_frames`` (``rover_control.model.tree.TreeWalk``; a
+        wheel's own spin angle does not matter). Raises TractionError for a non-finite angle."""
+        try:
+            return self._tree.at(q).frames
+        except ValueError as exc:
+            raise TractionError(str(exc)) from None
+
+    def rows(self, q: Mapping[str, float], qdot: Mapping[str, float], rotation: np.ndarray,
+             contact_angles=None) -> ContactRows:
+        """ContactRows at joint angles q (rad), joint rates qdot (rad/s), attitude ``rotation``
+        (base_link -> world), contact angles (n,) rad with NaN for unknown (or None)."""
+        n = self.n
+        rho = None
+        if contact_angles is not None:
+            rho = np.asarray(contact_angles, dtype=float).reshape(-1)
+            if rho.shape != (n,):
+                raise TractionError(f'contact_angles: need {n} values, got {rho.size}')
+        frames = self.frames(q)
+        centre = np.array([frames[j][0] for j in self._wheel_joints])
+        axle = np.array([frames[j][1] for j in self._wheel_joints])
+        # the normal: ground parallel to the base x-y plane, or tilted by the contact angle
+        # about the axle from the world-level direction (kinematics.contact_geometry)
+        normal = self._e_z[None, :] - axle[:, 2:3] * axle
+        normal /= np.maximum(_norm_rows(normal), 1e-12)[:, None]
+        known = np.zeros(n, dtype=bool) if rho is None else np.isfinite(rho)
+        if known.any():
+            z_world = np.asarray(rotation, dtype=float)[2]     # world up in base_link
+            f = cross(axle, np.broadcast_to(z_world, (n, 3)))
+            f /= np.maximum(_norm_rows(f), 1e-12)[:, None]
+            u = cross(f, axle)
+            angle = np.where(known, rho, 0.0)
+            tilted = -np.sin(angle)[:, None] * f + np.cos(angle)[:, None] * u
+            normal = np.where(known[:, None], tilted, normal)
+        point = centre - self.radius * normal
+        tangent = cross(axle, normal)
+        tangent /= np.maximum(_norm_rows(tangent), 1e-12)[:, None]
+        # velocities carried by the joints on each wheel's chain (but its own axle): with
+        # Omega_i = sum_j qdot_j k_j and M_i = sum_j qdot_j k_j x p_j over the chain,
+        # sum_j qdot_j k_j x (c - p_j) = Omega_i x c - M_i for any point c of the wheel
+        joints = self._carrier_joints
+        rates = np.array([float(qdot.get(j, 0.0)) for j in joints])
+        spin = rates[:, None] * np.array([frames[j][1] for j in joints])      # qdot_j k_j
+        moment = cross(spin, np.array([frames[j][0] for j in joints]))   # qdot_j k_j x p_j
+        omega = self._on_chain @ spin
+        carried_m = self._on_chain @ moment
+        both = cross(np.concatenate([omega, omega]), np.concatenate([point, centre]))
+        carried = both[:n] - carried_m
+        centre_carried = both[n:] - carried_m
+        carrier_rate = np.einsum('ij,ij->i', omega, axle)
+        return ContactRows(tangent=tangent, normal=normal, axle=axle, point=point,
+                           carried=carried, centre=centre, centre_carried=centre_carried,
+                           carrier_rate=carrier_rate, known=known, radius=self.radius)
+
+
+def _norm_rows(a: np.ndarray) -> np.ndarray:
+    """(n,) Euclidean norms of the rows of an (n, 3) array."""
+    return np.sqrt(np.einsum('ij,ij->i', a, a))
+
+
+# --------------------------------------------------------------------------------------------
+# Body velocity estimate: IMU integration corrected by the wheels that do not slip
+# --------------------------------------------------------------------------------------------
+
+class BodyVelocityEstimator:
+    """Kalman filter for the base_link origin's velocity (world frame) and the accelerometer
+    bias (body frame). See the module docstring, item 1.
+
+    Process: ``dv/dt = R (f - b) + g`` with ``f`` the IMU specific force (body), ``R`` the
+    attitude (body -> world), ``g = (0, 0, -9.81)``; ``db/dt`` a random walk. Measurements: scalar
+    rows ``h . v = y`` with variance ``var``, each gated (chi-square, 1 dof) against the prediction
+    before it is used; rows are taken most-consistent first.
+
+    Health (module docstring, "Estimator health"): ``predict`` does not integrate a sample whose
+    acceleration exceeds its gate and adds the velocity change it claimed to the covariance
+    instead; ``problem`` says why the state is implausible (not finite, faster than the rover
+    can move, a bias no accelerometer has, a covariance not positive definite), or None.
+
+    Args:
+        accel_noise: m/s^2 per sample, 1 sigma (white noise of f, attitude error times g).
+        bias_walk: m/s^2/sqrt(s). initial_speed_sigma: m/s (large: at start-up nothing says
+            whether the rover moves, so the first wheel rows set the velocity).
+            initial_bias_sigma: m/s^2.
+    """
+
+    def __init__(self, accel_noise: float = 0.05, bias_walk: float = 2e-4,
+                 initial_speed_sigma: float = 0.5, initial_bias_sigma: float = 0.03):
+        self.accel_noise = float(accel_noise)
+        self.bias_walk = float(bias_walk)
+        self.initial_speed_sigma = float(initial_speed_sigma)
+        self.initial_bias_sigma = float(initial_bias_sigma)
+        self.reset()
+
+    def reset(self, velocity=None):
+        """Start again at ``velocity`` (world, m/s; default at rest) with the initial
+        uncertainties."""
+        self.x = np.zeros(6)
+        if velocity is not None:
+            self.x[:3] = _vector('velocity', velocity, 3)
+        self.P = np.diag([self.initial_speed_sigma ** 2] * 3 + [self.initial_bias_sigma ** 2] * 3)
+        self._F = np.eye(6)
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """World-frame velocity of the base_link origin, m/s."""
+        return self.x[:3].copy()
+
+    @property
+    def bias(self) -> np.ndarray:
+        """Accelerometer bias estimate, body frame, m/s^2."""
+        return self.x[3:].copy()
+
+    @property
+    def speed_sigma(self) -> float:
+        """1-sigma of the velocity estimate (largest axis), m/s."""
+        P = self.P
+        return math.sqrt(max(P[0, 0], P[1, 1], P[2, 2], 0.0))
+
+    def predict(self, dt: float, rotation: np.ndarray, specific_force,
+                accel_gate: float = math.inf) -> bool:
+        """Propagate by ``dt`` s with the IMU's specific force (body, m/s^2).
+
+        ``P <- F P F' + Qd`` with ``F = [[I, -R dt], [0, I]]`` (velocity driven by the bias).
+        Innovation gate: a sample whose acceleration ``|R (f - b) + g|`` exceeds ``accel_gate``
+        (m/s^2; what the motors can do, ``PhysicalBounds.acceleration``) is an impact or a
+        glitch, and either way what it says about the velocity is not to be trusted: it is not
+        integrated, and the velocity change it claimed, ``(|a| dt)^2``, goes into each velocity
+        variance instead, so the wheels decide. Returns whether the sample was gated.
+        """
+        if dt <= 0.0:
+            return False
+        f = _vector('specific_force', specific_force, 3)
+        R = np.asarray(rotation, dtype=float)
+        acc = R @ (f - self.x[3:])
+        acc[2] -= GRAVITY
+        a2 = float(acc @ acc)
+        gated = not a2 <= accel_gate * accel_gate
+        if not gated:
+            self.x[:3] += acc * dt
+        F = self._F
+        F[:3, 3:] = R * -dt
+        P = F @ self.P @ F.T
+        q_v = (self.accel_noise * dt) ** 2 + (a2 * dt * dt if gated else 0.0)
+        q_b = self.bias_walk ** 2 * dt
+        P[_DIAG6, _DIAG6] += q_v, q_v, q_v, q_b, q_b, q_b
+        self.P = P
+        return gated
+
+    def problem(self, speed_limit: float, bias_limit: float = BIAS_LIMIT) -> Optional[str]:
+        """Why the state is implausible, or None: velocity and bias finite, speed at most
+        ``speed_limit`` (m/s, ``PhysicalBounds.speed``), bias at most ``bias_limit`` (m/s^2),
+        covariance finite, symmetric and positive definite."""
+        x, P = self.x, self.P
+        if not (math.isfinite(float(x.sum())) and math.isfinite(float(P.sum()))):
+            return 'velocity estimate or its covariance not finite'
+        speed = math.sqrt(float(x[:3] @ x[:3]))
+        if speed > speed_limit:
+            return (f'estimated speed {speed:.3g} m/s beyond the {speed_limit:.3g} m/s the rover '
+                    'can move at')
+        bias = math.sqrt(float(x[3:] @ x[3:]))
+        if bias > bias_limit:
+            return (f'estimated accelerometer bias {bias:.3g} m/s^2 beyond the plausible '
+                    f'{bias_limit:g} m/s^2')
+        try:
+            np.linalg.cholesky(P)
+        except np.linalg.LinAlgError:
+            return 'velocity covariance not positive definite'
+        return None
+
+    def update(self, H, y, var, gate: float = 9.0, sides=None) -> np.ndarray:
+        """Sequential gated scalar updates ``H[k] . v = y[k]`` (variance var[k], m^2/s^2).
+
+        A row is refused when its innovation ``nu`` fails the chi-square ``gate``; with
+        ``sides[k] = +1`` (or -1) only a positive (negative) outlier is refused and one of the
+        other sign is always taken (a wheel can only slip the way its torque pushes it, so an
+        innovation the other way says the estimate, not the wheel, is off). Rows are taken
+        most-consistent first. Returns the (m,) mask of rows accepted.
+
+        How it is computed. Every row observes the velocity only (``h = (h_v, 0)``), so after
+        any number of scalar updates the covariance is ``P = P0 - C A C'`` with ``C = P0[:, :3]``
+        (6x3, the prior's velocity columns) and ``A`` a symmetric 3x3; by induction, with
+        ``b = P0_vv h_v``, ``u = h_v - A b``: ``P h' = C u``, ``s = h P h' + var = b . u + var``,
+        ``x += C u nu / s`` and ``A += u u' / s``. So the sequential loop (gates included) runs
+        in three dimensions on plain floats, and the 6x6 covariance is formed once: exactly the
+        sequential Kalman update, without a 6x6 product per row.
+        """
+        H = np.atleast_2d(np.asarray(H, dtype=float))
+        y = np.asarray(y, dtype=float).reshape(-1)
+        var = np.asarray(var, dtype=float).reshape(-1)
+        m = len(y)
+        sides = np.zeros(m) if sides is None else np.asarray(sides, dtype=float).reshape(-1)
+        accepted = np.zeros(m, dtype=bool)
+        if m == 0:
+            return accepted
+        P = self.P
+        (p00, p01, p02), (_, p11, p12), (_, _, p22) = P[:3, :3].tolist()
+        x0, x1, x2 = self.x[:3].tolist()
+        order = np.argsort(np.abs(y - H @ self.x[:3])).tolist()
+        rows, yl, varl, sidel = H.tolist(), y.tolist(), var.tolist(), sides.tolist()
+        a00 = a01 = a02 = a11 = a12 = a22 = 0.0     # A
+        w0 = w1 = w2 = 0.0                           # x - x0 = C w
+        for k in order:
+            h0, h1, h2 = rows[k]
+            b0 = p00 * h0 + p01 * h1 + p02 * h2
+            b1 = p01 * h0 + p11 * h1 + p12 * h2
+            b2 = p02 * h0 + p12 * h1 + p22 * h2
+            u0 = h0 - (a00 * b0 + a01 * b1 + a02 * b2)
+            u1 = h1 - (a01 * b0 + a11 * b1 + a12 * b2)
+            u2 = h2 - (a02 * b0 + a12 * b1 + a22 * b2)
+            s = b0 * u0 + b1 * u1 + b2 * u2 + varl[k]
+            nu = yl[k] - (h0 * x0 + h1 * x1 + h2 * x2)
+            if not (s > 0 and math.isfinite(nu)):
+                continue
+            if nu * nu > gate * s and sidel[k] * nu >= 0.0:
+                continue
+            g = nu / s
+            x0 += (p00 * u0 + p01 * u1 + p02 * u2) * g
+            x1 += (p01 * u0 + p11 * u1 + p12 * u2) * g
+            x2 += (p02 * u0 + p12 * u1 + p22 * u2) * g
+            w0 += u0 * g
+            w1 += u1 * g
+            w2 += u2 * g
+            a00 += u0 * u0 / s
+            a01 += u0 * u1 / s
+            a02 += u0 * u2 / s
+            a11 += u1 * u1 / s
+            a12 += u1 * u2 / s
+            a22 += u2 * u2 / s
+            accepted[k] = True
+        if accepted.any():
+            C = P[:, :3]
+            A = np.array([[a00, a01, a02], [a01, a11, a12], [a02, a12, a22]])
+            self.x += C @ np.array([w0, w1, w2])
+            P = P - C @ A @ C.T
+        self.P = 0.5 * (P + P.T)
+        return accepted
+
+
+# --------------------------------------------------------------------------------------------
+# The whole controller
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class ImuReading:
+    """orientation (x, y, z, w: base_link -> world), angular_velocity (rad/s, body),
+    linear_acceleration (specific force, m/s^2, body; +9.81 up at rest)."""
+
+    orientation: np.ndarray
+    angular_velocity: np.ndarray
+    linear_acceleration: np.ndarray
+
+
+@dataclass
+class TractionOutput:
+    """One tick of the traction controller, per wheel unless said otherwise.
+
+    torque: N m to command (finite, within the limit). slip: S (-). ground_speed: estimated
+    travelling speed, m/s. rim_speed: r omega, m/s. limited: +1 / -1 / 0 (driving limiter,
+    braking limiter, speed PI in charge). saturated: the request exceeded the limit.
+    trusted: the wheel's rolling constraint corrected the velocity estimate this tick.
+    body_velocity: (3,) base_link origin velocity in base_link, m/s; velocity_sigma: m/s.
+    dt: s since the previous tick. brake: why the wheels are to be braked this tick ('' to
+    drive on ``torque``; else ``supervise``'s kind: 'estimate', 'input' or 'idle', with the
+    text in brake_reason; torque is then zero). settling: the velocity estimate is being
+    re-established after a reset (it says nothing yet).
+    """
+
+    torque: np.ndarray
+    slip: np.ndarray
+    ground_speed: np.ndarray
+    rim_speed: np.ndarray
+    limited: np.ndarray
+    saturated: np.ndarray
+    trusted: np.ndarray
+    body_velocity: np.ndarray
+    velocity_sigma: float
+    dt: float
+    brake: str = ''
+    brake_reason: str = ''
+    settling: bool = False
+
+
+def supervise(setpoints, settling: bool, hold: Optional[str] = None,
+              reset_reason: str = '') -> tuple:
+    """The traction controller's supervisor: (kind, reason) why the wheels must be braked this
+    tick, or ('', '') to drive. In order of precedence:
+
+    * 'estimate': the body-velocity estimate is being re-established (``settling``: it failed
+      its plausibility check or an innovation gate, or the controller started or restarted):
+      driving on it would drive on nothing; ``reset_reason`` says why.
+    * 'input': ``hold``, the node's reason not to drive on its inputs (a required input was
+      rejected within ``rejection_hold``).
+    * 'idle': every wheel set-point at most ``IDLE_RATE`` rad/s (the kinematics sends zeros when
+      no command came, it timed out or the steering is settling): whatever the estimator says,
+      no command means stand still.
+
+    Braking means the plant's brake request (the wheels held at zero speed); it is released on
+    the first tick none of these holds.
+    """
+    if settling:
+        return 'estimate', ('velocity estimate settling'
+                            + (f' ({reset_reason})' if reset_reason else ' (start-up or restart)'))
+    if hold:
+        return 'input', hold
+    w = np.asarray(setpoints, dtype=float)
+    if float(np.max(np.abs(w))) <= IDLE_RATE:
+        return 'idle', 'idle: no wheel set-point'
+    return '', ''
+
+
+class TractionController:
+    """Body-velocity estimate, slip ratios and the wheel loop for a whole rover.
+
+    Call ``step`` once per joint_states sample. Args: model (RoverModel), params
+    (TractionParams). ``configure`` swaps parameters (gains re-designed at once).
+
+    Example::
+
+        >>> ctl = TractionController(load_rover('rocker_bogie_6w'))
+        >>> out = ctl.step(0.0, q, qdot, imu, setpoints=[0.9] * 6)
+        >>> out.torque          # N m, wheel order
+    """
+
+    MAX_GAP = 0.5   # s: a longer pause between ticks restarts the loop and the estimator
+
+    def __init__(self, model: RoverModel, params: TractionParams = TractionParams(),
+                 bounds: Optional[PhysicalBounds] = None):
+        self.model = model
+        self.wheel_names = model.wheel_names
+        self.wheel_joints = tuple(w.joint for w in model.wheels)
+        self.n = len(model.wheels)
+        self.params = params.validated()
+        self.bounds = bounds if bounds is not None else PhysicalBounds.from_rover(model)
+        self.wheel_model = WheelSlipModel.from_rover(model)
+        self.geometry = WheelGeometry(model)
+        self.loop = WheelLoop(self.n, self.params, self.wheel_model)
+        self.estimator = self._make_estimator()
+        self._t = None
+        self._last_slip_time = np.full(self.n, -math.inf)   # s, last tick a wheel slipped
+        # estimator health (module docstring, "Estimator health")
+        self.settling = True           # re-establishing the estimate (start-up, reset)
+        self._settle_reason = ''       # why ('' after a start or restart)
+        self._settle_time = 0.0        # s it must agree with the wheels before it is used
+        self._doubted = -math.inf      # s, when it was last put in doubt
+        self._agree_since = -math.inf  # s since the wheels agree with it (inf: they do not)
+        self.resets = 0                # resets for an implausible or inconsistent estimate
+        self.reset_reason = ''         # why the last of them
+        self.reset_time = -math.inf    # s, when
+        self.gated_samples = 0         # IMU samples not integrated (acceleration gate)
+        self._disagree_since = None    # s, start of the current wheel disagreement
+        self._held = False             # the last tick braked: the plant holds the wheels now
+
+    def _make_estimator(self) -> BodyVelocityEstimator:
+        p = self.params
+        return BodyVelocityEstimator(accel_noise=p.accel_noise, bias_walk=p.accel_bias_walk)
+
+    def configure(self, params: TractionParams):
+        """New parameters, effective from the next step; re-designs the LQ gains."""
+        params = params.validated()
+        old = self.params
+        self.params = params
+        self.loop.configure(params)
+        self.estimator.accel_noise = params.accel_noise
+        self.estimator.bias_walk = params.accel_bias_walk
+        if params.mode != old.mode:
+            self._last_slip_time[:] = -math.inf
+
+    def reset(self):
+        """Forget all state (integrators, limiters, velocity estimate): a restart, which the
+        estimate then settles from as at start-up."""
+        self.loop.reset()
+        self.estimator.reset()
+        self._t = None
+        self._last_slip_time[:] = -math.inf
+        self.settling = True
+        self._settle_reason = ''
+        self._settle_time = 0.0
+        self._disagree_since = None
+        self._agree_since = -math.inf
+        self._held = False
+
+    def _reset_estimate(self, t: float, reason: str):
+        """The estimate failed its health checks: start it again from the sensors still
+        trusted. The velocity goes back to zero with the start-up uncertainty, so the wheels'
+        rows (every wheel: the slip history was judged against the bad estimate) set it at
+        the next correction; the IMU's attitude and gyro, validated, stay in use."""
+        self.estimator.reset()
+        self._unverified(reason)
+        self.resets += 1
+        self.reset_reason = reason
+        self.reset_time = t
+        self._disagree_since = None
+
+    def _unverified(self, reason: str):
+        """Settle the estimate again (``supervise`` brakes meanwhile), until the wheels have
+        agreed with it for SETTLE_TIME: whether a wheel slipped was judged against an estimate
+        now in doubt, so every wheel's rows are taken again."""
+        self._last_slip_time[:] = -math.inf
+        self.settling = True
+        self._settle_reason = reason
+        self._settle_time = SETTLE_TIME
+        self._doubted = self._t if self._t is not None else -math.inf
+
+    def step(self, t: float, position: Mapping[str, float], velocity: Mapping[str, float],
+             imu: ImuReading, setpoints, feedforward=None, contact_angles=None,
+             normal_forces=None, hold: Optional[str] = None) -> TractionOutput:
+        """One control tick at time ``t`` (s).
+
+        Args:
+            position, velocity: joint angles (rad) and rates (rad/s) by joint name; must hold
+                every wheel joint (other joints missing count as 0).
+            imu: ImuReading.
+            setpoints: (n,) wheel rolling-rate set-points, rad/s.
+            feedforward: (n,) N m or None; used only when params.use_feedforward.
+            contact_angles: (n,) rad, NaN = unknown, or None (ground parallel to the body).
+            normal_forces: (n,) N, the torque optimiser's predicted normal forces, or None;
+                used only with the feedforward, as the load shares the speed integral's body
+                demand is distributed by (else equal shares).
+            hold: the caller's reason not to drive this tick (its inputs), or None
+                (``supervise``).
+        Returns:
+            TractionOutput; with ``brake`` set the torques are zero, the wheel loop is reset
+            and the caller asks the plant for its brake; the estimator runs either way.
+        Raises:
+            TractionError for missing or non-finite inputs (nothing is changed then).
+        """
+        n = self.n
+        if not math.isfinite(t):
+            raise TractionError(f't must be finite, got {t}')
+        try:
+            omega = np.array([velocity[j] for j in self.wheel_joints], dtype=float)
+        except KeyError:
+            missing = [j for j in self.wheel_joints if j not in velocity]
+            raise TractionError(f'joint velocities lack wheel joints {missing}') from None
+        for name, values in (('joint position', position), ('joint velocity', velocity)):
+            if not math.isfinite(sum(values.values())):   # one pass; the names only if not
+                bad = [k for k, v in values.items() if not math.isfinite(v)]
+                if bad:
+                    raise TractionError(f'{name} not finite for {bad}')
+        w_sp = _vector('setpoints', setpoints, n)
+        ff = load = None
+        if feedforward is not None and self.params.use_feedforward:
+            ff = _vector('feedforward', feedforward, n)
+            if normal_forces is not None:
+                load = _vector('normal_forces', normal_forces, n)
+        rot = quaternion_matrix(imu.orientation)
+        gyro = _vector('angular_velocity', imu.angular_velocity, 3)
+        accel = _vector('linear_acceleration', imu.linear_acceleration, 3)
+
+        dt = 0.0 if self._t is None else t - self._t
+        if dt < 0.0 or dt > self.MAX_GAP:
+            self.reset()
+            dt = 0.0
+        self._t = t
+        rows = self.geometry.rows(position, velocity, rot, contact_angles)
+        est = self.estimator
+        p = self.params
+        if est.predict(dt, rot, accel, self.bounds.acceleration):
+            # an impact or a glitch: the estimate is unverified until the wheels confirm it
+            self.gated_samples += 1
+            self._unverified('IMU acceleration beyond what the motors can give: not integrated')
+        r = self.wheel_model.radius
+        rim = r * omega
+        disagree = ''
+        if dt > 0.0:
+            trusted, disagree = self._correct(rows, rot, gyro, rim, self._held)
+            problem = est.problem(self.bounds.speed)     # the corrected state
+            if problem:      # reset, and re-anchored on the wheels at once
+                self._reset_estimate(t, problem)
+                trusted, disagree = self._correct(rows, rot, gyro, rim, self._held)
+                disagree = ''
+            elif not disagree:
+                self._disagree_since = None
+            elif self._disagree_since is None:
+                self._disagree_since = t
+            elif t - self._disagree_since >= p.disagreement_time:
+                self._reset_estimate(t, f'the wheels disagreed with it for {p.disagreement_time:g}'
+                                     f' s with no traction force to explain it ({disagree})')
+                disagree = ''
+            elif t - self._disagree_since >= DOUBT_TIME - 1e-9 and not self.settling:
+                self._unverified(f'the wheels disagree with it, no traction force explains it '
+                                 f'({disagree})')
+        else:
+            trusted = np.zeros(n, dtype=bool)
+        sigma = est.speed_sigma
+        if disagree:
+            self._agree_since = math.inf
+        elif self._agree_since == math.inf:
+            self._agree_since = t
+        if (self.settling and sigma <= p.settled_sigma
+                and t - max(self._agree_since, self._doubted) >= self._settle_time):
+            self.settling = False
+        v_body = rot.T @ est.x[:3]
+        ground, _ = rows.travel_speeds(v_body, gyro, rim, self._motion_floor(sigma))
+        brake, reason = supervise(w_sp, self.settling, hold, self._settle_reason)
+        self._held = bool(brake)
+        if brake:
+            # the plant holds the wheels: no loop runs, so nothing winds up meanwhile
+            self.loop.reset()
+            slip, direction = _slip_and_direction(rim, ground, p.speed_floor + 2.0 * sigma)
+            zeros = np.zeros(n)
+            limited, saturated, torque = zeros.copy(), np.zeros(n, dtype=bool), zeros
+        else:
+            # g: the wheel rates along the rover's free motion (module docstring, "Integral
+            # action"): the set-points' direction, straight ahead when they are zero
+            if float(w_sp @ w_sp) > n * MOTION_RATE ** 2:
+                body_map = w_sp[:, None]
+            else:
+                body_map = rows.tangent[:, :1]
+            out = self.loop.step_checked(dt, w_sp, omega, ground, ff, sigma, body_map, load)
+            slip, direction = out.slip, out.direction
+            limited, saturated, torque = out.limited, out.saturated, out.torque
+        # a wheel slips when its slip has the sign of its traction force (r F_t = tau - J
+        # domega/dt, the loop's observer): "braking" slip of a wheel that pushes forward is a
+        # wrong estimate, not slip
+        # (not judged while the estimate settles: against what it says, nothing can be)
+        if not self.settling:
+            pushed = direction * self.loop.traction_torque
+            contradicted = (np.abs(pushed) > TORQUE_DEADBAND) & (slip * pushed < 0.0)
+            slipping = (np.abs(slip) > p.trust_slip) & ~contradicted
+            self._last_slip_time[slipping] = t
+        if not np.isfinite(torque).all():   # cannot happen with finite inputs; never send NaN
+            torque = np.zeros(n)
+            self.loop.reset()
+        return TractionOutput(torque=torque, slip=slip, ground_speed=ground, rim_speed=rim,
+                              limited=limited, saturated=saturated, trusted=trusted,
+                              body_velocity=v_body, velocity_sigma=sigma, dt=dt, brake=brake,
+                              brake_reason=reason, settling=self.settling)
+
+    def _correct(self, rows: ContactRows, rot: np.ndarray, gyro: np.ndarray,
+                 rim: np.ndarray, held: bool = False) -> tuple:
+        """Kalman corrections from the wheels; returns which wheels' rolling rows were used.
+
+        Per wheel, with c_dot_i = v_b + carried_i (base_link) the contact point's velocity:
+
+        * rolling ``t_i . c_dot_i = r omega_i`` (``ContactRows.rolling_model``: where the contact
+          angle is unknown and the wheel moves, the tangent is the direction of its predicted
+          motion, an extended-Kalman linearisation of ``|P o_dot_i| = ...``). Left out for a
+          wheel that slipped within ``trust_holdoff`` s (|S| > trust_slip, unless the sign of
+          its traction force, observed as ``r F_t = tau - J domega/dt``, contradicts it: a
+          sliding wheel's slip always has the sign of the friction it transmits). Gated
+          one-sided: an innovation
+          the way the wheel's traction would make it slip may be slip and must pass the gate;
+          one the other way cannot be slip and is always taken, which is how a wrong estimate
+          (every wheel apparently braking while pushing forward) corrects itself.
+        * no side slip ``a_i . c_dot_i = 0``, and no penetration ``n_i . c_dot_i = 0`` where
+          the normal is not inferred from the motion itself; its variance grows with the
+          contact-angle uncertainty times the speed (at least ``reference_speed``, so a wrong
+          fallback normal cannot pin the velocity at low speed). Both hold however much a wheel
+          slips along its track. Gated.
+
+        The rows go to the filter wheel by wheel (rolling, side, normal), the order in which
+        ties of consistency are broken.
+
+        ``held``: the plant holds the wheels (the supervisor braked the last tick). Held wheels
+        do not roll, so the rover stands unless it skids: every row is taken, ungated, which
+        pins the estimate to them (a braked rover's filter must not drift off on the IMU
+        because its gate refuses the wheels it is standing on).
+
+        Returns (trusted (n,), disagree): disagree (what they say, or '') when every wheel's
+        rolling constraint, against the corrected estimate, fails the gate by more than
+        ``DISAGREE_SPEED`` without a traction force to explain it (a wheel slips only the way it
+        pushes: ``r F_t`` above the deadband with the sign of the innovation), and all tell one
+        story: innovations of one sign, the smallest at least half the largest (a rigid rover
+        whose estimate is off by dv sees about -t_i . dv at every wheel; some wheels
+        disagreeing, or disagreeing with each other, are the terrain, slip or the contact
+        model: a pair of wheels against a step face). Slipping wheels, taken out of the rows,
+        count too: whether a wheel slips was judged against the estimate, so that judgement
+        cannot clear it. Held wheels do not slip, so none is explained then; otherwise it is
+        not judged while the traction-torque observer warms up (what the wheels push is not
+        known).
+        """
+        p = self.params
+        est = self.estimator
+        n = self.n
+        v_prior = rot.T @ est.x[:3]
+        speed = math.sqrt(float(v_prior @ v_prior))
+        h_roll, g_roll, inferred = rows.rolling_model(v_prior, gyro, rim,
+                                                      self._motion_floor(est.speed_sigma))
+        carried = rows._motion(gyro)[0]
+        normal_sigma = np.where(rows.known, speed * KNOWN_ANGLE_SIGMA,
+                                max(speed, p.reference_speed) * UNKNOWN_ANGLE_SIGMA)
+        noise2 = p.wheel_speed_noise ** 2
+        use = self._t - self._last_slip_time > p.trust_holdoff
+        traction = self.loop.traction_torque      # r F_t: its sign is the way a wheel slips
+        side = np.where(np.abs(traction) > TORQUE_DEADBAND, np.sign(traction), 0.0)
+        gate = p.slip_gate
+        if held:
+            use = np.ones(n, dtype=bool)
+            gate = math.inf
+        # candidate rows per wheel: (rolling, side slip, normal), kept by `take`
+        h = np.stack([h_roll, rows.axle, rows.normal], axis=1)              # (n, 3, 3)
+        y = np.stack([rim - g_roll, -np.einsum('ij,ij->i', rows.axle, carried),
+                      -np.einsum('ij,ij->i', rows.normal, carried)], axis=1)
+        var = np.empty((n, 3))
+        var[:, :2] = noise2
+        var[:, 2] = noise2 + normal_sigma ** 2
+        sides = np.zeros((n, 3))
+        sides[:, 0] = side
+        take = np.ones((n, 3), dtype=bool)
+        take[:, 0] = use
+        take[:, 2] = ~inferred
+        take = take.reshape(-1)
+        accepted = est.update(h.reshape(-1, 3)[take] @ rot.T, y.reshape(-1)[take],
+                              var.reshape(-1)[take], gate, sides.reshape(-1)[take])
+        trusted = np.zeros(3 * n, dtype=bool)
+        trusted[np.flatnonzero(take)] = accepted
+        # the rolling constraints against the corrected estimate: the innovation gate of the
+        # state itself (module docstring, "Estimator health")
+        h_world = h_roll @ rot.T
+        nu = y[:, 0] - h_world @ est.x[:3]
+        s = np.einsum('ij,jk,ik->i', h_world, est.P[:3, :3], h_world) + noise2
+        explained = (side != 0.0) & (nu * side > 0.0)
+        unexplained = (nu * nu > p.slip_gate * s) & (np.abs(nu) > DISAGREE_SPEED) & ~explained
+        disagree = ''
+        # held wheels do not slip; else what they push must be known (the observer settled)
+        if held:
+            unexplained = (nu * nu > p.slip_gate * s) & (np.abs(nu) > DISAGREE_SPEED)
+        if (held or self.loop.observer_ready) and unexplained.all():
+            size = np.abs(nu)
+            if (np.all(nu > 0.0) or np.all(nu < 0.0)) and (
+                    float(size.min()) >= 0.5 * float(size.max())):
+                disagree = (f'every wheel {float(nu.min()):+.3f} to {float(nu.max()):+.3f} m/s '
+                            'from it')
+        return trusted.reshape(n, 3)[:, 0] & use, disagree
+
+    def _motion_floor(self, sigma: float) -> float:
+        """m/s: slower than this a wheel's direction of motion is noise, not the ground (sigma:
+        the velocity estimate's 1-sigma, m/s)."""
+        return max(0.5 * self.params.speed_floor, 3.0 * sigma)
+
+
+def straight_setpoints(model: RoverModel, speed: float) -> np.ndarray:
+    """Wheel rolling-rate set-points (rad/s) for straight driving at ``speed`` m/s with the
+    steering at zero: v / r on every wheel (what the kinematics node sends on level ground)."""
+    return np.full(len(model.wheels), float(speed) / float(model.wheel_radius))

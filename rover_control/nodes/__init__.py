@@ -1,0 +1,1 @@
+"""The controller nodes: thin rclpy wrappers of the algorithm layers (one per executable)."""
