@@ -53,7 +53,13 @@ stale messages amid the real ones never qualifies, since the real stream keeps c
 old clock. Every other input (``StampOrder``): not older than the previous accepted message of
 that stream (equal is a repeat), and not more than ``STAMP_AHEAD`` ahead of the data time (a
 message cannot be about a state that has not been measured; without that bound a single forged
-far-future stamp would make every real message look old).
+far-future stamp would make every real message look old). The bound is wide because the data
+time is the latest ``joint_states`` this node has processed: a node descheduled on a busy
+machine wakes to its other inputs stamped with states it has not seen yet (the traction
+controller 0.16 s behind the kinematics node's set-points, with two CPU-bound processes
+beside the suite). It is above the controllers' input timeout (0.2 s), after which a node that
+lags stops by itself, and a genuine stamp is a real state's time, so accepting it early moves
+no deadline.
 """
 
 from __future__ import annotations
@@ -75,7 +81,7 @@ QUATERNION_TOLERANCE = 0.01  # | |q| - 1 | above this: not an orientation
 ATTITUDE_NOISE = 0.05       # rad, attitude jump allowed on top of angular_rate * dt
 MAX_STAMP_STEP = 1.0        # s, the largest forward step of the data time taken at once
 RESTART_CONFIRM = 3         # messages in a row that establish a new clock
-STAMP_AHEAD = 0.1           # s, how far another input's stamp may lead the data time
+STAMP_AHEAD = 0.5           # s, how far another input's stamp may lead the data time
 _EPS = 1e-9                 # s, stamp comparisons
 
 
