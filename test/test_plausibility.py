@@ -107,6 +107,16 @@ def test_stamp_order():
     assert order.check(0.0, 1.0) is None
 
 
+def test_a_node_behind_by_its_input_timeout_takes_its_inputs():
+    """A descheduled node's data time (its latest joint_states) lags the inputs computed from
+    newer states: up to the 0.2 s input timeout that is load, not a forged stamp."""
+    order = StampOrder('wheel_setpoints')
+    assert order.check(298.67, 298.51) is None          # seen in a loaded run: 0.16 s behind
+    assert order.check(298.90, 298.51) is None          # 0.39 s
+    assert STAMP_AHEAD > 0.2
+    assert 'from the future' in order.check(299.2, 298.51)
+
+
 def test_timeline_rejects_the_past_and_jumps_and_confirms_a_restart():
     line = Timeline()
     for t in (5.0, 5.01):
