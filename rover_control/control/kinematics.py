@@ -577,13 +577,18 @@ class RoverKinematics:
         angle psi: IK-1 at its contact point, the contact frame of ``_contact_frame`` inlined
         (this is the innermost loop of the IK). g = (index, origin, axis, offset, axle0, root
         coefficients); ground = (contact angle known, sin rho, cos rho, rho)."""
-        ox, oy, _ = g[1]
-        k = g[2]
+        (ox, oy, _), (kx, ky, kz), (fx, fy, fz), (ax, ay, az) = g[1], g[2], g[3], g[4]
         c, s = math.cos(psi), math.sin(psi)
-        # axle a = Rot(k, psi) a0 and centre o + Rot(k, psi) offset (Rodrigues)
-        ax, ay, az = turn3(k, c, s, g[4])
-        fx, fy, _ = turn3(k, c, s, g[3])
-        px, py = ox + fx, oy + fy
+        c1 = 1.0 - c
+        # axle a = Rot(k, psi) a0 and centre o + Rot(k, psi) offset: spatial.turn3 written out
+        # (Rodrigues), as two calls would be a measurable share of this loop
+        d = (kx * ax + ky * ay + kz * az) * c1
+        ax, ay, az = (ax * c + (ky * az - kz * ay) * s + kx * d,
+                      ay * c + (kz * ax - kx * az) * s + ky * d,
+                      az * c + (kx * ay - ky * ax) * s + kz * d)
+        d = (kx * fx + ky * fy + kz * fz) * c1
+        px = ox + fx * c + (ky * fz - kz * fy) * s + kx * d
+        py = oy + fy * c + (kz * fx - kx * fz) * s + ky * d
         known, sr, cr, _ = ground
         if known:   # heading f = a x z_w / |.|, wheel-plane up u = f x a, n = -sin f + cos u
             zx, zy, zz = z_world

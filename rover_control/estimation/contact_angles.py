@@ -442,9 +442,8 @@ class PlanarKinematics:
         tree = self._walk.at(key=tuple([q[c] for c in self._key_cols]))
         links, frames = tree.links, tree.frames
         points = np.array([links[link][1] for link in self._point_links])
-        origins = np.array([frames[name][0] for name in self.joints])
-        axes = np.array([frames[name][1] for name in self.joints])
-        return links, points, origins, axes
+        both = np.array([frames[name] for name in self.joints])      # (n_movable, 2, 3)
+        return links, points, both[:, 0], both[:, 1]
 
     def evaluate(self, q, qdot: np.ndarray, omega: np.ndarray) -> list:
         """PlanarSide per side for joint angles ``q`` (name -> rad, or an array in
