@@ -581,7 +581,7 @@ class RoverKinematics:
         c, s = math.cos(psi), math.sin(psi)
         c1 = 1.0 - c
         # axle a = Rot(k, psi) a0 and centre o + Rot(k, psi) offset: spatial.turn3 written out
-        # (Rodrigues), as two calls would be a measurable share of this loop
+        # (Rodrigues), keeping the IK's innermost loop free of calls
         d = (kx * ax + ky * ay + kz * az) * c1
         ax, ay, az = (ax * c + (ky * az - kz * ay) * s + kx * d,
                       ay * c + (kz * ax - kx * az) * s + ky * d,
