@@ -16,10 +16,10 @@ import yaml
 
 from rover_control.estimation.contact_angles import (closed_form_side, ContactAngleError,
                                                      ContactAngleEstimator, EstimatorConfig,
-                                                     paper_bogie_angles, pitch_plane_pitch,
-                                                     rover_sides)
+                                                     paper_bogie_angles, pitch_plane_pitch)
 from rover_control.model.description import load_rover, rover_from_dict
 from rover_control.model.resources import vehicle_path
+from rover_control.vehicles import layout_of
 
 MODEL = load_rover('rocker_bogie_6w')
 R = MODEL.wheel_radius
@@ -27,7 +27,7 @@ JOINTS = MODEL.movable_joints
 # an estimator that assumes near-perfect sensors (the noise-free tests)
 PERFECT = dict(gyro_noise=1e-7, joint_velocity_noise=1e-7, attitude_noise=1e-7,
                speed_noise_fraction=1e-7)
-SIDES = rover_sides(MODEL)
+SIDES = layout_of(MODEL).sides()
 LEFT = [k for k, w in enumerate(MODEL.wheels) if 'left' in w.name]
 RIGHT = [k for k, w in enumerate(MODEL.wheels) if 'right' in w.name]
 
@@ -582,8 +582,9 @@ def test_a_rover_without_bogies_gets_the_filter_only():
             e.update(parent='left_rocker', joint={**e['joint'], 'xyz': [0.2, 0.0, -0.14]})
     cfg['wheels'] = [{'name': w['name'], 'link': w['link'], 'joint': w['joint']}
                      for w in cfg['wheels'] if 'middle' not in w['name']]
+    cfg['layout'] = 'generic'
     model = rover_from_dict(cfg, source='four wheels')
-    sides = rover_sides(model)
+    sides = layout_of(model).sides()
     assert [len(s.wheels) for s in sides] == [2, 2] and not any(s.rocker_bogie for s in sides)
     with pytest.raises(ContactAngleError):
         ContactAngleEstimator(model, EstimatorConfig(estimator='closed_form'))

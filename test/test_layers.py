@@ -12,15 +12,18 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 # layer -> the layers of rover_control it may import (itself included)
+_BELOW = {'model', 'vehicles', 'contact'}      # what every algorithm layer may build on
 ALLOWED = {
     'model': {'model'},
-    'estimation': {'model', 'estimation'},
-    'control': {'model', 'estimation', 'control'},
-    'optimization': {'model', 'optimization'},
+    'vehicles': {'model', 'vehicles'},
+    'contact': {'model', 'contact'},
+    'estimation': _BELOW | {'estimation'},
+    'control': _BELOW | {'estimation', 'control'},
+    'optimization': _BELOW | {'optimization'},
     'ros': {'model', 'ros'},
-    'nodes': {'model', 'estimation', 'control', 'optimization', 'ros', 'nodes'},
-    'tools': {'model', 'estimation', 'control', 'optimization', 'ros', 'nodes', 'tools',
-              'rover_sim'},
+    'nodes': _BELOW | {'estimation', 'control', 'optimization', 'ros', 'nodes'},
+    'tools': _BELOW | {'estimation', 'control', 'optimization', 'ros', 'nodes', 'tools',
+                       'rover_sim'},
 }
 SIM_ALLOWED = {'model', 'ros'}      # what rover_sim may import of rover_control
 

@@ -19,12 +19,12 @@ import pytest
 from scipy.optimize import linprog
 import yaml
 
+from rover_control.contact.base import friction_gauge, inscribed_polygon
 from rover_control.model.description import rover_from_dict
 from rover_control.model.resources import vehicle_path
 from rover_control.optimization.quasi_static import (load_per_unit_mass, QuasiStaticError,
                                                      QuasiStaticModel, up_from_quaternion)
-from rover_control.optimization.torque_optimizer import (friction_gauge, friction_polygon,
-                                                         OBJECTIVES, OptimizerError,
+from rover_control.optimization.torque_optimizer import (OBJECTIVES, OptimizerError,
                                                          OptimizerSettings, TorqueFeedforward,
                                                          TorqueOptimizer)
 from rover_sim.plant import GRAVITY, PlantConfig, RoverPlant
@@ -207,12 +207,12 @@ def test_model_rejects_bad_input(qs):
 
 def test_friction_polygon_is_exact_on_the_axes_and_inscribed():
     for k in (4, 8, 16):
-        poly = friction_polygon(k, 1.0)
+        poly = inscribed_polygon(k, 1.0)
         assert friction_gauge(poly, [1.0], [0.3], [0.0])[0] == pytest.approx(0.3)
         assert friction_gauge(poly, [1.0], [0.0], [-0.3])[0] == pytest.approx(0.3)
         diag = friction_gauge(poly, [1.0], [0.3 * math.cos(0.4)], [0.3 * math.sin(0.4)])[0]
         assert 0.3 - 1e-12 <= diag <= 0.3 / math.cos(math.pi / k) + 1e-12
-    ellipse = friction_polygon(8, 0.5)       # lateral friction half the longitudinal
+    ellipse = inscribed_polygon(8, 0.5)       # lateral friction half the longitudinal
     assert friction_gauge(ellipse, [1.0], [0.0], [0.2])[0] == pytest.approx(0.4)
 
 
@@ -310,7 +310,7 @@ def highs_programme(eq, mu, facets=8, lateral=1.0, torque=3.0):
     """min sum|T| + lateral sum|L| s.t. equilibrium, N >= 0, polygon friction at mu, torque
     limits; variables [N, T, L, u >= |T|, v >= |L|] in N. Returns linprog's arguments."""
     n = eq.n_wheels
-    poly = friction_polygon(facets, 1.0)
+    poly = inscribed_polygon(facets, 1.0)
     a_eq = np.hstack([eq.matrix, np.zeros((eq.matrix.shape[0], 2 * n))])
     rows = []
     for i in range(n):

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from rover_control.contact import contact_law
 from rover_control.control.kinematics import RoverKinematics
 from rover_control.control.traction import (augmented_system, body_projection,
                                             BodyVelocityEstimator, GainSchedule, ImuReading,
@@ -77,14 +78,14 @@ def test_linearisation_matches_a_finite_difference_of_the_slip_dynamics(wheel):
             return (r * tau / j - (r * r / j + (1 + s) / m) * f + (1 + s) * f_eq / m) / v
 
         assert sdot(s_eq, tau_eq) == pytest.approx(0.0, abs=1e-9)
-        a, b = slip_linearisation(v, s_eq, wheel, mu_slope(s_eq))
+        a, b = slip_linearisation(v, s_eq, wheel, contact_law('coulomb', slope=mu_slope(s_eq)))
         h = 1e-6
         assert a == pytest.approx((sdot(s_eq + h, tau_eq) - sdot(s_eq - h, tau_eq)) / (2 * h),
                                   rel=1e-5)
         assert b == pytest.approx((sdot(s_eq, tau_eq + h) - sdot(s_eq, tau_eq - h)) / (2 * h),
                                   rel=1e-5)
     # Coulomb sliding: no slope, a pure integrator of the torque excess
-    a, b = slip_linearisation(v, 0.2, wheel, 0.0)
+    a, b = slip_linearisation(v, 0.2, wheel)
     assert a == 0.0 and b == pytest.approx(0.64 * r / (j * v))
 
 
@@ -160,7 +161,8 @@ def _sampled_loop(schedule, v, braking=False, dt=DT):
     over each period (zero-order hold), the integrator stepped by Euler, u = -K x."""
     p = schedule.params
     slip = -p.brake_slip_setpoint if braking else p.slip_setpoint
-    a, b = slip_linearisation(max(v, p.speed_floor), slip, schedule.wheel, p.friction_slope)
+    a, b = slip_linearisation(max(v, p.speed_floor), slip, schedule.wheel,
+                              schedule.law)
     k = schedule.gains(v)[0, 2:] if braking else schedule.gains(v)[0, :2]
     ad = math.exp(a * dt)
     bd = b * dt if a == 0.0 else b * (ad - 1.0) / a
@@ -193,7 +195,7 @@ def _linearised_run(wheel, params, mu, a_true=0.0, v=0.05, seconds=4.0):
     the speed set-point (rim speed 2 v) asks for more than the grip allows, so once the wheel
     breaks away the driving-slip limiter is the loop in charge."""
     loop = WheelLoop(1, params, wheel)
-    _, b = slip_linearisation(v, params.slip_setpoint, wheel, 0.0)
+    _, b = slip_linearisation(v, params.slip_setpoint, wheel)
     tau_star = wheel.radius * mu * wheel.normal_force
     s = 0.0
     history = []

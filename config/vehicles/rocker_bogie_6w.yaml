@@ -25,6 +25,7 @@
 
 name: rocker_bogie_6w
 description: six-wheel rocker-bogie, four steered corners, rocker differential (seed 002)
+layout: rocker_bogie    # rover_control/vehicles/rocker_bogie.py
 
 wheel:
   radius: 0.060         # m

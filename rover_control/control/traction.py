@@ -3,279 +3,30 @@
 Pure module (numpy / scipy, no rclpy): ``rover_control.nodes.traction_node`` wraps it, the
 benchmark ``rover_bench traction`` runs it against the pybullet plant in-process. Units SI (m, s,
 rad, N, N m); vectors in ``base_link`` (REP 103) unless named ``_world``. Per-wheel arrays follow
-the rover config's wheel order.
+the rover config's wheel order. The derivations and the reasons for each choice are in
+docs/design.md, "Slip and traction control" and "Estimator health and the supervisor".
 
-What is here, and why it is built this way
-==========================================
-
-1. ``BodyVelocityEstimator``: the rover's velocity, not trusting slipping wheels. Seed 002
-   integrates its accelerometer; alone that drifts (a 0.01 m/s^2 bias is 0.05 m/s after 5 s,
-   the whole commanded speed, and the plant's white noise alone walks about 3 mm/s per
-   sqrt(s)). Here a Kalman filter integrates the gravity-compensated specific force,
-   ``dv/dt = R (f - b) + g`` (attitude R from the IMU), and is corrected per wheel by the rolling
-   constraint ``t_i . (v_b + w_b x c_i + J_i qdot) = r omega_i`` (FK-1 of
-   ``rover_control.control.kinematics``: contact point c_i, tangent t_i, joint rates qdot; where no
-   contact angle is given, the tangent is the direction of the wheel centre's own predicted
-   motion, an extended-Kalman row), and by the constraints that hold however much a wheel slips
-   along its track: no side slip (``a_i . c_dot_i = 0``) and no penetration
-   (``n_i . c_dot_i = 0``). Not trusting slipping wheels means three rules
-   (``TractionController._correct``): a wheel that slipped within ``trust_holdoff`` s (every
-   wheel a slip limiter holds, which slips on purpose) gives no rolling row; a rolling row must
-   pass a chi-square gate against the IMU-propagated prediction on the side its traction force
-   would make it slip; and an innovation of the other sign (a wheel slower than the estimate
-   while it pushes forward) cannot be slip, so it is always taken: that is how a wrong
-   estimate corrects itself. The traction force's sign comes from the wheel loop's observer
-   ``r F_t = tau - J domega/dt``. When every wheel slips, the IMU carries the estimate alone,
-   with the bias it learned while the wheels agreed, until its own uncertainty covers the
-   wheels' story (seconds at the plant's noise). State: world-frame velocity of the base_link
-   origin (3) and body-frame accelerometer bias (3).
-
-2. ``slip_ratio``: Yoshida & Hamano (seed 002 eq. (20)),
-   ``S = (r omega - v) / (r omega)`` when ``r omega > v`` (driving, S in (0, 1]) and
-   ``S = (r omega - v) / v`` when ``r omega < v`` (braking, S in [-1, 0)), taken in the
-   direction of travel so reversing works the same way; the denominator never falls below
-   ``speed_floor`` (guard near zero speed: at standstill S stays finite and small, a wheel
-   turning at rim speed ``u`` on a stuck rover reads ``u / speed_floor``, clipped to [-1, 1]).
-   ``v`` is the wheel's travelling speed along the ground, from the body velocity estimate by
-   the rigid-body transfer along the wheel's chain (``WheelGeometry``); the floor is widened by
-   twice the filter's sigma, so an uncertain standstill reads as small slip, not as braking.
-
-3. Slip dynamics of one wheel, linearised, augmented with the slip-error integral; LQ gains from
-   the continuous algebraic Riccati equation (``scipy.linalg.solve_continuous_are``), with the
-   2x2 closed form alongside (``lq_gains_closed_form``, compared in the tests); scheduled on the
-   wheel's ground speed (``GainSchedule``: the closed form on the 25-point grid, checked against
-   scipy's CARE at the reference speed on every re-design, because 50 scipy solves would stall a
-   live parameter change for up to a second).
-
-4. ``WheelLoop``: per wheel a speed PI that tracks the wheel-speed set-point, and two slip
-   limiters (driving and braking) that take over only when the slip passes its set-point; the
-   optional feedforward torque is added to the speed PI; the output is clamped to the motor
-   limit, and every integrator is kept consistent with the torque actually applied
-   (anti-windup, below). ``mode``: ``speed_pi`` (the baseline: the speed PI alone) or ``lq``.
-
-5. ``TractionController``: 1 + 2 + 4 for the whole rover, one ``step`` per joint_states sample
-   (with the IMU sample of the same period: the node waits for it), with the estimator's health
-   checks and a supervisor (below) that brakes instead of driving on a bad estimate.
-
-Estimator health and the supervisor
------------------------------------
-Why they are needed. The slip limiters hold each wheel near the ground speed the filter
-estimates, so the wheels follow the estimate: an estimate that is wrong in a way that looks
-like slip drives the rover at the wrong speed, and what the wheels then say is refused as slip
-(the one-sided gate) or not asked (``trust_holdoff``, judged against that estimate), so
-nothing corrects it. One IMU sample of 1e12 m/s^2 (finite, so it got through) put the estimate
-at -3e8 m/s with a 1 mm/s sigma; the rover drove 59 m in 20 s with no command, every motor at
-its limit. Inputs are now validated by physics before they get here
-(``rover_control.model.plausibility``), and the filter checks itself every tick:
-
-* innovation gate of the IMU (``BodyVelocityEstimator.predict``): a sample whose acceleration
-  ``|R (f - b) + g|`` exceeds what the motors can give (``PhysicalBounds.acceleration``,
-  23.6 m/s^2 here) is not integrated; the velocity change it claims goes into the covariance,
-  and the estimate settles again (below), so the wheels decide;
-* plausibility (``BodyVelocityEstimator.problem``): state and covariance finite, covariance
-  positive definite, speed within ``PhysicalBounds.speed``, accelerometer bias within
-  ``BIAS_LIMIT`` (1 m/s^2: 0.1 g, beyond any MEMS bias and the 6 deg attitude error the bias
-  state could absorb);
-* innovation gate of the state (``TractionController._correct``): every wheel's rolling
-  constraint fails the chi-square gate against the corrected estimate, by more than
-  ``DISAGREE_SPEED``, with no traction force to explain it, and all tell the same story (one
-  sign, similar sizes: the signature of an estimate off by a velocity; terrain, slip and the
-  contact model make some wheels disagree, or disagree with each other: on the demo course
-  both wheels of a pair against the step face disagree alike). Lasting ``DOUBT_TIME`` (three
-  ticks in a row at 100 Hz: a contact shock, or an IMU sample a period late, lasts one), the
-  estimate is in doubt (the supervisor brakes; the held wheels re-anchor it, below); it is
-  reset if that lasts ``disagreement_time`` s. A wheel can only slip the way it pushes
-  (``r F_t`` above ``TORQUE_DEADBAND`` with the innovation's sign), so a wheel that does not
-  push and disagrees says the estimate is wrong (so do wheels taken out as slipping: that
-  judgement was made against the estimate). Genuine all-wheel slip (stuck, every wheel
-  pushing) is explained and left to the IMU, as designed above. Held wheels do not slip (none
-  is explained then); otherwise nothing is judged while the traction-torque observer warms
-  up after a reset of the wheel loop.
-* held wheels: while the plant holds the wheels (the supervisor braked the last tick) the
-  rover stands unless it skids, so every wheel row is taken ungated: a braked rover's
-  estimate stays on the wheels it stands on instead of drifting off on the IMU because an
-  overconfident gate refuses them.
-
-A state that fails is reset from the sensors still trusted (``_reset_estimate``): velocity
-zero with the start-up uncertainty and the slip history forgotten, so the next correction takes
-every wheel's rows; the validated IMU attitude and gyro stay in use. The estimate then
-*settles*: until its sigma is below ``settled_sigma`` and the wheels have agreed with it for
-``SETTLE_TIME`` (0.1 s: an IMU still bad shows again within it) nothing is driven on it, and
-no wheel is judged to slip against it (the held wheels are what re-anchors it). At start-up or
-after a restart the sigma alone decides.
-
-``supervise`` decides each tick, before the wheel loop, whether to brake (the plant's brake
-request: wheels held at zero speed): while the estimate settles (after a reset, a restart or
-start-up), while the node's required inputs are not to be trusted (a joint_states, imu or
-wheel_setpoints message rejected within ``rejection_hold``), and whenever the set-points are
-all zero (``IDLE_RATE``: no command, or it timed out): idle means brake, whatever the estimator
-says. While braking the estimator keeps running (the held wheels are then good evidence: the
-rover stands), and the wheel loop is reset, so no integrator winds up against the brake and
-driving resumes from a clean loop on the first tick nothing holds it.
-
-Slip dynamics (seed 002 eq. (18)-(22), derived again because the OCR is garbled)
-------------------------------------------------------------------------------
-One wheel of radius ``r`` and spin inertia ``J`` (wheel plus reflected rotor) carries a share
-``m`` of the rover's mass at ground speed ``v`` and turns at ``omega``::
-
-    m dv/dt = F_t - F_load            J domega/dt = tau - r F_t          F_t = F_z mu(S)
-
-``F_load`` (grade, the rest of the rover) is what the paper leaves out; it is unknown, as is
-``mu``, and the integral action below removes both. Driving (``r omega > v > 0``):
-``S = 1 - v / (r omega)`` and, with ``r omega = v / (1 - S)``,
-
-    dS/dt = (1/v) [ (1-S)^2 r tau / J - (1-S) ((1-S) r^2/J + 1/m) F_t + (1-S) F_load / m ]
-
-Braking (``v > r omega >= 0``): ``S = r omega / v - 1`` and
-
-    dS/dt = (1/v) [ r tau / J - (r^2/J + (1+S)/m) F_t + (1+S) F_load / m ]
-
-(the paper's eq. (21) is the braking line with ``F_load = 0``). ``v`` is treated as a parameter
-(the whole rover's inertia is behind it; the slip loop is much faster than the rover's speed
-changes). Linearised about an equilibrium ``(S*, tau*)`` at steady speed (``F_t* = F_load``):
-
-    d(S - S*)/dt = a(v) (S - S*) + b(v) (tau - tau*)                             (22)
-
-    driving:  b = (1-S*)^2 r / (J v),   a = -(1/v) ((1-S*)^2 r^2/J + (1-S*)/m) F_z mu'(S*)
-    braking:  b = r / (J v),            a = -(1/v) (r^2/J + (1+S*)/m) F_z mu'(S*)
-
-(checked against a finite difference of the full equations in the tests).
-
-Which friction law the linearisation assumes. ``mu'(S*)`` is the slope of the friction curve at
-the set-point: the parameter ``friction_slope``. The paper's smooth curve (rising to a peak, then
-falling) has ``mu' > 0`` below the peak (``a < 0``: slip settles by itself) and ``mu' < 0`` past
-it (``a > 0``: the unstable spin-up the controller must prevent). The default is
-``friction_slope = 0``: Coulomb friction while sliding, which is what pybullet's contact is
-(traction ``mu N`` whatever the slip, any traction up to ``mu N`` while sticking). Then ``a = 0``:
-a sliding wheel's slip is a pure integrator of the torque excess ``tau - tau*`` with
-``tau* = r mu N``, the slowest open loop of the family, so gains designed for it keep their
-margin on any rising curve (a more negative ``a`` only adds damping).
-
-How it behaves on pybullet's Coulomb contact. Below the friction limit the wheel sticks: ``S``
-stays at 0 whatever the torque (``b`` is effectively 0), the slip limiters are idle and the speed
-PI drives the wheel. When the torque exceeds ``r mu N`` the wheel breaks away, ``S`` rises at
-``b (tau - tau*)``, the limiter engages at ``S*`` and holds the wheel just above its ground speed,
-``r omega = v / (1 - S*)``, instead of letting it spin up to the speed set-point. What this buys
-on a Coulomb contact: the same traction (``mu N`` for any slip > 0) at a fraction of the wheel
-speed: less slip, less energy, no wound-up speed loop when grip returns. What it cannot buy: a
-lower friction at which a quasi-static rover holds a grade. On a uniform 30 deg slope no torque
-distribution gets past ``mu = tan 30 deg = 0.577``; on a rising-then-falling ``mu(S)`` curve (seed
-002's Visual Nastran simulation) holding the peak slip gives more traction than spinning at
-``S = 1``; on pybullet's flat-topped law it does not.
-
-LQ design with integral action (seed 002 eq. (24)-(27))
--------------------------------------------------------
-State ``x = (e, z)`` with ``e = S - S*`` and ``z = integral of e dt`` (the integrator removes the
-steady error due to the unknown ``mu``, ``F_z`` and ``F_load``); input ``u = tau - tau*``::
-
-    dx/dt = A x + B u,   A = [[a, 0], [1, 0]],   B = [[b], [0]]
-    J = int (x' Q x + R u^2) dt,   Q = diag(q_slip, q_integral)
-    A'P + PA - P B R^-1 B' P + Q = 0,   K = R^-1 B' P,   u = -K x
-
-Closed form of this 2x2 Riccati equation (``beta = b^2 / R``; ``P = [[p1, p2], [p2, p3]]``)::
-
-    (2,2)  q2 - beta p2^2 = 0                  ->  p2 = sqrt(q2 R) / |b|
-    (1,1)  2 (a p1 + p2) - beta p1^2 + q1 = 0   ->  p1 = (a + sqrt(a^2 + beta (q1 + 2 p2))) / beta
-    (1,2)  a p2 + p3 - beta p1 p2 = 0           ->  p3 = p2 (beta p1 - a)
-    K1 = b p1 / R = (a + sqrt(a^2 + beta q1 + 2 |b| sqrt(q2 / R))) / b
-    K2 = b p2 / R = sign(b) sqrt(q2 / R)
-
-(the paper's ``K_2 = (Q_22 / R)^(1/2)``). The closed loop is
-``s^2 + (b K1 - a) s + b K2 = 0``: stable for ``q2 > 0``.
-
-Gain scheduling on speed. ``b`` grows as ``1/v``, so fixed weights would make the slip loop
-faster the slower the rover (its natural frequency goes as ``1/sqrt(v)``) until the 100 Hz
-sampling breaks it. The paper's weights are speed dependent (``Q(v)``); here
-``Q(v) = Q (v / v_ref)^2`` with ``v_ref = reference_speed``, which for ``a = 0`` keeps the closed
-loop's poles where they are at ``v_ref`` (the gains then scale with ``v``). The defaults put
-them at about 15 rad/s, damping 0.8, for this rover's J (the tests check the sampled loop at
-100 Hz over the whole schedule). The Riccati equation is solved on a grid of speeds from
-``speed_floor`` to ``max_schedule_speed`` (closed form, checked against scipy's CARE) and the
-gains interpolated; the wheel's estimated ground speed (at least ``speed_floor``) selects them.
-
-The wheel loop, and anti-windup that is right when the motor saturates
------------------------------------------------------------------------
-In the direction of travel (``d = +1`` forward, ``-1`` reverse; ``'`` marks quantities multiplied
-by ``d``)::
-
-    tau_spd   = tau_ff + kp (omega_sp - omega) + I                 speed PI (both modes)
-    tau_hi'   = tau_obs' - K1 (S - S*)   - K2 z_hi                 driving-slip limiter (lq)
-    tau_lo'   = tau_obs' - K1b (S + S_b*) - K2b z_lo                braking-slip limiter (lq)
-    tau'      = max(tau_lo', min(tau_hi', tau_spd'))               selector
-    tau_a     = clip(tau, -limit, +limit)                          what the motor gets
-
-``tau*``, the operating point of the linearisation, is the traction torque the wheel transmits
-now, from a disturbance observer on the wheel's own dynamics (as in Hori's maximum transmissible
-torque estimation): ``tau_obs = r F_t = tau_a - J domega/dt`` over the last period, low-passed
-(``observer_time``). On a sliding Coulomb wheel that is ``r mu N``, exactly the equilibrium torque
-the paper's integral would otherwise have to find from zero; the integral ``z`` only removes what
-the observer misses (``J`` error, the wheel's share of the rover's acceleration).
-
-Engaging and releasing. A limiter engages when its slip passes the set-point (``S >= S*``
-driving, ``S <= -S_b*`` braking), with ``z = 0``: the torque drops to the observed traction
-torque at once, because the excess above it is exactly what is spinning the wheel up. It releases
-when the speed PI asks for less than the limit (the limit no longer binds) or when the wheel grips
-again (``|S|`` below ``RELEASE_FRACTION`` of its set-point): a sticking wheel's slip carries no
-information about its torque (``b = 0``), so only the speed loop can drive it, which is why the
-structure is a selector and not the LQ law alone.
-
-Anti-windup by back-calculation against the applied torque ``tau_a``, so it is right both when
-the selector hands control to the other loop and when the motor saturates: each acting loop's
-integrator is driven by ``(tau_a - tau_loop) / T_t`` besides its error::
-
-    dI/dt  = ki (omega_sp - omega) + (tau_a - tau_spd) / T_t
-    dz/dt  = e - (tau_a' - tau_lim') / (K2 T_t)
-
-so no integrator runs away while its loop is not the one acting (its output stays within ``T_t``
-of the applied torque), and torque returns at once when the demand falls back inside the limit.
-``T_t = tracking_time``, never below the control period.
-
-Integral action in the space that moves the rover
----------------------------------------------------
-A rigid rover whose wheels neither slip nor side-slip has one free motion at a time: the one its
-steering is set for (every wheel's axle through one instantaneous centre of rotation; with the
-steering straight, straight ahead). Along it the wheels turn at rates ``omega = g s`` (``s`` its
-speed, ``g`` the wheel rates per unit speed: exactly the direction of the kinematics node's
-set-point vector ``omega_sp``, which is computed for that motion). By virtual work the wheel
-torques drive it only through ``f = g' tau`` (``f s = tau . omega``); the other ``n - 1``
-directions of torque move nothing the rover is free to do: they push the wheels against each
-other through the chassis, against the ground's side and rolling constraints (yaw with the
-steering straight is such a direction too: the side friction of the front and rear wheels holds
-it). Six independent integrators ``dI_i/dt = ki e_i`` see speed errors ``e = g s_e`` that are
-equal on every wheel once the rover rolls rigidly again, so whatever their differences wound up
-to in a transient (a wheel climbing a step, a slope, a slipping wheel) they keep for ever: after
-a 5 cm step on flat ground the plant showed front -0.25 N m, middle +0.14, rear +0.12 on each
-side at constant speed (the integrator fight), energy spent on nothing.
-
-So the speed PI's integral is split into a common part, the body demand along the motion, and a
-per-wheel part::
-
-    W = diag(w_i)   load shares: the torque optimiser's predicted normal forces with the
-                    feedforward, else equal
-    D = W g (g' W g)^-1     a demand f along the motion -> torques, g' D f = f, with the least
-                            sum tau_i^2 / w_i (torque in proportion to load: equal friction use)
-    Pi = D g'               projection: the same drive along the motion, shared by load
-    u  = dt (ki e + (tau_a - tau_spd) / T_t)             the old per-wheel integrator's increment
-    I_c <- Pi (I_c + u)                                   common part: drives the rover
-    I_d <- (I_d + I_c_old + u - I_c) exp(-dt / T_leak)    per-wheel part, g' I_d = 0: leaks
-    tau_spd = tau_ff + kp e + I_c + I_d
-
-``g = omega_sp`` (``body_map``); with the set-points at zero, the contact tangents' forward
-components (straight ahead). ``I_c + I_d`` evolves exactly as the old per-wheel integral but for
-the leak, and the leak acts only on torque that does not drive the motion (``g' (I - Pi) = 0``),
-so it changes neither the drive nor the speed: the body demand keeps full integral action (zero
-steady speed error, the same anti-windup), while the push-pull part decays with
-``T_leak = integral_leak_time``. In a transient the per-wheel part is still an integrator on the
-time scale of ``T_leak`` (it shifts torque to a wheel that needs more than its load share, e.g.
-at a step face); in a steady state it holds only what a persistent wheel-specific speed error
-sustains. ``I_c`` is re-projected each tick, so it follows the loads and the motion direction,
-and what a new projection leaves out goes to ``I_d`` (the total is kept). With one wheel, or
-speed errors along the motion, this is the old per-wheel PI.
-
-Feedforward (the torque optimiser's ``wheel_torque_feedforward``, with ``use_feedforward``) is
-added to the speed PI: it is the optimiser's prediction of the torque each wheel needs, so the
-speed PI's integrator only supplies its error. The slip limiters' operating point stays the
-observed traction torque (measured, so better than any prediction of the friction).
+* ``BodyVelocityEstimator``: Kalman filter of the base_link origin's world velocity (3, m/s)
+  and the accelerometer's body-frame bias (3, m/s^2): ``dv/dt = R (f - b) + g``, corrected per
+  wheel by the rolling constraint (FK-1, ``rover_control.control.kinematics``) and by the
+  no-side-slip and no-penetration constraints; slipping wheels are not trusted
+  (``trust_holdoff``, a one-sided chi-square gate).
+* ``slip_ratio``: seed 002 eq. (20), ``S = (r omega - v) / (r omega)`` driving and
+  ``(r omega - v) / v`` braking, in the direction of travel, the denominator floored at
+  ``speed_floor``.
+* ``slip_linearisation``: eq. (22), one wheel's slip dynamics (eqs. (18)-(21) with the load
+  force the paper leaves out) linearised about ``(S*, tau*)``; ``mu'(S*)`` from the ground law
+  (``rover_control.contact``; Coulomb by default, ``friction_slope``).
+* ``lq_gains``, ``lq_gains_closed_form``, ``GainSchedule``: LQ with integral action, eqs.
+  (24)-(27), weights ``Q (v / v_ref)^2``, gains scheduled on the wheel's ground speed.
+* ``WheelLoop``: per wheel a speed PI and a driving and a braking slip limiter joined by a
+  min / max selector (``mode``: ``speed_pi`` the PI alone, or ``lq``); ``tau*`` from the
+  traction-torque observer ``r F_t = tau - J domega/dt``; back-calculation anti-windup against
+  the applied torque; the speed integral split into the body demand along the motion and a
+  leaking per-wheel part; the optional feedforward torque added to the PI.
+* ``TractionController``: all of it for the whole rover, one ``step`` per joint_states sample
+  (with the IMU sample of the same period), with the estimator's health checks and the
+  supervisor (``supervise``) that brakes instead of driving on a bad estimate.
 """
 
 from __future__ import annotations
@@ -288,6 +39,7 @@ from typing import Mapping, Optional
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
+from rover_control.contact import contact_law, ContactLaw
 from rover_control.model.description import RoverModel
 from rover_control.model.plausibility import PhysicalBounds
 from rover_control.model.settings import check, setting
@@ -350,8 +102,9 @@ class TractionParams:
                                 'reference_speed', '1/s^2', 1e-9, 1e6)
     r_torque: float = setting(1.0, 'LQ weight R on the torque deviation', '1/(N m)^2',
                               1e-6, 1e6)
-    friction_slope: float = setting(0.0, "slope mu'(S*) of the friction law the linearisation "
-                                    'assumes (0 = Coulomb, as in pybullet)', '', 0.0, 100.0)
+    friction_slope: float = setting(0.0, "slope mu'(S*) of the Coulomb law the linearisation "
+                                    'assumes (rover_control.contact.coulomb; 0 = sliding '
+                                    'friction, as in pybullet)', '', 0.0, 100.0)
     reference_speed: float = setting(0.055, 'speed at which the Q weights apply (Q scales with '
                                      '(v/v_ref)^2)', 'm/s', 0.005, 2.0)
     speed_kp: float = setting(0.2, 'wheel speed PI proportional gain', 'N m s/rad', 0.0, 1.0)
@@ -458,7 +211,7 @@ def slip_ratio(rim_speed, ground_speed, speed_floor: float = 0.01) -> np.ndarray
 # --------------------------------------------------------------------------------------------
 
 def slip_linearisation(speed: float, slip: float, wheel: WheelSlipModel,
-                       friction_slope: float = 0.0,
+                       law: Optional[ContactLaw] = None,
                        normal_force: Optional[float] = None) -> tuple:
     """(a, b) of the linearised slip dynamics dS/dt = a (S - S*) + b (tau - tau*), eq. (22).
 
@@ -466,7 +219,8 @@ def slip_linearisation(speed: float, slip: float, wheel: WheelSlipModel,
         speed: ground speed magnitude, m/s > 0 (the schedule variable).
         slip: the equilibrium slip S* (> 0 driving, < 0 braking).
         wheel: WheelSlipModel.
-        friction_slope: mu'(S*) of the assumed friction law (0: Coulomb while sliding).
+        law: the assumed ground law (``rover_control.contact``), whose ``slope`` is mu'(S*);
+            default Coulomb (mu'(S*) = 0 while sliding).
         normal_force: N; default the wheel model's nominal share.
     Returns:
         a (1/s), b (1/(N m s)).
@@ -483,7 +237,8 @@ def slip_linearisation(speed: float, slip: float, wheel: WheelSlipModel,
     else:
         kappa = r * r / j + (1.0 + slip) / m
         b = r / (j * speed)
-    a = -kappa * fz * friction_slope / speed
+    mu_slope = 0.0 if law is None else law.slope(slip, fz)
+    a = -kappa * fz * mu_slope / speed
     return a, b
 
 
@@ -563,6 +318,7 @@ class GainSchedule:
         self.params = p
         self.wheel = wheel
         self.normal_force = normal_force
+        self.law = contact_law('coulomb', slope=p.friction_slope)
         self.speeds = np.geomspace(p.speed_floor, p.max_schedule_speed, points)
         design = lq_gains if solver == 'care' else lq_gains_closed_form
         self.table = np.array([self._design(v, design) for v in self.speeds])  # k1 k2 k1b k2b
@@ -580,7 +336,7 @@ class GainSchedule:
         scale = (v / p.reference_speed) ** 2
         row = []
         for slip in (p.slip_setpoint, -p.brake_slip_setpoint):
-            a, b = slip_linearisation(v, slip, self.wheel, p.friction_slope, self.normal_force)
+            a, b = slip_linearisation(v, slip, self.wheel, self.law, self.normal_force)
             k, _ = design(a, b, p.q_slip * scale, p.q_integral * scale, p.r_torque)
             row.extend(k)
         return row
@@ -619,7 +375,7 @@ class GainSchedule:
         k = g[2:] if braking else g[:2]
         slip = -p.brake_slip_setpoint if braking else p.slip_setpoint
         v = float(np.clip(abs(speed), self.speeds[0], self.speeds[-1]))
-        a, b = slip_linearisation(v, slip, self.wheel, p.friction_slope, self.normal_force)
+        a, b = slip_linearisation(v, slip, self.wheel, self.law, self.normal_force)
         A, B = augmented_system(a, b)
         return A - B @ k.reshape(1, 2)
 

@@ -1,165 +1,29 @@
 """Wheel-ground contact angles from wheel encoders, suspension encoders and the IMU.
 
 Seed 002 section 3 (Thianwiboon & Sangveraphunsiri, after Iagnemma & Dubowsky): a closed form per
-bogie and for the rear wheel through the rocker, plus (beyond the paper) an extended Kalman
-filter that carries the angles through unobservable stretches. Pure module: no rclpy.
+bogie (eqs. (1)-(4)) and for the rear wheel through the rocker (eq. (5)), plus (beyond the
+paper) an extended Kalman filter per side that carries the angles through unobservable
+stretches. Pure module: no rclpy. The derivations, the observability argument and the reasons
+for the filter's design are in docs/design.md, "Contact angles".
 
-Conventions (SI: m, s, rad)
----------------------------
-Everything happens in the rover's *pitch plane*: the plane perpendicular to the body y axis
-y_b. Its horizontal line is h = (y_b x z_world) / |y_b x z_world| and its up direction is
-u = h x y_b. An in-plane angle is measured from h, positive towards u: nose up, or ground
-rising ahead. So
+Frames and units (SI: m, s, rad). Everything happens in the rover's pitch plane, perpendicular
+to the body y axis y_b: its horizontal is h = (y_b x z_world) / |y_b x z_world|, its up
+u = h x y_b, and an in-plane angle is measured from h, positive towards u. The body's in-plane
+pitch theta is nose-up positive (minus REP 103 pitch without roll); a contact angle rho_i is the
+ground tangent's angle from h in the wheel plane, positive when the ground rises ahead (the
+plant's truth convention). Lengths and joint axes come from the RoverModel tree at the measured
+joint angles; which wheels form a side comes from the vehicle layout (``rover_control.vehicles``).
 
-* the body's in-plane pitch theta = atan2(x_b . u, x_b . h) is nose-up positive, the opposite
-  sign of REP 103 pitch (equal to minus it when there is no roll; ``plant.pitch_plane_angles``
-  returns -theta);
-* a contact angle rho_i is the plant's truth convention: the ground tangent's angle from h in
-  the wheel plane, positive when the ground rises ahead (+20 deg on a 20 deg upslope);
-* a planar vector given in body coordinates (x, z) has the body angle beta = atan2(z, x) and
-  the in-plane (world) angle theta + beta;
-* a link pitch mu (the paper's "bogie pitch from the horizon") is theta + beta of the link's
-  chord. Joint axes are +y, so a positive rocker or bogie angle pitches the child nose DOWN:
-  the rocker's x axis has pitch theta - q_rocker. All of this comes from the RoverModel tree at
-  the measured joint angles, never from hard-coded lengths.
+* ``closed_form_side``: eqs. (1)-(5) for one rocker-bogie side, solved as a triangle of
+  wheel-centre velocities; ``paper_bogie_angles`` is eqs. (3)-(4) literally.
+* ``closed_form_sensitivity``: the first-order noise propagation that decides observability.
+* ``PlanarKinematics``: joint angles, rates and the gyro as per-side planar wheel-centre
+  velocities (V_i = V_0 + W_i, body x-z).
+* ``ContactAngleEstimator``: closed form, filter and output fusion per sample; each wheel's
+  angle (rad), 1-sigma, observed and slip flags (``Estimate``).
 
-Wheel-centre velocities
------------------------
-Let V_i be the world-frame velocity of wheel centre i, in body coordinates. Rolling without
-slip on a single contact point with normal n_i, V_i = r w_i (a_i x n_i), where a_i is the axle
-and w_i the wheel's *absolute* spin about it. Two consequences the paper leaves implicit:
-
-1. w_i is not the encoder rate: it is the encoder rate plus the spin of the link carrying the
-   wheel, a_i . (omega_body + sum of the chain's joint rates times their axes). On this rover
-   a bogie pitching at 0.2 rad/s while the wheel turns at 0.83 rad/s would otherwise bias the
-   speed by 24 %.
-2. For a steered wheel (axle a_i = Rz(psi) y_b) the in-plane part of a_i x n_i is
-   cos(psi) (cos rho_i, sin rho_i), so the in-plane wheel-centre speed is
-   v_i = r w_i (a_i . y_b). Steering angles are taken from joint_states; the planar model
-   further assumes straight driving (no yaw rate, no lateral slip): when turning, the corner
-   wheels' lateral motion is outside this model and shows up as a kinematic residual.
-
-The velocities of all wheel centres of one side share the unknown velocity V_0 of the
-base_link origin: V_i = V_0 + W_i with W_i = omega_body x P_i + J_i(q) qdot, P_i the centre in
-base_link and J_i its point Jacobian. In the pitch plane only omega_y contributes to
-omega x P (the x and z components of omega move points along y), so
-W_i = omega_y (P_z, -P_x) + J_i[x, z] qdot, known from the gyro and the encoders. Every
-difference V_i - V_j = W_i - W_j is therefore measured.
-
-Closed form for a bogie (seed 002 eqs. (1)-(4))
------------------------------------------------
-Front wheel 1 and middle wheel 2 on one bogie; chord e from centre 2 to centre 1 (length L_b,
-pitch mu_b), normal n = e rotated +90 deg. A rigid bogie gives V1 - V2 = L_b mudot_b n, i.e.
-with V_i = v_i (cos rho_i, sin rho_i) in (e, n) coordinates relative to mu_b:
-
-    (1)  v1 cos(rho1 - mu_b) = v2 cos(rho2 - mu_b)
-    (2)  v1 sin(rho1 - mu_b) - v2 sin(rho2 - mu_b) = L_b mudot_b
-
-Write c_i = cos(rho_i - mu_b), s_i = sin(rho_i - mu_b), a = L_b mudot_b / v1, b = v2 / v1:
-c1 = b c2 and s1 - a = b s2. Squaring and adding, b^2 = 1 - 2 a s1 + a^2, so
-
-    (3)  rho1 = mu_b + asin((1 + a^2 - b^2) / (2 a))
-    (4)  rho2 = mu_b + asin((s1 - a) / b) = mu_b + asin((1 - a^2 - b^2) / (2 a b))
-
-(the OCR of the paper garbles both; this is the derivation). Geometrically this is a triangle
-V1 = V2 + D with D = W1 - W2 measured and |V1| = v1, |V2| = v2 known: V1 is an intersection of
-two circles. The code solves it in that form, which is exact for any D (also when the chord is
-not exactly perpendicular to D) and picks the root with the wheel velocities pointing along
-the chord (cos(rho - mu_b) > 0, the principal branch of (3)); ``paper_bogie_angles`` is the
-literal eqs. (3)-(4) and the tests check the two agree. The triangle exists only if
-| |v1| - |v2| | <= |D| <= |v1| + |v2|: a violation larger than the noise means the speeds are
-not rolling speeds (slip, or a wheel off the ground) and is flagged.
-
-Rear wheel through the rocker
------------------------------
-With V1 known, the bogie-pivot velocity is the rigid-body transfer V_B = V1 + (W_B - W1) =
-V1 + omega_bogie x (B - P1), and along the rocker V3 = V_B + (W3 - W_B) = V_B + omega_rocker x
-(P3 - B). The paper's eq. (5), v3 cos(rho3 - mu_r) = |V_B| cos(eta_B - mu_r) (eta_B the
-direction of V_B), is the along-rocker component of that transfer; its arccos loses the sign
-of rho3 - mu_r and is worst conditioned exactly when the rear wheel moves along the rocker
-(the common case). The perpendicular component, from the rocker rate, fixes both: here
-rho3 = theta + atan2(V3) (sign-adjusted for reversing), and eq. (5) with the measured v3
-becomes the check r3 = |V3| - |v3|, the side's kinematic residual (slip flag).
-
-Observability (the singular case)
----------------------------------
-When the bogie does not rotate relative to the ground (flat ground, a constant slope, both
-wheels on one local slope), D -> 0: a -> 0 and (3) is 0/0. The rolling speeds then carry no
-information about the direction of motion: the contact angles are unobservable from any
-kinematic equation. The code does not test a against a magic number: it linearises the
-triangle (``closed_form_sensitivity``; its determinant is sin(rho2 - rho1), zero exactly in
-the singular cases and wherever the speeds cannot close the triangle), propagates the sensor
-noise (gyro, joint rates, attitude, plus an unmodelled speed error) to first order and calls
-a wheel a candidate when its 1-sigma is below ``observed_sigma``, its speed above
-``min_speed`` and the equations are consistent (triangle gap and rear residual within the
-gate: otherwise the side is flagged as slipping). One sample cannot tell an impact from a
-terrain feature, so a wheel is observed when two consecutive candidates agree (within the
-gate plus the fastest physical change, ds / r for a wheel pivoting about an edge). Otherwise
-the output is a defined fallback: the last observed value while the wheel has rolled less
-than ``fallback_hold_distance`` (default 0), else the chord angle (the pitch of the line
-through the neighbouring wheel centres, exact on any plane), with 1-sigma
-``terrain_slope_sigma``.
-
-Filter (beyond the paper; Iagnemma & Dubowsky used an EKF)
-----------------------------------------------------------
-One extended Kalman filter per side, state x = (rho_1..rho_n, s_1..s_n): the side's contact
-angles (world, rad) and its wheels' true in-plane rolling speeds (m/s). Why the speeds are
-states: they multiply the unknown directions in every equation, and an EKF that uses the
-noisy measured speeds as exact regressors correlates the Jacobian's noise with the
-innovation's; in the unobservable common mode of the angles that bias accumulates (measured:
-6 deg on flat ground from encoder-rate noise alone). With speed states the Jacobian uses the
-predicted speeds, whose noise is independent of the current sample's.
-
-* Process: the angle under a wheel is a property of the ground, so it changes with the
-  distance rolled: a random walk of intensity ``terrain_slope_rate`` (rad/sqrt(m)) in
-  ds_i = |v_i| dt; while a wheel stalls (slower than ``min_speed`` or than
-  ``stall_speed_fraction`` of its recent mean speed: it ran into something and its contact
-  can move without rolling) its angle also random-walks in time at ``stall_angle_rate``
-  (rad/sqrt(s)). The speeds random-walk in time at ``speed_process_noise``.
-* Velocity measurement: y = (W_k - W_0 for k = 1..n-1, body x-z; v_1..v_n), model
-  h(x) = (s_k u(rho_k - theta) - s_0 u(rho_0 - theta); s_1..s_n), u(b) = (cos b, sin b): the
-  closed form's rigid-body equations for all wheel pairs at once (one redundant equation per
-  three-wheel side) plus the speed readings. R is the covariance of y propagated from the
-  gyro, encoder-rate and attitude noise (shared sources correlate W and v) plus the
-  unmodelled speed error. A wheel standing still still constrains the others.
-* Observability-constrained Jacobian: with all angles equal the common mode of the angles is
-  unobservable, but the exact Jacobian's common-mode column is (s_k - s_0) perp(beta), so
-  speed noise would report information that is not there. Speed differences at the noise
-  level are shrunk to the side's mean in the angle columns (``_shrunk_speeds``).
-* Chord measurement (``_chord_update``): on locally quadratic ground the chord between two
-  wheel centres has the mean slope of their contact angles. This anchors the common mode on
-  gently varying ground; its noise is time-correlated (``chord_sigma`` per ``chord_length``
-  rolled) and grows where adjacent chords contradict the velocity-estimated relative angles
-  (a step or ditch under the wheelbase).
-* Gating and recovery: an update whose normalised innovation squared exceeds the chi-square
-  quantile ``gate_probability`` is rejected and flags the side as slipping. After
-  ``reset_after`` rejections in a row the side restarts from the closed form where it is
-  observed (else the chord) with the prior spread ``terrain_slope_sigma`` and tries again,
-  still gated (persistent slip is never forced in). Angles are clamped to +-``angle_limit``.
-* Output fusion with the quadratic-ground relations (``_shape_fusion``): the velocity
-  equations measure the side's relative angles (its tilt and zig-zag modes) with about 1 deg
-  of noise per sample at 0.05 m/s, and the random walk lets them wander by about as much;
-  on locally quadratic ground two relations fix them exactly: the tilt relation
-  c_j - c_j+1 = (rho_j - rho_j+2) / 2 (adjacent chord angles c) and the curvature relation
-  rho_j+1 = (1 - f) rho_j + f rho_j+2 (the angle linear along the ground, f the middle
-  centre's fraction of the way). Their error variance is estimated from their own
-  innovations d against the filter by covariance matching (innovation-based adaptive
-  estimation, Mehra 1970; Mohamed & Schwarz 1999): R = max(mean(d^2 - H P H^T), 0) +
-  ``shape_sigma_min``^2 over the last ``shape_window`` rolled, a gated-out innovation
-  raising R at once. The fused angles and sigmas are the output; the filter state is not
-  changed (so the check never sees its own weight). On a plane they pin the relative
-  angles; over an edge, a ditch or rough ground R grows and the output is the filter's. A
-  relation involving a stalled wheel (one that ran into an edge or a wall) is not used while
-  the wheel stalls, its R still learning from the innovations (without this the relations
-  held a wheel pressed against an 18 cm step near its neighbours' angles: the stack then
-  stuck at the step with `lq` and feedforward even at friction 1.6, contact-angle RMS
-  3.05 deg; with it, it crosses, 2.46 deg).
-* Observed: the wheel is rolling, the update was accepted and the (output) 1-sigma is
-  below ``observed_sigma``. Through unobservable stretches the estimate is carried (and its
-  sigma grows only with distance) instead of falling back.
-
-Seed 002's own numbers for this are not reproducible (the paper shows no estimation results);
-``rover_bench contact_angles`` compares both estimators against the pybullet truth.
+Assumptions: one contact point per wheel in the pitch plane; straight driving in the planar
+model (a turning corner wheel's lateral motion shows as a kinematic residual).
 """
 
 from __future__ import annotations
@@ -175,6 +39,7 @@ from rover_control.model.description import RoverModel
 from rover_control.model.settings import check, setting
 from rover_control.model.spatial import quaternion_mat9
 from rover_control.model.tree import TreeWalk
+from rover_control.vehicles import layout_of, Side, VehicleError
 
 ESTIMATORS = ('filter', 'closed_form')
 _DIAG3 = (np.arange(3), np.arange(3))
@@ -290,72 +155,6 @@ def paper_bogie_angles(a: float, b: float, mu_b: float) -> tuple:
     if abs(s1) > 1.0 or abs(s2) > 1.0:
         raise ValueError('inconsistent: |asin argument| > 1')
     return mu_b + math.asin(s1), mu_b + math.asin(s2)
-
-
-# --------------------------------------------------------------------------------------------
-# Rover layout (from the tree)
-# --------------------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Side:
-    """The wheels of one side of the rover, front to back (indices into model.wheels).
-
-    For a rocker-bogie side: ``rocker`` and ``bogie`` joint names, ``bogie_wheels`` = (front,
-    middle), ``rear`` the wheel on the rocker, ``pivot_link`` the bogie link (its origin is
-    the bogie pivot). For other layouts these are None and only the filter applies.
-    """
-
-    name: str
-    wheels: tuple
-    rocker: Optional[str] = None
-    bogie: Optional[str] = None
-    bogie_wheels: Optional[tuple] = None
-    rear: Optional[int] = None
-    pivot_link: Optional[str] = None
-
-    @property
-    def rocker_bogie(self) -> bool:
-        return self.bogie_wheels is not None
-
-
-def rover_sides(model: RoverModel) -> tuple:
-    """Group the wheels into sides and find each side's rocker-bogie structure, if any.
-
-    A side's rocker is a passive joint hung from the root; its bogie a passive joint hung from
-    the rocker's link carrying exactly two wheels; its rear wheel the one wheel on the rocker
-    outside the bogie. Wheels with no rocker are grouped by the sign of their y.
-    """
-    root = model.root
-    centres = model.wheel_centres()
-    groups: dict = {}
-    for k, wheel in enumerate(model.wheels):
-        chain = model.chain(wheel.link)
-        rocker = next((j.name for j in chain if j.kind == 'passive' and j.parent == root), None)
-        key = rocker or ('left' if centres[k, 1] >= 0 else 'right')
-        groups.setdefault(key, []).append(k)
-    sides = []
-    for key, members in groups.items():
-        members = sorted(members, key=lambda k: -centres[k, 0])
-        name = 'left' if np.mean(centres[members, 1]) >= 0 else 'right'
-        side = Side(name=name, wheels=tuple(members))
-        if key in model.joints:
-            rocker_link = model.joints[key].child
-            bogies = [j for j in model.joints.values()
-                      if j.kind == 'passive' and j.parent == rocker_link]
-            if len(bogies) == 1:
-                bogie = bogies[0]
-                on_bogie = [k for k in members
-                            if bogie.name in {j.name for j in model.chain(model.wheels[k].link)}]
-                rear = [k for k in members if k not in on_bogie]
-                if len(on_bogie) == 2 and len(rear) == 1:
-                    side = replace(side, rocker=key, bogie=bogie.name,
-                                   bogie_wheels=tuple(on_bogie), rear=rear[0],
-                                   pivot_link=bogie.child)
-        if len(side.wheels) < 2:
-            raise ContactAngleError(f'side {name}: needs at least two wheels, has '
-                                    f'{len(side.wheels)}')
-        sides.append(side)
-    return tuple(sorted(sides, key=lambda s: s.name))
 
 
 # --------------------------------------------------------------------------------------------
@@ -735,7 +534,10 @@ class ContactAngleEstimator:
 
     def __init__(self, model: RoverModel, config: EstimatorConfig = EstimatorConfig()):
         self.model = model
-        self.sides = rover_sides(model)
+        try:
+            self.sides = layout_of(model).sides()
+        except VehicleError as exc:
+            raise ContactAngleError(str(exc)) from None
         self.kin = PlanarKinematics(model, self.sides)
         # per rocker-bogie side: positions in the side of (front, middle, rear), those wheels,
         # and the permutation back to the side's order

@@ -170,6 +170,7 @@ class RoverModel:
         wheel_radius, wheel_width: m.  wheel_torque_limit: N m.  wheel_max_speed: rad/s.
         steering_rate_limit: rad/s.  steering_torque_limit: N m.
         wheel_collision: 'sphere' or 'cylinder', the wheels' contact shape in the plant.
+        layout: the vehicle layout, a module of ``rover_control.vehicles`` (default generic).
     """
 
     name: str
@@ -188,6 +189,7 @@ class RoverModel:
     steering_position_gain: float
     wheel_collision: str = 'sphere'
     source: str = ''
+    layout: str = 'generic'
     _parent_joint: dict = field(default_factory=dict, repr=False)
     _walk: object = field(default=None, repr=False, compare=False)
 
@@ -517,7 +519,8 @@ def rover_from_dict(cfg: dict, source: str = '') -> RoverModel:
                       wheel_max_speed=max_speed, steering_rate_limit=steer_rate,
                       steering_torque_limit=steer_torque,
                       steering_position_gain=float(steer_cfg.get('position_gain', 0.3)),
-                      wheel_collision=wheel_collision, source=source)
+                      wheel_collision=wheel_collision, source=source,
+                      layout=str(cfg.get('layout', 'generic')))
 
 
 DEFAULT_VEHICLE = 'rocker_bogie_6w'    # config/vehicles/rocker_bogie_6w.yaml

@@ -51,6 +51,7 @@ from typing import Mapping, Sequence
 import numpy as np
 from scipy.optimize import linprog
 
+from rover_control.contact import contact_law
 from rover_control.optimization.quasi_static import QuasiStaticError, QuasiStaticModel
 
 
@@ -113,15 +114,15 @@ class ContactProgram:
             kinetic[2 * r + 1, 3 * k + 2] = 1.0
         self.a_eq = np.vstack([a_eq, kinetic])
         self.b_eq = np.concatenate([b_eq, np.zeros(kinetic.shape[0])])
-        theta = 2.0 * math.pi * np.arange(facets) / facets
+        cone = contact_law('coulomb').bounding_rows(facets)        # (facets, 2)
         # rows: facet k of contact c; columns x = [N_c, S_c, W_c] per contact
         tangential = np.zeros((m * facets, 3 * m))
         normal_part = np.zeros((m * facets, 3 * m))
         on_wheel = np.array([c.wheel >= 0 for c in contacts])
         for k in range(m):
             rows = slice(k * facets, (k + 1) * facets)
-            tangential[rows, 3 * k + 1] = np.cos(theta)
-            tangential[rows, 3 * k + 2] = np.sin(theta)
+            tangential[rows, 3 * k + 1] = cone[:, 0]
+            tangential[rows, 3 * k + 2] = cone[:, 1]
             normal_part[rows, 3 * k] = -1.0
         wheel_rows = np.repeat(on_wheel, facets)
         self._wheel_normal = normal_part * wheel_rows[:, None]

@@ -103,6 +103,7 @@ import osqp
 from osqp import ext_builtin as _ext
 import scipy.sparse as sp
 
+from rover_control.contact import contact_law, ContactLaw, friction_gauge
 from rover_control.model.settings import check, setting
 from rover_control.optimization.quasi_static import (Equilibrium, load_per_unit_mass,
                                                      QuasiStaticModel, up_from_quaternion)
@@ -225,31 +226,6 @@ class TorqueSolution:
     solve_walls: tuple = field(default_factory=tuple)
 
 
-def friction_polygon(facets: int, lateral_ratio: float = 1.0) -> np.ndarray:
-    """(K, 2) facet normals e_k: (T, L) lies in the polygon scaled by mu N iff
-    ``e_k . (T, L) <= mu N`` for every k. Vertices (cos a_j, lambda sin a_j), a_j = 2 pi j / K,
-    lie on the friction ellipse of seed 001 (semi-axes 1 and lambda)."""
-    a = 2.0 * math.pi * np.arange(facets + 1) / facets
-    verts = np.column_stack([np.cos(a), lateral_ratio * np.sin(a)])
-    edge = verts[1:] - verts[:-1]
-    normal = np.column_stack([edge[:, 1], -edge[:, 0]])       # outward for a CCW polygon
-    offset = np.einsum('kc,kc->k', normal, verts[:-1])
-    return normal / offset[:, None]
-
-
-def friction_gauge(polygon: np.ndarray, normal, traction, lateral,
-                   floor: float = 1e-9) -> np.ndarray:
-    """Friction used per wheel: ``max_k e_k . (T, L) / max(N, floor)`` (0 without tangential
-    force). ``floor`` (N) keeps wheels that carry almost nothing from turning force noise at the
-    solver's tolerance into huge ratios; a real tangential force on an unloaded wheel still
-    shows as a large (finite, at most 1e6) ratio."""
-    n = np.asarray(normal, dtype=float)
-    tl = (polygon[:, :1] * np.asarray(traction, dtype=float)
-          + polygon[:, 1:] * np.asarray(lateral, dtype=float))     # (K, n)
-    need = np.maximum(tl.max(axis=0), 0.0)
-    return np.minimum(need / np.maximum(n, floor), 1e6)
-
-
 # --------------------------------------------------------------------------------------------
 # One OSQP programme with fixed sparsity
 # --------------------------------------------------------------------------------------------
@@ -360,10 +336,14 @@ class TorqueOptimizer:
     Args:
         model: the QuasiStaticModel whose equilibria will be solved (fixes the sparsity).
         settings: OptimizerSettings.
+        law: the ground law whose friction rows bound each wheel's force
+            (``rover_control.contact``; default Coulomb).
     """
 
-    def __init__(self, model: QuasiStaticModel, settings: OptimizerSettings = OptimizerSettings()):
+    def __init__(self, model: QuasiStaticModel, settings: OptimizerSettings = OptimizerSettings(),
+                 law: Optional[ContactLaw] = None):
         self.model = model
+        self.law = contact_law('coulomb') if law is None else law
         self.n = model.n_wheels
         self.radius = model.radius
         self.torque_limit = float(model.model.wheel_torque_limit)
@@ -450,7 +430,7 @@ class TorqueOptimizer:
 
     def _build(self):
         s = self.settings
-        self._polygon = friction_polygon(s.friction_facets, s.lateral_friction_ratio)
+        self._polygon = self.law.friction_rows(s.friction_facets, s.lateral_friction_ratio)
         n = self.n
         opts = self._osqp_settings()
         lw = s.lateral_weight

@@ -34,11 +34,11 @@ import time
 import numpy as np
 from scipy.optimize import linprog
 
+from rover_control.contact import contact_law, friction_gauge
 from rover_control.model.description import load_rover
 from rover_control.optimization.quasi_static import (load_per_unit_mass, QuasiStaticModel,
                                                      up_from_quaternion)
-from rover_control.optimization.torque_optimizer import (friction_gauge, friction_polygon,
-                                                         OBJECTIVES, OptimizerSettings,
+from rover_control.optimization.torque_optimizer import (OBJECTIVES, OptimizerSettings,
                                                          TorqueOptimizer)
 from rover_control.tools.bench.kinematics import WheelSpeedLoop
 from rover_sim.plant import PlantConfig, RoverPlant
@@ -110,7 +110,8 @@ class HighsProgrammes:
     def __init__(self, opt: TorqueOptimizer):
         self.opt = opt
         s = opt.settings
-        self.poly = friction_polygon(s.friction_facets, s.lateral_friction_ratio)
+        self.poly = contact_law('coulomb').friction_rows(s.friction_facets,
+                                                         s.lateral_friction_ratio)
         self.n = opt.n
 
     def _rows(self, eq, mu, extra):
