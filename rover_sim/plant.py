@@ -45,6 +45,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from rover_control.model.description import RoverModel
+from rover_control.model.settings import check, setting
 from rover_control.model.spatial import cross, matrix_quaternion, quaternion_matrix, rpy_matrix
 from rover_control.model.urdf import rover_urdf
 from rover_sim.c_output import captured_c_output
@@ -66,45 +67,38 @@ class PlantError(ValueError):
 
 @dataclass(frozen=True)
 class PlantConfig:
-    """Plant settings. Units: s, m, rad, N m; noise figures are standard deviations."""
+    """Plant settings (the plant node's parameters of the same names). Units: s, m, rad, N m;
+    noise figures are standard deviations."""
 
-    time_step: float = 1.0 / 400.0        # s, fixed physics step
-    solver_iterations: int = 50            # pybullet numSolverIterations (upper bound)
-    friction: float = 0.8                  # wheel-ground Coulomb coefficient
-    body_friction: float = 0.3             # other rover links against the ground
-    seed: int = 0                          # feeds all sensor noise
-    start_x: float = 0.0                   # m, spawn position of base_link on the terrain
-    start_y: float = 0.0                   # m
-    start_yaw: float = 0.0                 # rad
-    gyro_noise: float = 0.002              # rad/s, white, per sample
-    gyro_bias: float = 0.0005              # rad/s, std of the constant bias drawn at reset
-    accel_noise: float = 0.02              # m/s^2, white, per sample
-    accel_bias: float = 0.01               # m/s^2, std of the constant bias drawn at reset
-    orientation_noise: float = 0.002       # rad, per axis, on the reported attitude
-    joint_position_noise: float = 0.0005   # rad, on every reported joint angle
-    joint_velocity_noise: float = 0.005    # rad/s, on every reported joint rate
-    settle_time: float = 0.5               # s simulated with wheels braked at reset
+    friction: float = setting(0.8, 'wheel-ground Coulomb friction coefficient', '', 0.0, 5.0)
+    body_friction: float = setting(0.3, 'friction of other links on the ground', '', 0.0, 5.0,
+                                   read_only=True)
+    time_step: float = setting(1.0 / 400.0, 'physics step', 's', 1e-4, 0.02, read_only=True)
+    solver_iterations: int = setting(50, 'pybullet solver iterations (an upper bound)', '', 1,
+                                     1000, read_only=True)
+    seed: int = setting(0, 'seed of all sensor noise', '', 0, 2 ** 31 - 1, read_only=True)
+    settle_time: float = setting(0.5, 'simulated with the wheels braked before the run starts '
+                                 '(longer on steep slopes)', 's', 0.0, 30.0, read_only=True)
+    start_x: float = setting(0.0, 'spawn x of base_link', 'm', -3.0, 100.0, read_only=True)
+    start_y: float = setting(0.0, 'spawn y of base_link', 'm', -10.0, 10.0, read_only=True)
+    start_yaw: float = setting(0.0, 'spawn heading', 'rad', -math.pi, math.pi, read_only=True)
+    gyro_noise: float = setting(0.002, 'gyro white noise (1 sigma)', 'rad/s', 0.0, 1.0)
+    gyro_bias: float = setting(0.0005, 'gyro constant bias (1 sigma, drawn at start)', 'rad/s',
+                               0.0, 1.0, read_only=True)
+    accel_noise: float = setting(0.02, 'accelerometer white noise (1 sigma)', 'm/s^2', 0.0,
+                                 10.0)
+    accel_bias: float = setting(0.01, 'accelerometer constant bias (1 sigma, drawn at start)',
+                                'm/s^2', 0.0, 10.0, read_only=True)
+    orientation_noise: float = setting(0.002, 'attitude noise per axis (1 sigma)', 'rad', 0.0,
+                                       1.0)
+    joint_position_noise: float = setting(0.0005, 'encoder angle noise (1 sigma)', 'rad', 0.0,
+                                          1.0)
+    joint_velocity_noise: float = setting(0.005, 'encoder rate noise (1 sigma)', 'rad/s', 0.0,
+                                          10.0)
 
     def validated(self) -> 'PlantConfig':
         """Return self, or raise PlantError naming the first bad field."""
-        if not 1e-4 <= self.time_step <= 0.02:
-            raise PlantError(f'time_step {self.time_step} s outside [1e-4, 0.02]')
-        if not 1 <= self.solver_iterations <= 1000:
-            raise PlantError(f'solver_iterations {self.solver_iterations} outside [1, 1000]')
-        if not 0.0 <= self.friction <= 5.0:
-            raise PlantError(f'friction {self.friction} outside [0, 5]')
-        if not 0.0 <= self.body_friction <= 5.0:
-            raise PlantError(f'body_friction {self.body_friction} outside [0, 5]')
-        for name in ('gyro_noise', 'gyro_bias', 'accel_noise', 'accel_bias',
-                     'orientation_noise', 'joint_position_noise', 'joint_velocity_noise',
-                     'settle_time'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise PlantError(f'{name} must be finite and >= 0, got {value}')
-        for name in ('start_x', 'start_y', 'start_yaw'):
-            if not math.isfinite(getattr(self, name)):
-                raise PlantError(f'{name} must be finite')
-        return self
+        return check(self, PlantError)
 
 
 @dataclass

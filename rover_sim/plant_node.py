@@ -88,13 +88,13 @@ from std_msgs.msg import String
 
 from rover_control.model.description import DEFAULT_VEHICLE, load_rover
 from rover_control.model.plausibility import StampOrder
+from rover_control.model.settings import from_values, params_of
 from rover_control.ros.node_common import (Diagnostics, ERROR, OK, Param, ParamSet,
                                            REALTIME_PRIORITY, run, stamp_seconds, WARN)
 from rover_control.ros.wheel_msgs import read_wheel_array, wheel_array, WheelArrayError
 from rover_sim.plant import PlantConfig, PlantError, RoverPlant
 from rover_sim.terrain import named_course, Terrain, TerrainError
 
-_DEFAULT = PlantConfig()
 TERRAINS = ('flat', 'slope', 'step', 'ditch', 'rough', 'hills', 'course')
 TIMINGS = ('arrival', 'period')   # command_timing: see the module docstring, "Pacing"
 
@@ -121,13 +121,7 @@ PARAMS = [
           read_only=True),
     Param('terrain_seed', 0, 'seed of random terrain', '', 0, 2 ** 31 - 1, read_only=True),
     Param('terrain_resolution', 0.02, 'heightfield spacing', 'm', 0.002, 0.1, read_only=True),
-    Param('friction', _DEFAULT.friction, 'wheel-ground Coulomb friction coefficient', '',
-          0.0, 5.0),
-    Param('body_friction', _DEFAULT.body_friction, 'friction of other links on the ground', '',
-          0.0, 5.0, read_only=True),
-    Param('time_step', _DEFAULT.time_step, 'physics step', 's', 1e-4, 0.02, read_only=True),
-    Param('solver_iterations', _DEFAULT.solver_iterations, 'pybullet solver iterations', '',
-          1, 1000, read_only=True),
+    *params_of(PlantConfig),
     Param('control_rate', 100.0, 'rate of the published state and of command sampling', 'Hz',
           1.0, 1000.0, read_only=True),
     Param('real_time_factor', 1.0, 'sim seconds per wall second; 0 = as fast as possible', '',
@@ -142,25 +136,6 @@ PARAMS = [
     Param('lockstep_timeout', 0.5, 'longest wall-time wait for that answer', 's', 0.001, 60.0),
     Param('command_timeout', 0.2, 'hold the wheels when wheel_torque_cmd is older', 's',
           0.01, 10.0),
-    Param('seed', 0, 'seed of all sensor noise', '', 0, 2 ** 31 - 1, read_only=True),
-    Param('settle_time', _DEFAULT.settle_time, 'simulated with the wheels braked before the '
-          'run starts (longer on steep slopes)', 's', 0.0, 30.0, read_only=True),
-    Param('start_x', 0.0, 'spawn x of base_link', 'm', -3.0, 100.0, read_only=True),
-    Param('start_y', 0.0, 'spawn y of base_link', 'm', -10.0, 10.0, read_only=True),
-    Param('start_yaw', 0.0, 'spawn heading', 'rad', -math.pi, math.pi, read_only=True),
-    Param('gyro_noise', _DEFAULT.gyro_noise, 'gyro white noise (1 sigma)', 'rad/s', 0.0, 1.0),
-    Param('gyro_bias', _DEFAULT.gyro_bias, 'gyro constant bias (1 sigma, drawn at start)',
-          'rad/s', 0.0, 1.0, read_only=True),
-    Param('accel_noise', _DEFAULT.accel_noise, 'accelerometer white noise (1 sigma)', 'm/s^2',
-          0.0, 10.0),
-    Param('accel_bias', _DEFAULT.accel_bias, 'accelerometer constant bias (1 sigma, drawn at '
-          'start)', 'm/s^2', 0.0, 10.0, read_only=True),
-    Param('orientation_noise', _DEFAULT.orientation_noise, 'attitude noise per axis (1 sigma)',
-          'rad', 0.0, 1.0),
-    Param('joint_position_noise', _DEFAULT.joint_position_noise,
-          'encoder angle noise (1 sigma)', 'rad', 0.0, 1.0),
-    Param('joint_velocity_noise', _DEFAULT.joint_velocity_noise,
-          'encoder rate noise (1 sigma)', 'rad/s', 0.0, 10.0),
     Param('world_frame', 'map', 'frame of the ground truth (REP 105: the fixed world frame)',
           read_only=True),
     Param('base_frame', 'base_link', 'frame of the rover body (and the IMU)', read_only=True),
@@ -225,15 +200,7 @@ class PlantNode(Node):
             terrain = make_terrain(v)
         except TerrainError as exc:
             raise ValueError(f'terrain: {exc}') from None
-        config = PlantConfig(time_step=v.time_step, solver_iterations=v.solver_iterations,
-                             friction=v.friction, body_friction=v.body_friction, seed=v.seed,
-                             start_x=v.start_x, start_y=v.start_y, start_yaw=v.start_yaw,
-                             settle_time=v.settle_time,
-                             gyro_noise=v.gyro_noise, gyro_bias=v.gyro_bias,
-                             accel_noise=v.accel_noise, accel_bias=v.accel_bias,
-                             orientation_noise=v.orientation_noise,
-                             joint_position_noise=v.joint_position_noise,
-                             joint_velocity_noise=v.joint_velocity_noise)
+        config = from_values(PlantConfig, v)
         try:
             self.plant = RoverPlant(self.model, terrain, config)
         except PlantError as exc:

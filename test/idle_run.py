@@ -38,9 +38,8 @@ GROUNDS = {
 
 
 def run_case(mode: str, ground: str) -> dict:
-    from geometry_msgs.msg import TwistStamped
-
     from rover_control.tools.inprocess import InProcessStack
+    from rover_control.tools.ros_client import velocity_command
 
     overrides = {'plant': {**GROUNDS[ground], 'real_time_factor': 0.0},
                  'traction_controller': {'mode': mode}}
@@ -62,11 +61,7 @@ def run_case(mode: str, ground: str) -> dict:
         t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         driving['count'] += 1
         if t < driving['until'] and driving['count'] % 5 == 0:
-            cmd = TwistStamped()
-            cmd.header.stamp = msg.header.stamp
-            cmd.header.frame_id = 'base_link'
-            cmd.twist.linear.x = SPEED
-            stack.publish('cmd_vel', cmd)
+            stack.publish('cmd_vel', velocity_command(SPEED, stamp=msg.header.stamp))
 
     stack.subscribe('ground_truth/odom', on_truth)
     stack.subscribe('slip', on_slip)

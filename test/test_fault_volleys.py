@@ -45,6 +45,7 @@ from sensor_msgs.msg import Imu, JointState
 from test_faults import numbers    # the finiteness checks' flattening, shared
 
 from rover_control.model.description import load_rover
+from rover_control.tools.ros_client import velocity_command
 from rover_control.tools.scenario import NODES, start_stack
 
 pytestmark = pytest.mark.slow
@@ -171,11 +172,7 @@ class Rover:
         """One cmd_vel, at most every 50 ms (20 Hz), stamped with the latest state heard (as
         rover_scenario's driver does)."""
         if time.monotonic() - self._last_cmd >= 0.05:
-            c = TwistStamped()
-            c.header.frame_id = 'base_link'
-            c.header.stamp = stamp_msg(self.latest)
-            c.twist.linear.x = speed
-            self.cmd.publish(c)
+            self.cmd.publish(velocity_command(speed, stamp=stamp_msg(self.latest)))
             self._last_cmd = time.monotonic()
             self.sent.append(self.latest)
 

@@ -28,6 +28,7 @@ import pytest
 from sensor_msgs.msg import Imu, JointState
 
 from rover_control.model.description import load_rover
+from rover_control.tools.ros_client import velocity_command
 from rover_control.tools.scenario import NODES, start_stack
 
 MODEL = load_rover()
@@ -65,10 +66,7 @@ class Stack:
     def drive(self, seconds, speed=None):
         end = time.monotonic() + seconds
         while time.monotonic() < end:
-            cmd = TwistStamped()
-            cmd.header.frame_id = 'base_link'
-            cmd.twist.linear.x = self.speed if speed is None else speed
-            self.cmd.publish(cmd)
+            self.cmd.publish(velocity_command(self.speed if speed is None else speed))
             self.ros.spin_for(0.05)
 
     def speed_now(self):

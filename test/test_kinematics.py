@@ -341,7 +341,7 @@ def test_fk_fuses_the_gyro(kin, model):
     ik = kin.inverse(0.3, 0.4)
     rates = rates_dict(model, ik)
     q = steering_dict(kin, ik)
-    noise = FKNoise(wheel_rate=0.005, gyro=0.002)
+    noise = FKNoise(wheel_rate_noise=0.005, gyro_noise=0.002)
     fused = kin.forward(q, rates, gyro=[0.0, 0.0, 0.4], noise=noise)
     assert fused.twist == pytest.approx([0.3, 0, 0, 0, 0, 0.4], abs=TOL)
     wheels_only = kin.forward(q, rates, noise=noise)
@@ -481,7 +481,7 @@ def test_odometry_rejects_bad_settings():
     with pytest.raises(KinematicsError):
         Odometry(orientation_noise=0.0)
     with pytest.raises(KinematicsError):
-        Odometry(correlation_time=-1.0)
+        Odometry(residual_correlation_time=-1.0)
 
 
 def test_odometry_covariance_treats_wheel_disagreement_as_persistent(kin, model):
@@ -494,7 +494,7 @@ def test_odometry_covariance_treats_wheel_disagreement_as_persistent(kin, model)
     dt, steps = 0.01, 100
     grown = {}
     for tau in (0.0, 1.0):
-        odom = Odometry(heading_source='imu', correlation_time=tau)
+        odom = Odometry(heading_source='imu', residual_correlation_time=tau)
         for i in range(steps + 1):
             state = odom.update(i * dt, fk)
         grown[tau] = state.pose_covariance[0, 0]
@@ -511,8 +511,8 @@ def test_odometry_covariance_treats_wheel_disagreement_as_persistent(kin, model)
 # --------------------------------------------------------------------------------------------
 
 def test_shaper_ramps_clips_and_times_out():
-    lim = CommandLimits(max_linear=0.5, max_angular=1.0, max_linear_accel=1.0,
-                        max_angular_accel=2.0, timeout=0.5)
+    lim = CommandLimits(max_linear_speed=0.5, max_angular_speed=1.0, max_linear_accel=1.0,
+                        max_angular_accel=2.0, cmd_timeout=0.5)
     sh = CommandShaper(lim)
     assert sh.set_command(0.8, 0.0, 0.0) is None          # within 10x: clipped
     sh.step(0.0)
@@ -532,8 +532,8 @@ def test_shaper_ramps_clips_and_times_out():
 
 
 def test_shaper_keeps_the_turning_radius_while_ramping():
-    sh = CommandShaper(CommandLimits(max_linear=0.5, max_angular=1.5, max_linear_accel=1.0,
-                                     max_angular_accel=3.0))
+    sh = CommandShaper(CommandLimits(max_linear_speed=0.5, max_angular_speed=1.5,
+                                     max_linear_accel=1.0, max_angular_accel=3.0))
     sh.set_command(0.3, 0.25, 0.0)
     sh.step(0.0)
     for i in range(1, 30):
@@ -542,7 +542,8 @@ def test_shaper_keeps_the_turning_radius_while_ramping():
 
 
 def test_shaper_rejects_non_finite_and_absurd_commands():
-    sh = CommandShaper(CommandLimits(max_linear=0.5, max_angular=1.5, reject_factor=10.0))
+    sh = CommandShaper(CommandLimits(max_linear_speed=0.5, max_angular_speed=1.5,
+                                     reject_factor=10.0))
     sh.set_command(0.2, 0.0, 0.0)
     assert 'non-finite' in sh.set_command(math.nan, 0.0, 0.1)
     assert 'non-finite' in sh.set_command(0.0, -math.inf, 0.1)

@@ -15,6 +15,7 @@ from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 
+from rover_control.tools.ros_client import velocity_command
 from rover_control.tools.scenario import NODES, start_stack
 
 PLANT = {'real_time_factor': 0.5, 'lockstep': True}
@@ -61,10 +62,7 @@ def test_two_namespaced_rovers_on_one_domain(processes, ros, tmp_path):
     cmd_vel = ros.publisher('/rover1/cmd_vel', TwistStamped)
 
     def driven_for(seconds):
-        cmd = TwistStamped()
-        cmd.header.frame_id = 'base_link'
-        cmd.twist.linear.x = 0.1
-        cmd_vel.publish(cmd)
+        cmd_vel.publish(velocity_command(0.1))
         ros.spin_for(0.05)                  # cmd_vel at about 20 Hz of wall time
         return _stamp(truth['rover1'].last) - t0 >= seconds
     assert ros.wait_for(lambda: driven_for(3.0), 60.0), processes.logs()

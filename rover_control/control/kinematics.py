@@ -25,85 +25,9 @@ current joint angles ``q`` (a dict joint name -> rad; missing joints count as 0)
 suspension's motion over rough ground moves the wheels in both directions of the kinematics, and a
 rover with another number of wheels works from its own config file.
 
-Inverse kinematics: derivation (seed 002 section 5.2 and figure 9)
------------------------------------------------------------------
-The two middle wheels are not steered, so they cannot slip sideways only if the instantaneous
-centre of rotation lies on the line through their axles: ``x = x_c`` (the mean x of the
-unsteered wheel centres; with no unsteered wheel, the mean x of all wheel centres). Commanding
-forward speed ``v`` and yaw rate ``w`` puts the centre at ``C = (x_c, R)`` with ``R = v / w``
-(left of the rover for a left turn). The planar velocity of a body point ``p`` is then
-
-    v(p) = w z x (p - C) = (v - w p_y,  w (p_x - x_c))                             (IK-1)
-
-which never divides by ``w``: straight driving (``w = 0``) and the in-place turn (``v = 0``) are
-the same formula's limits; the base_link origin itself moves at ``(v, -w x_c)``. A wheel rolls
-without side slip when its heading is parallel to the velocity of its contact point ``p_i``. For
-a vertical steering axis through the wheel centre (this rover, suspension level) that is
-
-    psi_i = atan2(w (x_i - x_c), v - w y_i)                                        (IK-2)
-
-which for ``w != 0`` is seed 002's ``psi_i = atan((x_i - x_c) / (R - l_i))`` for the left wheels
-(``y_i = +l_i``) and ``atan((x_i - x_c) / (R + l_i))`` for the right (``y_i = -l_i``), with the
-branch chosen by atan2 instead of by the sign of ``R``. In general (a bogie pitched on rough
-ground tilts the steering axes it carries; a wheel may sit off its steering axis) the condition
-is that the steered axle ``a(psi) = Rot(k, psi) a_0`` be perpendicular to the contact velocity:
-``A cos psi + B sin psi + C = 0`` (``_roots``), re-solved a few times as the contact point moves
-with ``psi`` (``_branch``); for the level rover it is IK-2 exactly. Each wheel is then commanded
-the speed of its contact point along its heading, ``u_i`` (m/s), negative when it rolls backward
-(reverse; flipped wheels; the rear of an in-place turn).
-
-Misaligned middle wheels. When the differential tilts the rockers oppositely, the two middle
-wheels no longer share an axle line and no turning centre suits both: seed 002's mean x is used
-and they scrub sideways a little; the forward kinematics' residual shows it.
-
-Steering limits. ``psi_i`` and ``psi_i -/+ pi`` with the speed reversed give the same wheel
-motion; the angle inside the joint limits is used (the one nearer the current steering angle
-when both are, else the one with |psi| <= pi/2). When neither is inside, no scaling of ``v`` and
-``w`` together helps (IK-2 depends on ``w / v`` only), so the turn is widened: ``w`` is reduced
-(``R`` grows, the centre stays on the middle-wheel line, every wheel keeps the same centre) to
-the largest fraction of the command for which every steered wheel fits. Wheel speed limit: if a
-rolling rate would exceed ``wheel_max_speed``, ``v`` and ``w`` are scaled down together, which
-keeps every angle.
-
-Contact angles (seed 002 eq. (15)-(17): "wheel speeds follow from each wheel's distance to the
-turning centre and its contact angle"). IK-1 is the motion in the base_link x-y plane, which is
-what ``cmd_vel`` means (REP 103, base frame). A wheel on a bump moves along its ground tangent
-``t_i`` (contact angle ``rho_i`` from the world horizontal in the wheel plane, positive when the
-ground rises ahead), so its speed along the ground must be ``u_i = v(p_i) . P t_i / |P t_i|^2``
-for the projection ``P`` onto the base x-y plane to match IK-1 (``|P t_i|`` floored at
-cos 75 degrees): rolling rate ``omega_i = u_i / r``. Without contact angles the ground is taken
-parallel to the base x-y plane (``|P t_i| = 1``), exact on flat ground and on any uniform slope.
-
-Forward kinematics: derivation (seed 002 section 4, eq. (10)-(13))
------------------------------------------------------------------
-Seed 002 chains D-H transforms from the robot frame O through the differential D, the bogie
-B_i, the steering S_i and the axle A_i to a contact frame C_i (the axle frame rotated by the
-contact angle) and a motion frame. ``RoverModel.link_poses`` / the joint frames are that chain
-for this description: base_link (O, whose origin is the differential pivot D) -> rocker joint ->
-bogie joint (B_i) -> steering joint (S_i) -> wheel axle joint (A_i); the contact frame is built
-here: with axle ``a_i``, world up ``z_w`` (from the attitude), heading ``f_i = a_i x z_w / |.|``
-and wheel-plane up ``u_i = f_i x a_i``, the contact normal is ``n_i = -sin(rho_i) f_i + cos(rho_i)
-u_i``, the contact point ``c_i = o_i - r n_i`` (``o_i`` the wheel centre) and the rolling tangent
-``t_i = a_i x n_i``. Without a contact angle the normal is base_link's z projected into the wheel
-plane (ground parallel to the body).
-
-Rolling without slip (no longitudinal, lateral or normal motion of the wheel's material point at
-the contact, seed 002's assumption) is, for each wheel, three equations in the body twist
-``(v_b, w_b)`` (linear velocity of the base_link origin and angular velocity, both in base_link):
-
-    v_b + w_b x c_i + sum_j qdot_j k_j x (c_i - p_j) = 0                           (FK-1)
-
-over the joints j on the wheel's chain (rocker, bogie, steering, axle; axis k_j through p_j):
-the wheel Jacobian of seed 002 eq. (13). Stacked for all wheels, ``[I, -[c_i]x] (v_b, w_b) =
--sum_j qdot_j k_j x (c_i - p_j)`` is 3n equations in 6 unknowns, solved by weighted least squares
-(each wheel's rows weighted by the noise its joint rates carry: ``r sigma_wheel`` and the passive
-joints' lever arms). The gyro, when given, adds ``w_b = gyro`` rows weighted by ``sigma_gyro``;
-the IMU attitude places the contact frames (seed 002 uses the inclinometers the same way). The
-residual of FK-1 (m/s per wheel) is the wheel-consistency (slip) indicator; the twist covariance
-is ``s^2 (A^T W A)^-1`` with ``s^2 = max(1, chi^2 / dof)``, so disagreeing wheels inflate it. By
-default the solve is made robust by iteratively re-weighted least squares with Huber weights per
-wheel (its three rows together), scaled by the median wheel: one wheel spinning in a ditch or
-sliding on a stone is down-weighted instead of dragging the twist (``FKResult.wheel_weights``).
+The derivations (IK-1, IK-2, the steering limits, the contact-angle correction, FK-1 and its
+robust weighted least squares) are in docs/design.md, "Kinematics". The turning-centre line
+comes from the vehicle layout (``rover_control.vehicles``, ``turning_centre_x``).
 """
 
 from __future__ import annotations
@@ -115,10 +39,12 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 
 from rover_control.model.description import RoverModel
+from rover_control.model.settings import check, setting
 from rover_control.model.spatial import (as_mat9, as_vec3, cross3, IDENTITY9, mat9_quaternion,
                                          matvec9, quaternion_mat9, SpatialError, turn3, unit3,
                                          wrap_angle)
 from rover_control.model.tree import TreeWalk
+from rover_control.vehicles import layout_of
 
 EPS_SPEED = 1e-6      # m/s: |v| below this and |w| below EPS_RATE is a zero command
 EPS_RATE = 1e-6       # rad/s
@@ -315,22 +241,18 @@ class FKResult:
 
 @dataclass(frozen=True)
 class FKNoise:
-    """1-sigma noise figures that weight the FK rows and floor the covariance.
+    """1-sigma noise figures that weight the FK rows and floor the covariance (the kinematics
+    node's parameters of the same names); the gyro rows are used only with a gyro reading."""
 
-    wheel_rate: wheel encoder rate noise, rad/s. joint_rate: passive and steering joint rate
-    noise, rad/s. gyro: gyro noise, rad/s (rows used only when a gyro reading is given).
-    """
-
-    wheel_rate: float = 0.005
-    joint_rate: float = 0.005
-    gyro: float = 0.002
+    wheel_rate_noise: float = setting(0.005, 'wheel encoder rate noise (1 sigma): FK weights '
+                                      'and covariance', 'rad/s', 1e-6, 10.0)
+    joint_rate_noise: float = setting(0.005, 'rocker / bogie / steering rate noise (1 sigma)',
+                                      'rad/s', 1e-6, 10.0)
+    gyro_noise: float = setting(0.002, 'gyro noise (1 sigma): weight of the gyro rows',
+                                'rad/s', 1e-6, 1.0)
 
     def validated(self) -> 'FKNoise':
-        for name in ('wheel_rate', 'joint_rate', 'gyro'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise KinematicsError(f'FK noise {name} must be finite and > 0, got {value}')
-        return self
+        return check(self, KinematicsError)
 
 
 # --------------------------------------------------------------------------------------------
@@ -388,7 +310,7 @@ class RoverKinematics:
                         for w in model.wheels]
         self.lower = np.array([model.joints[j].lower for j in self.steering_joints], dtype=float)
         self.upper = np.array([model.joints[j].upper for j in self.steering_joints], dtype=float)
-        self._unsteered = [k for k, w in enumerate(model.wheels) if not w.steering]
+        self._layout = layout_of(model)
         self._wheel_axes = [as_vec3(model.joints[w.joint].axis) for w in model.wheels]
         self._tree = TreeWalk(model)
         self._key_joints = self._tree.key_joints
@@ -436,19 +358,18 @@ class RoverKinematics:
             steer.append((self._wheel_steer_index[k], origin, axis, turn3(axis, c, s, offset),
                           axle0, _root_coefficients(axis, axle0)))
         geo.steer = steer
-        idx = self._unsteered or list(range(len(wheels)))
-        geo.x_c = math.fsum(geo.centre[k][0] for k in idx) / len(idx)
+        geo.x_c = self._layout.turning_centre_x(geo.centre)
         self._geo_cache = (key, geo)
         return geo
 
     def turning_centre_x(self, q: Optional[Mapping[str, float]] = None, poses=None) -> float:
-        """x_c, m: mean x of the unsteered wheel centres (of all wheels if every one steers).
+        """x_c, m: the vehicle layout's turning-centre line (``VehicleLayout.turning_centre_x``;
+        the mean x of the unsteered wheel centres).
 
         poses: optional {link: 4x4} (as ``RoverModel.link_poses``) instead of q."""
         if poses is None:
             return self._geometry(q).x_c
-        idx = self._unsteered or list(range(len(self.model.wheels)))
-        return float(np.mean([poses[self.model.wheels[k].link][0, 3] for k in idx]))
+        return self._layout.turning_centre_x([poses[w.link][:3, 3] for w in self.model.wheels])
 
     def _contacts(self, centres, axles, rho, z_world) -> list:
         """[(point, normal, tangent)] per wheel (see ``_contact_frame``)."""
@@ -746,8 +667,8 @@ class RoverKinematics:
             qdot: joint rates, rad/s (wheel axles, steering, passive; missing = 0).
             attitude: base_link -> world (places the contact frames); None: level.
             contact_angles: (n,) rad, NaN for unknown; None: ground parallel to the base.
-            gyro: (3,) body angular velocity, rad/s, fused with weight 1 / noise.gyro; None: the
-                twist comes from the wheels alone.
+            gyro: (3,) body angular velocity, rad/s, fused with weight 1 / noise.gyro_noise;
+                None: the twist comes from the wheels alone.
             noise: FKNoise.
             robust: re-weight (Huber, per wheel) so that one spinning or sliding wheel does not
                 drag the twist: a wheel whose residual exceeds HUBER_K times the median wheel's
@@ -777,8 +698,8 @@ class RoverKinematics:
         geo = self._geometry(q)
         rho = _per_wheel('contact_angles', contact_angles, n, allow_nan=True)
         contacts = self._contacts(geo.centre, geo.axle, rho, _world_up(attitude))
-        wheel_var = noise.wheel_rate ** 2
-        joint_var = noise.joint_rate ** 2
+        wheel_var = noise.wheel_rate_noise ** 2
+        joint_var = noise.joint_rate_noise ** 2
         points, rhs, carrier, rolling, base_w2 = [], [], [], [], []
         meta = self._chain_meta
         for k, wheel in enumerate(model.wheels):
@@ -795,7 +716,7 @@ class RoverKinematics:
             carrier.append(carried)
             rolling.append(self.radius * omega)
             base_w2.append(1.0 / var)
-        gyro_w2 = 1.0 / noise.gyro ** 2 if g is not None else 0.0
+        gyro_w2 = 1.0 / noise.gyro_noise ** 2 if g is not None else 0.0
         factor = [1.0] * n
         for _ in range(ROBUST_ITERATIONS if robust else 1):
             row_w2 = [b * f * f for b, f in zip(base_w2, factor)]
@@ -1013,17 +934,22 @@ class Odometry:
     1-sigma UNKNOWN_TILT) and the yaw is integrated from the FK, whatever heading_source says;
     the IMU's yaw is re-anchored to the odom yaw when it returns, so the pose never jumps.
 
-    Args:
+    Args (the kinematics node's parameters of the same names, but max_gap):
         heading_source: 'imu' or 'fk'.
         orientation_noise: IMU attitude noise, rad (1-sigma per axis).
         max_gap: s; a longer time step is not integrated (data gap), only the time advances.
-        correlation_time: tau, s (0: treat the excess as white noise too).
+        residual_correlation_time: tau, s (0: treat the excess as white noise too).
     """
 
-    heading_source: str = 'imu'
-    orientation_noise: float = 0.002
+    heading_source: str = setting('imu', "odometry yaw: 'imu' (attitude, relative to the start) "
+                                  "or 'fk' (integrated body yaw rate)", choices=('imu', 'fk'),
+                                  read_only=True)
+    orientation_noise: float = setting(0.002, 'IMU attitude noise (1 sigma): odometry '
+                                       'orientation covariance', 'rad', 1e-6, 1.0)
     max_gap: float = 0.5
-    correlation_time: float = 1.0
+    residual_correlation_time: float = setting(1.0, 'how long a wheel disagreement (slip, '
+                                               'bumps) persists: odometry covariance growth '
+                                               'from the FK residual', 's', 0.0, 60.0)
     _state: Optional[OdomState] = field(default=None, repr=False)
     _yaw0: float = 0.0
     _yaw: float = 0.0
@@ -1033,13 +959,7 @@ class Odometry:
     _anchored: bool = False
 
     def __post_init__(self):
-        if self.heading_source not in ('imu', 'fk'):
-            raise KinematicsError(f"heading_source must be 'imu' or 'fk', got "
-                                  f'{self.heading_source!r}')
-        if not (math.isfinite(self.orientation_noise) and self.orientation_noise > 0):
-            raise KinematicsError('orientation_noise must be finite and > 0')
-        if not (math.isfinite(self.correlation_time) and self.correlation_time >= 0):
-            raise KinematicsError('correlation_time must be finite and >= 0')
+        check(self, KinematicsError)
 
     @property
     def state(self) -> Optional[OdomState]:
@@ -1110,7 +1030,7 @@ class Odometry:
             f = np.eye(4)
             f[0, 3], f[1, 3] = -dp[1], dp[0]   # e_z x dp
             noise_cov = fk.noise_covariance
-            q = noise_cov + (sig - noise_cov) * (1.0 + 2.0 * self.correlation_time / dt)
+            q = noise_cov + (sig - noise_cov) * (1.0 + 2.0 * self.residual_correlation_time / dt)
             cov = f @ cov @ f.T + g @ q @ g.T
         if imu_yaw:
             cov[3, :3] = 0.0
@@ -1144,30 +1064,28 @@ class Odometry:
 
 @dataclass(frozen=True)
 class CommandLimits:
-    """Limits on the commanded body velocity.
+    """Limits on the commanded body velocity (the kinematics node's parameters of the same
+    names). A command beyond ``reject_factor`` times a limit is refused as absurd (a unit
+    mistake, mm/s or deg/s, more likely than intent); within it, commands are clipped to the
+    limits. ``max_linear_speed``'s upper bound here is for the default vehicle; the node sets
+    its own vehicle's top speed (wheel speed limit x radius)."""
 
-    max_linear: m/s. max_angular: rad/s. max_linear_accel: m/s^2. max_angular_accel: rad/s^2.
-    timeout: s without a command -> decelerate to zero. reject_factor: a command beyond this
-    multiple of a limit is refused as absurd (a unit mistake, mm/s or deg/s, more likely than
-    intent); within it, commands are clipped to the limits.
-    """
-
-    max_linear: float = 0.5
-    max_angular: float = 1.5
-    max_linear_accel: float = 1.0
-    max_angular_accel: float = 3.0
-    timeout: float = 0.5
-    reject_factor: float = 10.0
+    max_linear_speed: float = setting(0.5, 'forward speed limit (commands beyond are clipped), '
+                                      "at most the rover's top speed (wheel speed limit x "
+                                      'radius)', 'm/s', 0.01, 1000.0)
+    max_angular_speed: float = setting(1.5, 'yaw rate limit (commands beyond are clipped)',
+                                       'rad/s', 0.01, 10.0)
+    max_linear_accel: float = setting(1.0, 'forward acceleration / deceleration limit',
+                                      'm/s^2', 0.01, 20.0)
+    max_angular_accel: float = setting(3.0, 'yaw acceleration / deceleration limit',
+                                       'rad/s^2', 0.01, 50.0)
+    cmd_timeout: float = setting(0.5, 'decelerate to zero when cmd_vel is older than this', 's',
+                                 0.01, 10.0)
+    reject_factor: float = setting(10.0, 'refuse commands beyond this multiple of a speed '
+                                   'limit', '', 1.0, 1000.0)
 
     def validated(self) -> 'CommandLimits':
-        for name in ('max_linear', 'max_angular', 'max_linear_accel', 'max_angular_accel',
-                     'timeout'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise KinematicsError(f'{name} must be finite and > 0, got {value}')
-        if not (math.isfinite(self.reject_factor) and self.reject_factor >= 1.0):
-            raise KinematicsError(f'reject_factor must be >= 1, got {self.reject_factor}')
-        return self
+        return check(self, KinematicsError)
 
 
 class CommandShaper:
@@ -1201,12 +1119,12 @@ class CommandShaper:
             return 'not a number'
         if not (math.isfinite(v) and math.isfinite(w)):
             return f'non-finite command v={v}, w={w}'
-        if abs(v) > lim.reject_factor * lim.max_linear:
-            return (f'absurd linear speed {v:g} m/s (limit {lim.max_linear:g}, refused beyond '
-                    f'{lim.reject_factor:g}x)')
-        if abs(w) > lim.reject_factor * lim.max_angular:
-            return (f'absurd yaw rate {w:g} rad/s (limit {lim.max_angular:g}, refused beyond '
-                    f'{lim.reject_factor:g}x)')
+        if abs(v) > lim.reject_factor * lim.max_linear_speed:
+            return (f'absurd linear speed {v:g} m/s (limit {lim.max_linear_speed:g}, refused '
+                    f'beyond {lim.reject_factor:g}x)')
+        if abs(w) > lim.reject_factor * lim.max_angular_speed:
+            return (f'absurd yaw rate {w:g} rad/s (limit {lim.max_angular_speed:g}, refused '
+                    f'beyond {lim.reject_factor:g}x)')
         return None
 
     def set_command(self, v, w, t: float) -> Optional[str]:
@@ -1215,7 +1133,8 @@ class CommandShaper:
         if reason:
             return reason
         lim = self.limits
-        self.target = (_clip(float(v), lim.max_linear), _clip(float(w), lim.max_angular))
+        self.target = (_clip(float(v), lim.max_linear_speed),
+                       _clip(float(w), lim.max_angular_speed))
         self.command_time = float(t)
         return None
 
@@ -1234,12 +1153,12 @@ class CommandShaper:
             dt = 0.0
         dt = min(dt, 1.0)
         self._last_step = t
-        self.timed_out = self.command_time is None or t - self.command_time > lim.timeout
+        self.timed_out = self.command_time is None or t - self.command_time > lim.cmd_timeout
         target = (0.0, 0.0) if self.timed_out else self.target
         v, w = _slew(self.output, target, (lim.max_linear_accel * dt,
                                            lim.max_angular_accel * dt))
         # Clip again: limits may have been lowered live.
-        self.output = (_clip(v, lim.max_linear), _clip(w, lim.max_angular))
+        self.output = (_clip(v, lim.max_linear_speed), _clip(w, lim.max_angular_speed))
         return self.output
 
 

@@ -55,6 +55,7 @@ from rover_control.control.kinematics import (CommandLimits, CommandShaper, FKNo
                                               steering_settled)
 from rover_control.model.description import DEFAULT_VEHICLE, load_rover
 from rover_control.model.plausibility import ImuCheck, PhysicalBounds, StampOrder, Timeline
+from rover_control.model.settings import from_values, params_of
 from rover_control.ros.node_common import (Diagnostics, ERROR, imu_values, OK, Param, ParamSet,
                                            run, stamp_seconds, WARN)
 from rover_control.ros.wheel_msgs import (observed_contact_angles, read_joint_state, wheel_array,
@@ -66,44 +67,20 @@ def top_speed(model) -> float:
     return round(model.wheel_max_speed * model.wheel_radius, 9)
 
 
-_LIMITS, _NOISE, _ODOM = CommandLimits(), FKNoise(), Odometry()    # the defaults
 PARAMS = [
     Param('vehicle', DEFAULT_VEHICLE, 'vehicle description: a file name in config/vehicles/ '
           '(without .yaml) or a path to one', read_only=True),
     Param('use_stamped_cmd_vel', True, 'cmd_vel is geometry_msgs/TwistStamped (false: Twist)',
           read_only=True),
-    # up to the top speed of the vehicle (the default vehicle's here, for the docs; the node
-    # sets its own vehicle's at start-up)
-    Param('max_linear_speed', _LIMITS.max_linear, 'forward speed limit (commands beyond are '
-          "clipped), at most the rover's top speed (wheel speed limit x radius)", 'm/s',
-          0.01, top_speed(load_rover())),
-    Param('max_angular_speed', _LIMITS.max_angular, 'yaw rate limit (commands beyond are '
-          'clipped)', 'rad/s', 0.01, 10.0),
-    Param('max_linear_accel', _LIMITS.max_linear_accel, 'forward acceleration / deceleration '
-          'limit', 'm/s^2', 0.01, 20.0),
-    Param('max_angular_accel', _LIMITS.max_angular_accel, 'yaw acceleration / deceleration '
-          'limit', 'rad/s^2', 0.01, 50.0),
-    Param('cmd_timeout', _LIMITS.timeout, 'decelerate to zero when cmd_vel is older than this',
-          's', 0.01, 10.0),
-    Param('reject_factor', _LIMITS.reject_factor, 'refuse commands beyond this multiple of a '
-          'speed limit', '', 1.0, 1000.0),
+    # max_linear_speed up to the top speed of the vehicle (the default vehicle's here, for the
+    # docs; the node sets its own vehicle's at start-up)
+    *params_of(CommandLimits, ranges={'max_linear_speed': (0.01, top_speed(load_rover()))}),
     Param('steering_settle_threshold', 0.15, 'hold the drive until every corner wheel is '
           'within this of its steering target', 'rad', 0.001, 3.2),
     Param('use_gyro', True, 'fuse the IMU gyro into the forward kinematics'),
     Param('use_contact_angles', True, 'use contact_angles (when fresh) in IK and FK'),
-    Param('heading_source', _ODOM.heading_source, "odometry yaw: 'imu' (attitude, relative to "
-          "the start) or 'fk' (integrated body yaw rate)", choices=('imu', 'fk'), read_only=True),
-    Param('wheel_rate_noise', _NOISE.wheel_rate, 'wheel encoder rate noise (1 sigma): FK '
-          'weights and covariance', 'rad/s', 1e-6, 10.0),
-    Param('joint_rate_noise', _NOISE.joint_rate, 'rocker / bogie / steering rate noise '
-          '(1 sigma)', 'rad/s', 1e-6, 10.0),
-    Param('gyro_noise', _NOISE.gyro, 'gyro noise (1 sigma): weight of the gyro rows', 'rad/s',
-          1e-6, 1.0),
-    Param('orientation_noise', _ODOM.orientation_noise, 'IMU attitude noise (1 sigma): '
-          'odometry orientation covariance', 'rad', 1e-6, 1.0),
-    Param('residual_correlation_time', _ODOM.correlation_time, 'how long a wheel disagreement '
-          '(slip, bumps) persists: odometry covariance growth from the FK residual', 's',
-          0.0, 60.0),
+    *params_of(Odometry),
+    *params_of(FKNoise),
     Param('input_timeout', 0.5, 'imu / contact_angles older than this are not used', 's',
           0.01, 10.0),
     Param('odom_frame_id', 'odom', 'frame of the odometry pose', read_only=True),
@@ -111,16 +88,12 @@ PARAMS = [
           read_only=True),
 ]
 
-_LIMIT_PARAMS = ('max_linear_speed', 'max_angular_speed', 'max_linear_accel',
-                 'max_angular_accel', 'cmd_timeout', 'reject_factor')
+_LIMIT_PARAMS = tuple(p.name for p in params_of(CommandLimits))
 
 
 def limits_from(v) -> CommandLimits:
     """CommandLimits from a parameter snapshot."""
-    return CommandLimits(max_linear=v.max_linear_speed, max_angular=v.max_angular_speed,
-                         max_linear_accel=v.max_linear_accel,
-                         max_angular_accel=v.max_angular_accel, timeout=v.cmd_timeout,
-                         reject_factor=v.reject_factor)
+    return from_values(CommandLimits, v)
 
 
 def odometry_msg(state, stamp, frame_id: str, child_frame_id: str) -> OdometryMsg:
@@ -166,9 +139,8 @@ class KinematicsNode(Node):
         self._cmd_order = StampOrder('cmd_vel', ahead=math.inf)   # users' clocks may differ
         self.shaper = CommandShaper(limits_from(v))
         self._params_seen = self.params.version
-        self.odom = Odometry(heading_source=v.heading_source,
-                             orientation_noise=v.orientation_noise,
-                             correlation_time=v.residual_correlation_time)
+        self.odom = from_values(Odometry, v)
+        self._noise = from_values(FKNoise, v)
 
         self.pub_setpoints = self.create_publisher(JointState, 'wheel_setpoints', 10)
         self.pub_steering = self.create_publisher(JointState, 'steering_cmd', 10)
@@ -269,7 +241,8 @@ class KinematicsNode(Node):
             self._params_seen = self.params.version
             self.shaper.set_limits(limits_from(v))
             self.odom.orientation_noise = v.orientation_noise
-            self.odom.correlation_time = v.residual_correlation_time
+            self.odom.residual_correlation_time = v.residual_correlation_time
+            self._noise = from_values(FKNoise, v)
         try:
             data = read_joint_state(msg, self.needed, ('position', 'velocity'),
                                     self._joint_limits)
@@ -288,9 +261,7 @@ class KinematicsNode(Node):
                                   current_steering=current)
             fk = self.kin.forward(q, qdot, attitude=attitude, contact_angles=rho,
                                   gyro=gyro if v.use_gyro else None,
-                                  noise=FKNoise(wheel_rate=v.wheel_rate_noise,
-                                                joint_rate=v.joint_rate_noise,
-                                                gyro=v.gyro_noise))
+                                  noise=self._noise)
         except KinematicsError as exc:
             self._hold_last_good(msg.header.stamp, t, v, f'kinematics: {exc}')
             return

@@ -186,7 +186,7 @@ def profile(course: str = 'flat:0.5,step:0.05,flat:0.5,rough:1.5:0.03:0.3:1',
     """Drive the in-process stack over ``course`` at ``speed`` m/s; per node: CPU ms per
     control period, callbacks per period, longest callback. The yardstick for node cost
     (``python -m rover_control.tools.inprocess``)."""
-    from geometry_msgs.msg import TwistStamped
+    from rover_control.tools.ros_client import velocity_command
     ov = {'plant': {'terrain': 'course', 'terrain_course': course}}
     for k, v in (overrides or {}).items():
         ov.setdefault(k, {}).update(v)
@@ -197,11 +197,7 @@ def profile(course: str = 'flat:0.5,step:0.05,flat:0.5,rough:1.5:0.03:0.3:1',
         def drive(msg):
             count[0] += 1
             if count[0] % 5 == 1:
-                cmd = TwistStamped()
-                cmd.header.stamp = msg.header.stamp
-                cmd.header.frame_id = 'base_link'
-                cmd.twist.linear.x = speed
-                stack.publish('cmd_vel', cmd)
+                stack.publish('cmd_vel', velocity_command(speed, stamp=msg.header.stamp))
         stack.subscribe('joint_states', drive)
         wall0, cpu0 = time.perf_counter(), time.process_time()
         while stack.time < seconds:

@@ -18,12 +18,26 @@ from __future__ import annotations
 import time
 from typing import Callable
 
+from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
 import rclpy
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import QoSProfile
 
 from rover_control.ros.executor import LeanExecutor
+
+
+def velocity_command(speed: float, yaw_rate: float = 0.0, stamp=None,
+                     frame_id: str = 'base_link') -> TwistStamped:
+    """A ``cmd_vel`` message: forward speed (m/s) and yaw rate (rad/s, + left) in base_link,
+    stamped with ``stamp`` (a builtin_interfaces Time, e.g. the state it follows) or zero."""
+    cmd = TwistStamped()
+    if stamp is not None:
+        cmd.header.stamp = stamp
+    cmd.header.frame_id = frame_id
+    cmd.twist.linear.x = float(speed)
+    cmd.twist.angular.z = float(yaw_rate)
+    return cmd
 
 
 class Recorder:

@@ -197,6 +197,8 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str],
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
+    from rover_control.tools.ros_client import velocity_command
+
     from rover_control.model.description import load_rover
 
     out_dir = Path(out_dir)
@@ -242,11 +244,7 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str],
             count[0] += 1
             if count[0] % 5:
                 return
-            cmd = TwistStamped()
-            cmd.header.stamp = msg.header.stamp
-            cmd.header.frame_id = 'base_link'
-            cmd.twist.linear.x = sc.speed
-            publish_cmd(cmd)
+            publish_cmd(velocity_command(sc.speed, stamp=msg.header.stamp))
         io.subscribe('joint_states', JointState, drive)
         if contacts_hook is not None:
             if sc.transport != 'inprocess':

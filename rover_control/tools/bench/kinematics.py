@@ -136,7 +136,7 @@ def joint_dicts(sample) -> tuple:
 def drive(plant, kin: RoverKinematics, segments: Sequence[Segment], period: float = 0.01,
           heading_source: str = 'imu', use_contact_angles: bool = False,
           use_gyro: bool = True, settle_threshold: float = 0.15,
-          limits: CommandLimits = CommandLimits(max_linear=0.5, max_angular=1.5),
+          limits: CommandLimits = CommandLimits(max_linear_speed=0.5, max_angular_speed=1.5),
           max_time: float = 120.0, noise: FKNoise = FKNoise(),
           loop: Optional[WheelSpeedLoop] = None) -> DriveResult:
     """Drive ``segments`` on ``plant`` with IK + PI loop, integrate odometry, compare to truth.

@@ -81,7 +81,7 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
     from geometry_msgs.msg import TwistStamped
 
     from rover_control.tools.launching import ProcessGroup
-    from rover_control.tools.ros_client import RosClient
+    from rover_control.tools.ros_client import RosClient, velocity_command
     from rover_control.tools.scenario import NODES, start_stack
 
     from rover_sim.plant_node import fitting_time_step
@@ -111,10 +111,7 @@ def _run(rate: float, seconds: float, lockstep: bool, warmup: float = 3.0,
             def spin(duration):
                 end = time.monotonic() + duration
                 while time.monotonic() < end:
-                    cmd = TwistStamped()
-                    cmd.header.frame_id = 'base_link'
-                    cmd.twist.linear.x = 0.1
-                    pub.publish(cmd)
+                    pub.publish(velocity_command(0.1))
                     client.spin_for(0.05)
                     if group.dead():
                         raise RuntimeError(f'{group.dead()} died:\n{group.logs()}')
