@@ -56,10 +56,10 @@ from rover_control.control.kinematics import (CommandLimits, CommandShaper, FKNo
 from rover_control.model.description import DEFAULT_VEHICLE, load_rover
 from rover_control.model.plausibility import ImuCheck, PhysicalBounds, StampOrder, Timeline
 from rover_control.model.settings import from_values, params_of
-from rover_control.ros.node_common import (Diagnostics, ERROR, imu_values, OK, Param, ParamSet,
-                                           run, stamp_seconds, WARN)
-from rover_control.ros.wheel_msgs import (observed_contact_angles, read_joint_state, wheel_array,
-                                          WheelArrayError)
+from rover_control.ros.node_common import (accepted_contact_angles, Diagnostics, ERROR,
+                                           imu_values, OK, Param, ParamSet, run, stamp_seconds,
+                                           WARN)
+from rover_control.ros.wheel_msgs import read_joint_state, wheel_array, WheelArrayError
 
 
 def top_speed(model) -> float:
@@ -208,14 +208,9 @@ class KinematicsNode(Node):
         self._imu = (self._now(), quat, gyro)
 
     def _on_contact_angles(self, msg: JointState):
-        try:
-            angles = observed_contact_angles(msg, self.wheel_names)
-        except WheelArrayError as exc:
-            self.diag.reject('contact_angles', str(exc))
-            return
-        reason = self._contact_order.check(stamp_seconds(msg.header.stamp), self._data_time)
-        if reason:
-            self.diag.reject('contact_angles', reason)
+        angles = accepted_contact_angles(msg, self.wheel_names, self._contact_order,
+                                         self._data_time, self.diag)
+        if angles is None:
             return
         self._contact = (self._now(), angles, int(np.isfinite(angles).sum()))
 

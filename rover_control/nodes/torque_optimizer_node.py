@@ -57,10 +57,10 @@ from rover_control.optimization.quasi_static import (load_per_unit_mass, QuasiSt
                                                      QuasiStaticModel, up_from_quaternion)
 from rover_control.optimization.torque_optimizer import (OptimizerError, OptimizerSettings,
                                                          TorqueOptimizer)
-from rover_control.ros.node_common import (Diagnostics, ERROR, imu_values, OK, Param, ParamSet,
-                                           run, stamp_seconds, WARN)
-from rover_control.ros.wheel_msgs import (observed_contact_angles, read_joint_state, wheel_array,
-                                          WheelArrayError)
+from rover_control.ros.node_common import (accepted_contact_angles, Diagnostics, ERROR,
+                                           imu_values, OK, Param, ParamSet, run, stamp_seconds,
+                                           WARN)
+from rover_control.ros.wheel_msgs import read_joint_state, wheel_array, WheelArrayError
 
 _MOTOR_LIMIT = load_rover().wheel_torque_limit
 
@@ -162,14 +162,9 @@ class TorqueOptimizerNode(Node):
         self._imu = (self._now(), quat, force, t)
 
     def _on_contact_angles(self, msg: JointState):
-        try:
-            angles = observed_contact_angles(msg, self.wheel_names)
-        except WheelArrayError as exc:
-            self.diag.reject('contact_angles', str(exc))
-            return
-        reason = self._contact_order.check(stamp_seconds(msg.header.stamp), self._data_time)
-        if reason:
-            self.diag.reject('contact_angles', reason)
+        angles = accepted_contact_angles(msg, self.wheel_names, self._contact_order,
+                                         self._data_time, self.diag)
+        if angles is None:
             return
         self._contact = (self._now(), angles)
 

@@ -42,6 +42,7 @@ from rclpy.parameter import Parameter
 
 from rover_control.model.settings import Param
 from rover_control.ros.executor import LeanExecutor
+from rover_control.ros.wheel_msgs import observed_contact_angles, WheelArrayError
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
@@ -234,6 +235,22 @@ def _fmt(v) -> str:
 def stamp_seconds(stamp) -> float:
     """builtin_interfaces/Time -> float seconds."""
     return stamp.sec + stamp.nanosec * 1e-9
+
+
+def accepted_contact_angles(msg, wheel_names, order, data_time: float, diag: 'Diagnostics'):
+    """A ``contact_angles`` message's observed angles (rad per wheel, NaN where not observed),
+    or None after counting its rejection in ``diag``: malformed, or its stamp out of order for
+    ``order`` (a ``rover_control.model.plausibility.StampOrder``) against the data time (s)."""
+    try:
+        angles = observed_contact_angles(msg, wheel_names)
+    except WheelArrayError as exc:
+        diag.reject('contact_angles', str(exc))
+        return None
+    reason = order.check(stamp_seconds(msg.header.stamp), data_time)
+    if reason:
+        diag.reject('contact_angles', reason)
+        return None
+    return angles
 
 
 def imu_values(msg) -> tuple:

@@ -7,27 +7,21 @@ the layout is the module ``rover_control.vehicles.<layout>``, whose ``Layout`` c
 its vehicle file. A file that names no layout gets ``generic``.
 """
 
-import importlib
-
+from rover_control.model.plugins import plugin
 from rover_control.vehicles.base import Side, VehicleError, VehicleLayout
 
 __all__ = ['layout_of', 'Side', 'VehicleError', 'VehicleLayout']
 
 
 def layout_of(model) -> VehicleLayout:
-    """The layout of ``model`` (a ``RoverModel``), checked against its tree.
+    """The layout of ``model`` (a ``RoverModel``).
 
-    Raises VehicleError when the file names a layout that has no module here, or when the tree
-    does not have the structure its layout needs.
+    Raises VehicleError when the file names a layout that has no module here; the layout's
+    methods raise it where the tree lacks the structure they need.
     """
-    name = model.layout
-    if not name.isidentifier() or name == 'base':
-        raise VehicleError(f'{model.source or model.name}: layout {name!r} is not a layout name')
+    where = model.source or model.name
     try:
-        module = importlib.import_module(f'{__name__}.{name}')
-    except ModuleNotFoundError as exc:
-        if exc.name != f'{__name__}.{name}':
-            raise
-        raise VehicleError(f'{model.source or model.name}: no vehicle layout {name!r} (a module '
-                           f'rover_control/vehicles/{name}.py)') from None
+        module = plugin(__name__, model.layout, VehicleError, 'vehicle layout')
+    except VehicleError as exc:
+        raise VehicleError(f'{where}: {exc}') from None
     return module.Layout(model)
