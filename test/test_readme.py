@@ -3,7 +3,7 @@ declared parameter tables, and the README the two commands and a link to those t
 
 from pathlib import Path
 
-from rover_control.tools.docs import params_table
+from rover_control.tools.docs import END, params_table, readme_table, START
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / 'README.md').read_text()
@@ -16,6 +16,13 @@ def test_parameter_tables_match_the_declared_parameters():
         assert block in PARAMETERS, ('docs/parameters.md out of date; regenerate with '
                                      '`python -m rover_control.tools.docs params --write`:\n' +
                                      block)
+
+
+def test_the_readme_parameter_table_is_the_declared_one():
+    block = README.split(START, 1)[1].split(END, 1)[0]
+    assert block == '\n' + readme_table(), (
+        'README parameter table out of date; regenerate with '
+        '`python -m rover_control.tools.docs params --write`')
 
 
 def test_two_commands_are_documented():
