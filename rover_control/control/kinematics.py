@@ -251,8 +251,12 @@ class FKNoise:
     gyro_noise: float = setting(0.002, 'gyro noise (1 sigma): weight of the gyro rows',
                                 'rad/s', 1e-6, 1.0)
 
+    def __post_init__(self):
+        check(self, KinematicsError)
+
     def validated(self) -> 'FKNoise':
-        return check(self, KinematicsError)
+        """self: checked when it was made (frozen)."""
+        return self
 
 
 # --------------------------------------------------------------------------------------------
@@ -683,7 +687,6 @@ class RoverKinematics:
         angular block for the gyro rows) and ``A^T W b = sum_k s_k (b_k, c_k x b_k)``
         (+ s_g (0, gyro)): the same least squares as stacking the 3n x 6 system.
         """
-        noise = noise.validated()
         model = self.model
         n = len(model.wheels)
         for name, value in qdot.items():

@@ -21,6 +21,7 @@ Pure: no rclpy.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
+from functools import lru_cache
 import math
 from typing import Any, Mapping, Optional, Type
 
@@ -77,16 +78,18 @@ def params_of(cls: Type, ranges: Optional[Mapping[str, tuple]] = None) -> list:
     """The Params of every ``setting`` field of dataclass ``cls``, in field order;
     ``ranges``: {name: (lo, hi)} replacing a declared range (a limit that depends on the
     vehicle, for the default vehicle's docs)."""
-    out = []
-    for f in fields(cls):
-        spec = f.metadata.get(_KEY)
-        if spec is None:
-            continue
-        spec = replace(spec, name=f.name)
-        if ranges and f.name in ranges:
-            spec = replace(spec, lo=ranges[f.name][0], hi=ranges[f.name][1])
-        out.append(spec)
+    out = list(_declared(cls))
+    if ranges:
+        out = [replace(p, lo=ranges[p.name][0], hi=ranges[p.name][1]) if p.name in ranges
+               else p for p in out]
     return out
+
+
+@lru_cache(maxsize=None)
+def _declared(cls: Type) -> tuple:
+    """The Params of ``cls``'s ``setting`` fields (a class's fields do not change)."""
+    return tuple(replace(f.metadata[_KEY], name=f.name) for f in fields(cls)
+                 if _KEY in f.metadata)
 
 
 def check(obj, error: Type[Exception] = ValueError):
