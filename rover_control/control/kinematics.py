@@ -127,8 +127,8 @@ _COS_MAX_TILT2 = math.cos(MAX_TILT) ** 2
 def _contact_frame(centre: tuple, axle: tuple, rho: float, z_world: tuple,
                    radius: float) -> tuple:
     """(contact point, unit normal, unit rolling tangent) of one wheel, base_link: the seed 002
-    contact frame C_i of the module docstring. ``rho`` NaN: ground parallel to the base x-y
-    plane (normal = base z projected into the wheel plane)."""
+    contact frame C_i (docs/design.md, "Forward kinematics"). ``rho`` NaN: ground parallel to
+    the base x-y plane (normal = base z projected into the wheel plane)."""
     if math.isfinite(rho):
         f = unit3(cross3(axle, z_world))
         u = cross3(f, axle)
@@ -279,7 +279,7 @@ class _Geometry:
 
 
 class RoverKinematics:
-    """Inverse and forward kinematics of one RoverModel (see the module docstring).
+    """Inverse and forward kinematics of one RoverModel (docs/design.md, "Kinematics").
 
     Args:
         model: the rover description.
@@ -386,7 +386,7 @@ class RoverKinematics:
 
     def contact_geometry(self, q: Optional[Mapping[str, float]] = None, attitude=None,
                          contact_angles=None, poses=None) -> ContactGeometry:
-        """Seed 002 contact frames C_i at joint angles q (see the module docstring).
+        """Seed 002 contact frames C_i at joint angles q (docs/design.md, "Forward kinematics").
 
         contact_angles: (n,) rad or None; a NaN entry means unknown for that wheel (ground
         taken parallel to the base x-y plane there). poses: optional {link: 4x4} in base_link

@@ -57,7 +57,7 @@ RELEASE_FRACTION = 0.5   # a slip limiter lets go when |S| falls below this shar
 OBSERVER_WARMUP = 3      # ticks before the traction-torque observer is used
 MOTION_RATE = 1e-3       # rad/s: rms wheel set-point below which the motion is taken straight
 IDLE_RATE = 1e-3         # rad/s: every set-point at most this is no command: brake
-BIAS_LIMIT = 1.0         # m/s^2, largest plausible accelerometer bias estimate (module docstring)
+BIAS_LIMIT = 1.0         # m/s^2, largest plausible accelerometer bias estimate (docs/design.md)
 # s of the wheels disagreeing with the estimate before it is in doubt: a contact shock, or an
 # IMU sample a period late, makes them disagree for a tick or two
 DOUBT_TIME = 0.02
@@ -271,7 +271,7 @@ def lq_gains(a: float, b: float, q_slip: float, q_integral: float, r_torque: flo
 
 def lq_gains_closed_form(a: float, b: float, q_slip: float, q_integral: float,
                          r_torque: float) -> tuple:
-    """The same (K, P) from the 2x2 closed form in the module docstring (no solver)."""
+    """The same (K, P) from the 2x2 closed form (docs/design.md, "LQ design"; no solver)."""
     _weights(q_slip, q_integral, r_torque)
     if not (math.isfinite(a) and math.isfinite(b) and b != 0.0):
         raise TractionError(f'need finite a and nonzero finite b, got a={a}, b={b}')
@@ -298,7 +298,7 @@ class Gains:
 class GainSchedule:
     """K(v) for the driving and braking slip limiters on a log-spaced grid of ground speeds.
 
-    The weights follow Q(v) = Q (v / reference_speed)^2 (see the module docstring) and the
+    The weights follow Q(v) = Q (v / reference_speed)^2 (docs/design.md, "LQ design") and the
     Riccati equation is solved at every grid speed; ``gains(v)`` interpolates linearly in v,
     clamping v to the grid.
 
@@ -472,7 +472,8 @@ class WheelLoop:
 
     @property
     def integral_parts(self) -> tuple:
-        """(common, per-wheel) parts of the speed integral, (n,) N m each (module docstring)."""
+        """(common, per-wheel) parts of the speed integral, (n,) N m each (docs/design.md,
+        "Integral action")."""
         return self._i_common.copy(), self._i_wheel.copy()
 
     def _observe(self, dt: float, omega: np.ndarray):
@@ -498,7 +499,7 @@ class WheelLoop:
             speed_uncertainty: 1-sigma of the ground speeds, m/s: the slip ratio's floor is
                 ``speed_floor + 2 sigma``, so an uncertain standstill reads as small slip
                 rather than as braking or spinning.
-            body_map: (n, k) G, wheel rates per unit motion (module docstring, "Integral
+            body_map: (n, k) G, wheel rates per unit motion (docs/design.md, "Integral
                 action"; k = 1: g); None: (n, 1) ones, the wheels' common mode.
             load: (n,) load shares w_i >= 0 (e.g. predicted normal forces, N); None: equal.
         Returns:
@@ -625,7 +626,8 @@ class WheelLoop:
 def body_projection(body_map: Optional[np.ndarray], load: Optional[np.ndarray],
                     torque: np.ndarray) -> np.ndarray:
     """``Pi tau = W G (G' W G)^+ G' tau``: the load-proportional torques (W = diag(load)) that
-    drive the motions G as ``tau`` does (``G' Pi tau = G' tau``); see the module docstring.
+    drive the motions G as ``tau`` does (``G' Pi tau = G' tau``); see docs/design.md,
+    "Integral action".
 
     Args:
         body_map: (n, k) G (g, k = 1, in the controller), or None for (n, 1) ones.
@@ -880,14 +882,14 @@ def _norm_rows(a: np.ndarray) -> np.ndarray:
 
 class BodyVelocityEstimator:
     """Kalman filter for the base_link origin's velocity (world frame) and the accelerometer
-    bias (body frame). See the module docstring, item 1.
+    bias (body frame). See docs/design.md, "Slip and traction control", item 1.
 
     Process: ``dv/dt = R (f - b) + g`` with ``f`` the IMU specific force (body), ``R`` the
     attitude (body -> world), ``g = (0, 0, -9.81)``; ``db/dt`` a random walk. Measurements: scalar
     rows ``h . v = y`` with variance ``var``, each gated (chi-square, 1 dof) against the prediction
     before it is used; rows are taken most-consistent first.
 
-    Health (module docstring, "Estimator health"): ``predict`` does not integrate a sample whose
+    Health (docs/design.md, "Estimator health"): ``predict`` does not integrate a sample whose
     acceleration exceeds its gate and adds the velocity change it claimed to the covariance
     instead; ``problem`` says why the state is implausible (not finite, faster than the rover
     can move, a bias no accelerometer has, a covariance not positive definite), or None.
@@ -1153,7 +1155,7 @@ class TractionController:
         self.estimator = self._make_estimator()
         self._t = None
         self._last_slip_time = np.full(self.n, -math.inf)   # s, last tick a wheel slipped
-        # estimator health (module docstring, "Estimator health")
+        # estimator health (docs/design.md, "Estimator health")
         self.settling = True           # re-establishing the estimate (start-up, reset)
         self._settle_reason = ''       # why ('' after a start or restart)
         self._settle_time = 0.0        # s it must agree with the wheels before it is used
@@ -1317,7 +1319,7 @@ class TractionController:
             zeros = np.zeros(n)
             limited, saturated, torque = zeros.copy(), np.zeros(n, dtype=bool), zeros
         else:
-            # g: the wheel rates along the rover's free motion (module docstring, "Integral
+            # g: the wheel rates along the rover's free motion (docs/design.md, "Integral
             # action"): the set-points' direction, straight ahead when they are zero
             if float(w_sp @ w_sp) > n * MOTION_RATE ** 2:
                 body_map = w_sp[:, None]
@@ -1422,7 +1424,7 @@ class TractionController:
         trusted = np.zeros(3 * n, dtype=bool)
         trusted[np.flatnonzero(take)] = accepted
         # the rolling constraints against the corrected estimate: the innovation gate of the
-        # state itself (module docstring, "Estimator health")
+        # state itself (docs/design.md, "Estimator health")
         h_world = h_roll @ rot.T
         nu = y[:, 0] - h_world @ est.x[:3]
         s = np.einsum('ij,jk,ik->i', h_world, est.P[:3, :3], h_world) + noise2

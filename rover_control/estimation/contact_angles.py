@@ -268,7 +268,7 @@ class PlanarKinematics:
         g_all[:, 1, 1] = -p[:, 0]
         g_all[:, 0, 3:] = jx
         g_all[:, 1, 3:] = jz
-        # rolling speeds r w (a . y_b), w the axle's absolute spin (module docstring)
+        # rolling speeds r w (a . y_b), w the axle's absolute spin (docs/design.md)
         nw = self._n_wheels
         axle = axes[self._wheel_col]
         if not self._all_axles_from_frames:
@@ -332,7 +332,7 @@ def _signed_angle(vx: float, vz: float, speed: float) -> float:
 
 def closed_form_side(v: np.ndarray, w: np.ndarray, pivot_w: np.ndarray, chord_b: float,
                      min_speed: float = 1e-6) -> ClosedFormSide:
-    """Seed 002 eqs. (1)-(5) for one side (see the module docstring).
+    """Seed 002 eqs. (1)-(5) for one side (docs/design.md, "Closed form for a bogie").
 
     Args:
         v: (3,) signed in-plane speeds of the front, middle, rear wheel (m/s).

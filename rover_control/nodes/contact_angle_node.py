@@ -1,8 +1,8 @@
 """The ``contact_angle_estimator`` node: wheel-ground contact angles from encoders and the IMU.
 
 A thin wrapper of ``rover_control.estimation.contact_angles`` (seed 002 section 3: the closed form
-per bogie and rear wheel, and the per-side extended Kalman filter; the module docstring has the
-derivation). It never subscribes to ground truth.
+per bogie and rear wheel, and the per-side extended Kalman filter; the derivation is in
+docs/design.md). It never subscribes to ground truth.
 
 Inputs:
 

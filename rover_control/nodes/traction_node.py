@@ -1,7 +1,7 @@
 """The ``traction_controller`` node: slip estimation and LQ traction control -> wheel torques.
 
-A thin wrapper of ``rover_control.control.traction`` (seed 002 section 6; the module docstring has
-the derivation and the structure). Event-driven: every ``joint_states`` message triggers one tick,
+A thin wrapper of ``rover_control.control.traction`` (seed 002 section 6; the derivation and the
+structure are in docs/design.md). Event-driven: every ``joint_states`` message triggers one tick,
 and the ``wheel_torque_cmd`` of that tick carries the ``joint_states`` stamp (the plant may run
 lock-step on it; the pipeline benchmark measures latency by it). Ages of the other inputs are
 measured on those stamps (data time), so the node behaves the same with sim time or wall time.
