@@ -37,22 +37,21 @@ Pacing: ``real_time_factor`` 1.0 keeps sim time with the wall clock, N runs N ti
   with no delay in sim time, as in lock-step; but the physics is then inside the controllers'
   deadline (the period minus the plant's step and publication).
 
-Either way a state published, or a period stepped, before the answer to the previous state arrived
-is a missed cycle (``missed_cycles``). A physics step that starts late by at most a control period
-(scheduling jitter, and the plant's own publishing, which delays the first step of the next period)
-keeps the time grid: the steps run at once until they are on it again. One that starts later (an
-overrun: the process was starved or stopped) starts at once and re-anchors the pacing there, as a
-real-time control loop skips a missed deadline (ros2_control's controller manager does the same):
-it never catches up more than a period, so sim time never runs ahead of the wall clock (times
-``real_time_factor``) by more than a physics step, a command timeout in sim time is never shorter
-in wall time by more than a period, and one stall costs one late state, not a burst of them. Sim
-time then lags the wall clock by what was lost (``overruns`` and ``overrun_time_s`` in
-diagnostics). With ``lockstep`` the control loop waits (up to ``lockstep_timeout`` s of wall time)
-for a ``wheel_torque_cmd`` stamped with the latest published state (and, once steering commands
-come, the ``steering_cmd`` answering it) before stepping a period as ``period`` does, so a batch
-run at any speed sees the controllers exactly as an on-time real-time run with ``period`` timing
-would, and the same seed and commands give the same trajectory. A batch run without lock-step
-(real_time_factor 0) also steps whole periods.
+Either way a state published, or a period stepped, before the answer to the previous state
+arrived is a missed cycle (``missed_cycles``). A physics step or a period that starts more
+than a physics step late (an overrun: the process was starved or stopped) starts at once and
+re-anchors the pacing there, as a real-time control loop skips a missed deadline
+(ros2_control's controller manager does the same): it never runs steps back to back to catch
+up, so sim time never runs ahead of the wall clock (times ``real_time_factor``) by more than a
+physics step, a command timeout in sim time is never shorter in wall time, and one stall costs
+one late state, not a burst of them. Sim time then lags the wall clock by what was lost
+(``overruns`` and ``overrun_time_s`` in diagnostics). With ``lockstep`` the control loop
+waits (up to ``lockstep_timeout`` s of wall time) for a ``wheel_torque_cmd`` stamped with the
+latest published state (and, once steering commands come, the ``steering_cmd`` answering it)
+before stepping a period as ``period`` does, so a batch run at any speed sees the controllers
+exactly as an on-time real-time run with ``period`` timing would, and the same seed and
+commands give the same trajectory. A batch run without lock-step (real_time_factor 0) also
+steps whole periods.
 
 Safety: a command with NaN/inf, the wrong length or unknown/missing wheel names, torques
 beyond the motor limit or steering angles beyond the joint limits (what the motors cannot do:
@@ -387,20 +386,18 @@ class PlantNode(Node):
         return self._wall0 + (sim_time - self._sim0) / rtf
 
     def _wait_until_due(self, rtf: float):
-        """Spin until the plant's sim time is due on the wall clock. Late by at most a control
-        period (jitter, and the plant's own publishing: the first physics step of a period is
-        due when its state goes out), take what came and go on, on the same time grid, the
-        steps catching up; later than that (an overrun: the process was stalled or starved),
-        take what came and re-anchor: the lost wall time is not replayed, so sim time never
-        runs ahead of the wall clock times ``rtf`` by more than a physics step (module
-        docstring, "Pacing")."""
+        """Spin until the plant's sim time is due on the wall clock. Late by less than a
+        physics step (jitter), take what came and go on, on the same time grid; later than
+        that (an overrun: the process was stalled or starved), take what came and re-anchor:
+        the lost wall time is not replayed, so sim time never runs ahead of the wall clock
+        times ``rtf`` by more than a physics step (module docstring, "Pacing")."""
         due = self._due(self.plant.time, rtf)
         late = time.monotonic() - due
         if late < 0.0:
             self._spin_until(due)
             return
         self._executor.spin_once(timeout_sec=0.0)
-        if late > self.period / rtf:
+        if late > self.plant.config.time_step / rtf:
             self._anchor()
             self.overruns += 1
             self.overrun_time += late * rtf
@@ -622,7 +619,7 @@ class PlantNode(Node):
         to the physics step its answer was first applied at, the same percentiles), missed
         cycles (states published, or periods stepped, before the answer to the previous state
         arrived) since the first command, and overruns (times the real-time pacing fell
-        more than a control period behind and re-anchored) since the start, with the sim time
+        more than a physics step behind and re-anchored) since the start, with the sim time
         they lost (s, not replayed); the system-clock time of the report (``wall_time``, s: the
         status is stamped with sim time)."""
         out = {'cycles': self.cycles, 'missed_cycles': self.missed_cycles,
