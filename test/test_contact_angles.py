@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from test_plugins import four_wheel_config    # the rocker-bogie file without bogies
 import yaml
 
 from rover_control.estimation.contact_angles import (closed_form_side, ContactAngleError,
@@ -572,16 +573,7 @@ def test_settings_are_validated():
 
 
 def test_a_rover_without_bogies_gets_the_filter_only():
-    with open(vehicle_path('rocker_bogie_6w'), encoding='utf-8') as f:
-        cfg = yaml.safe_load(f)
-    # four wheels: each rocker carries a front and a rear wheel directly
-    cfg['links'] = [e for e in cfg['links'] if 'bogie' not in e['name']
-                    and e['name'] not in ('front_left_fork', 'middle_left_wheel')]
-    for e in cfg['links']:
-        if e['name'] == 'front_left_wheel':
-            e.update(parent='left_rocker', joint={**e['joint'], 'xyz': [0.2, 0.0, -0.14]})
-    cfg['wheels'] = [{'name': w['name'], 'link': w['link'], 'joint': w['joint']}
-                     for w in cfg['wheels'] if 'middle' not in w['name']]
+    cfg = four_wheel_config()              # each rocker carries a front and a rear wheel
     cfg['layout'] = 'generic'
     model = rover_from_dict(cfg, source='four wheels')
     sides = layout_of(model).sides()

@@ -48,9 +48,10 @@ def test_the_turning_centre_is_on_the_unsteered_wheels_line():
         centres[middle, 0].mean())
 
 
-def test_a_layout_that_does_not_fit_the_tree_says_why():
+def four_wheel_config() -> dict:
+    """The rocker-bogie file without bogies: each rocker carries a front and a rear wheel
+    directly (four wheels, still ``layout: rocker_bogie``)."""
     cfg = _cfg()
-    # no bogie: each rocker carries its front wheel directly
     cfg['links'] = [e for e in cfg['links'] if 'bogie' not in e['name']
                     and e['name'] not in ('front_left_fork', 'middle_left_wheel')]
     for e in cfg['links']:
@@ -58,6 +59,11 @@ def test_a_layout_that_does_not_fit_the_tree_says_why():
             e.update(parent='left_rocker', joint={**e['joint'], 'xyz': [0.2, 0.0, -0.14]})
     cfg['wheels'] = [{'name': w['name'], 'link': w['link'], 'joint': w['joint']}
                      for w in cfg['wheels'] if 'middle' not in w['name']]
+    return cfg
+
+
+def test_a_layout_that_does_not_fit_the_tree_says_why():
+    cfg = four_wheel_config()
     model = rover_from_dict(cfg, source='four wheels')
     with pytest.raises(VehicleError, match='bogies'):
         layout_of(model).sides()
