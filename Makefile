@@ -18,15 +18,19 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m rover_control.tools.demo
 
+# On two workers (pytest-xdist): the `realtime` tests on one, the rest on the other at a lower
+# CPU priority (pytest.ini, test/conftest.py).
+TEST_RUN = $(PY) -m pytest -n 2 --dist loadgroup
+
 test: $(STAMP)
-	$(PY) -m pytest
+	$(TEST_RUN)
 
 # The suite with two CPU-bound processes beside it (a busy 2-core machine); they are stopped
 # by PID when it ends, pass or fail.
 test-loaded: $(STAMP)
 	@pids=""; for i in 1 2; do $(PY) -c 'while True: pass' & pids="$$pids $$!"; done; \
 	trap 'kill $$pids' EXIT; echo "two CPU-bound processes beside the suite: pids$$pids"; \
-	$(PY) -m pytest
+	$(TEST_RUN)
 
 bench: $(STAMP)
 	$(PY) -m rover_control.tools.bench all

@@ -24,6 +24,31 @@ _threshold0, _threshold1, _ = gc.get_threshold()
 gc.set_threshold(_threshold0, _threshold1, 1_000_000)   # no automatic full collection
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Two pytest-xdist groups (``make test``: ``-n 2 --dist loadgroup``, one group per worker):
+    the ``realtime`` tests, one after another, and the rest (pytest.ini)."""
+    for item in items:
+        group = 'realtime' if item.get_closest_marker('realtime') else 'background'
+        item.add_marker(pytest.mark.xdist_group(group))
+
+
+_BACKGROUND_NICE = 10
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    """On a worker of a two-worker run, the first test that is not ``realtime`` lowers that
+    worker's CPU priority (and so its children's) for good, before its fixtures start
+    anything: the other worker runs the real-time stacks, whose deadlines a CPU-bound
+    neighbour would otherwise eat. The background tests are lock-stepped or pure, so their
+    priority changes only how long they take."""
+    if (int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1')) >= 2
+            and item.get_closest_marker('realtime') is None
+            and os.getpriority(os.PRIO_PROCESS, 0) < _BACKGROUND_NICE):
+        os.setpriority(os.PRIO_PROCESS, 0, _BACKGROUND_NICE)
+
+
 @pytest.fixture(scope='module')
 def model():
     """The six-wheel rover description (config/vehicles/rocker_bogie_6w.yaml)."""

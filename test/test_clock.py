@@ -20,12 +20,15 @@ to a gap in ``joint_states`` on the steady clock, is raised to 1 s for a plant t
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
+import pytest
 from rcl_interfaces.msg import ParameterEvent
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
 from rover_control.tools.scenario import NODES, start_stack
+
+pytestmark = pytest.mark.realtime     # nodes on the wall clock: one worker (pytest.ini)
 
 PERIOD = 0.01       # s, the plant's control period (control_rate 100 Hz: config/nodes/plant.yaml)
 WARM_UP = 0.6       # s of sim time before the messages are judged

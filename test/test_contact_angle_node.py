@@ -23,6 +23,8 @@ from rover_control.model.description import load_rover
 from rover_control.ros.wheel_msgs import wheel_array
 from rover_sim.plant_node import sim_time_msg
 
+pytestmark = pytest.mark.realtime     # nodes on the wall clock: one worker (pytest.ini)
+
 # the exact synthetic tracks of the pure tests
 sys.path.insert(0, str(Path(__file__).parent))
 _tracks = importlib.import_module('test_contact_angles')

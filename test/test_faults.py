@@ -37,7 +37,7 @@ OUTPUTS = {'wheel_torque_cmd': JointState, 'wheel_setpoints': JointState,
            'steering_cmd': JointState, 'odom': Odometry, 'contact_angles': JointState,
            'slip': JointState, 'wheel_torque_feedforward': JointState}
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.realtime]   # one worker (pytest.ini)
 
 
 def stamp(msg):

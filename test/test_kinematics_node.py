@@ -11,6 +11,7 @@ other tests feed the node hand-made joint_states.
 """
 
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
@@ -29,6 +30,8 @@ from rover_control.ros.node_common import ERROR
 from rover_control.ros.wheel_msgs import wheel_array
 from rover_control.tools.bench.kinematics import WheelSpeedLoop
 from rover_sim.plant_node import sim_time_msg
+
+pytestmark = pytest.mark.realtime     # nodes on the wall clock: one worker (pytest.ini)
 
 MODEL = load_rover('rocker_bogie_6w')
 WHEELS = MODEL.wheel_names
@@ -256,9 +259,17 @@ def test_outputs_carry_the_joint_states_stamp_and_names(processes, ros, params_d
     processes.start_node('plant', params_files=[params_dir / 'plant.yaml'])
     # (discovery of the plant by this process may lag the node's: wait for both)
     assert ros.wait_for(lambda: len(od) > 20 and len(js) > 20, 60.0), processes.logs()
-    for _ in range(40):
-        pub.publish(cmd(0.3, 0.5))
-        ros.spin_for(0.02)
+    # closed form at R = 0.6 m for the front-left wheel, once the command has ramped up and the
+    # steering settled (in sim time, which a loaded machine runs slower than the wall clock)
+    expected = 0.5 * math.hypot(0.26, 0.6 - 0.215) / 0.06
+    sent = [0.0]
+
+    def ramped():
+        if time.monotonic() - sent[0] >= 0.02:
+            pub.publish(cmd(0.3, 0.5))
+            sent[0] = time.monotonic()
+        return len(sp) > 20 and abs(sp.last.velocity[0] - expected) <= 1e-3 * expected
+    reached = ros.wait_for(ramped, 60.0)
     js_stamps = {stamp(m) for m in js.messages}
     # this recorder may have missed the plant's first messages, and may not yet have taken
     # the last state whose answer it already holds: compare within the states it recorded
@@ -273,8 +284,9 @@ def test_outputs_carry_the_joint_states_stamp_and_names(processes, ros, params_d
     assert fl > 0.0 and fr > 0.0 and rl < 0.0 and rr < 0.0
     rates = np.array(sp.last.velocity)
     assert np.all(rates[3:] > rates[:3])
-    # closed form at R = 0.6 m; the IK uses the measured (noisy, 5e-4 rad) suspension angles
-    assert rates[0] == pytest.approx(0.5 * math.hypot(0.26, 0.6 - 0.215) / 0.06, rel=1e-3)
+    # the IK uses the measured (noisy, 5e-4 rad) suspension angles
+    assert reached, (expected, sp.last.velocity)
+    assert rates[0] == pytest.approx(expected, rel=1e-3)
     cov = np.array(od.last.pose.covariance).reshape(6, 6)
     assert np.all(np.diag(cov) > 0.0)
 

@@ -13,10 +13,13 @@ import math
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
+import pytest
 from rosgraph_msgs.msg import Clock
 
 from rover_control.tools.ros_client import velocity_command
 from rover_control.tools.scenario import NODES, start_stack
+
+pytestmark = pytest.mark.realtime     # nodes on the wall clock: one worker (pytest.ini)
 
 PLANT = {'real_time_factor': 0.5, 'lockstep': True}
 ROOT_TOPICS = {'/clock', '/parameter_events', '/rosout'}

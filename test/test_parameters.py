@@ -2,12 +2,15 @@
 (from a params file and over the SetParameters service), every range is the real one (the
 rover's motor limit, not a round number), choices are in the descriptor's constraints."""
 
+import pytest
 from rcl_interfaces.msg import ParameterType
 import rclpy
 from rclpy.parameter import Parameter
 
 from rover_control.model.description import load_rover
 from rover_control.ros.node_common import Param, ParamSet
+
+pytestmark = pytest.mark.realtime     # nodes on the wall clock: one worker (pytest.ini)
 
 MODEL = load_rover('rocker_bogie_6w')
 

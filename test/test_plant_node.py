@@ -20,6 +20,8 @@ from rover_control.model.urdf import rover_urdf
 from rover_control.ros.wheel_msgs import wheel_array
 from rover_sim.plant_node import fitting_time_step
 
+pytestmark = pytest.mark.realtime     # nodes on the wall clock: one worker (pytest.ini)
+
 MODEL = load_rover('rocker_bogie_6w')
 WHEELS = MODEL.wheel_names
 

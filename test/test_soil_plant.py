@@ -16,6 +16,8 @@ from rover_sim.plant import GRAVITY, PlantConfig, PlantError, RoverPlant
 from rover_sim.terrain import Terrain
 from rover_sim.wheel_rig import WheelRig
 
+pytestmark = pytest.mark.realtime     # nodes on the wall clock: one worker (pytest.ini)
+
 MODEL = load_rover('rocker_bogie_6w')
 LOAD = MODEL.total_mass * GRAVITY / len(MODEL.wheels)
 

@@ -18,6 +18,8 @@ from rover_control.model.description import load_rover
 from rover_control.ros.wheel_msgs import wheel_array
 from rover_sim.plant_node import sim_time_msg
 
+pytestmark = pytest.mark.realtime     # nodes on the wall clock: one worker (pytest.ini)
+
 MODEL = load_rover('rocker_bogie_6w')
 WHEELS = MODEL.wheel_names
 WEIGHT = MODEL.total_mass * 9.81
