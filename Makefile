@@ -18,8 +18,8 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m rover_control.tools.demo
 
-# On two workers (pytest-xdist): the `realtime` tests on one, the rest on the other at a lower
-# CPU priority (pytest.ini, test/conftest.py).
+# On two workers (pytest-xdist): the `realtime` tests on one, the rest on the other as a
+# background process (SCHED_IDLE: pytest.ini, test/conftest.py).
 TEST_RUN = $(PY) -m pytest -n 2 --dist loadgroup
 
 test: $(STAMP)

@@ -33,20 +33,25 @@ def pytest_collection_modifyitems(config, items):
         item.add_marker(pytest.mark.xdist_group(group))
 
 
-_BACKGROUND_NICE = 10
+_background = []      # set once this worker has made itself background
 
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_runtest_setup(item):
-    """On a worker of a two-worker run, the first test that is not ``realtime`` lowers that
-    worker's CPU priority (and so its children's) for good, before its fixtures start
-    anything: the other worker runs the real-time stacks, whose deadlines a CPU-bound
-    neighbour would otherwise eat. The background tests are lock-stepped or pure, so their
-    priority changes only how long they take."""
-    if (int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1')) >= 2
-            and item.get_closest_marker('realtime') is None
-            and os.getpriority(os.PRIO_PROCESS, 0) < _BACKGROUND_NICE):
-        os.setpriority(os.PRIO_PROCESS, 0, _BACKGROUND_NICE)
+    """On a worker of a two-worker run, the first test that is not ``realtime`` makes that
+    worker (and so its children) a background process for good, before its fixtures start
+    anything: SCHED_IDLE, which runs only on CPU time nothing else wants (nice 19 where the
+    policy is not available). The other worker runs the real-time stacks, whose deadlines a
+    CPU-bound neighbour would otherwise eat; the background tests are lock-stepped or pure, so
+    this changes only how long they take."""
+    if (_background or int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1')) < 2
+            or item.get_closest_marker('realtime') is not None):
+        return
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        os.setpriority(os.PRIO_PROCESS, 0, 19)
+    _background.append(True)
 
 
 @pytest.fixture(scope='module')

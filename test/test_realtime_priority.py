@@ -16,6 +16,10 @@ import yaml
 from rover_control.model.resources import node_config
 from rover_control.ros.node_common import REALTIME_PRIORITY
 
+# the children inherit this process's scheduling: on the `realtime` worker it is the normal
+# policy (the other one runs SCHED_IDLE, test/conftest.py)
+pytestmark = pytest.mark.realtime
+
 CHILD = r'''
 import json, os, threading, time
 from rover_control.ros.node_common import set_realtime_priority
