@@ -7,13 +7,18 @@ give the same trajectory.
 
 Actuation: every wheel joint is torque controlled (pybullet's default velocity motor disabled,
 commands clamped to the motor torque limit); every steering joint is position controlled, its
-target moving at most ``steering_rate_limit`` rad/s; passive joints are free. ``hold()`` drops
-the drive torque and brakes every wheel (a velocity motor holding zero speed with at most the
-motor torque), which is what the plant does when its commands go stale.
+target moving at most ``steering_rate_limit`` rad/s; passive joints are free, except that a
+sprung one (``Joint.stiffness``, a torsion spring) gets the torque -stiffness (q - rest) every
+physics step from its angle at the step's start. ``hold()`` drops the drive torque and brakes
+every wheel (a velocity motor holding zero speed with at most the motor torque), which is what
+the plant does when its commands go stale.
 
 Loop closures: a 'gear' constraint of the description becomes a pybullet JOINT_GEAR
 constraint with position correction, so the rocker differential holds q_left = -q_right and the
-body pitch is the mean of the two rocker pitches.
+body pitch is the mean of the two rocker pitches. A 'point' constraint (a four-bar loop)
+becomes a JOINT_POINT2POINT, its two points converted from the link frames to the links'
+inertial frames, which is where pybullet takes them. The rover spawns with every joint at 0,
+so a closed loop's zero must be an assembled pose.
 
 Ground (``ground``, and a course feature's own, ``rover_sim.terrain``): pybullet multiplies
 the lateral friction coefficients of the two touching bodies. A rigid terrain body is given
@@ -277,6 +282,10 @@ class RoverPlant(OwnsClient):
                             for name, i in self._index.items()}
         self._link_names[-1] = m.root
         self._wheel_axes = np.array([m.joints[w.joint].axis for w in m.wheels])
+        sprung = [j for j in m.joints.values() if j.sprung]
+        self._spring_ids = [self._index[j.name] for j in sprung]
+        self._spring_k = np.array([j.stiffness for j in sprung])
+        self._spring_rest = np.array([j.rest for j in sprung])
         dyn = c.getDynamicsInfo(self.body, -1)
         self._base_com_local = np.array(dyn[3])
         # Free every joint (pybullet adds a velocity motor to each), then set friction.
@@ -338,10 +347,19 @@ class RoverPlant(OwnsClient):
             c.changeConstraint(cid, gearRatio=-con.ratio, maxForce=1e4, erp=0.2)
             return cid
         la, lb = (self._link_of(name) for name in con.links)
+        # pybullet takes the points in each link's inertial (centre-of-mass) frame
+        pa, pb_ = (self._in_inertial_frame(link, point)
+                   for link, point in ((la, con.point_a), (lb, con.point_b)))
         cid = c.createConstraint(self.body, la, self.body, lb, c.JOINT_POINT2POINT, [0, 0, 0],
-                                 list(con.point_a), list(con.point_b))
+                                 pa, pb_)
         c.changeConstraint(cid, maxForce=1e5)
         return cid
+
+    def _in_inertial_frame(self, link: int, point) -> list:
+        """A point given in a link's frame (m), in that link's inertial frame."""
+        info = self.client.getDynamicsInfo(self.body, link)
+        rot = quaternion_matrix(info[4])
+        return (rot.T @ (np.asarray(point, dtype=float) - np.array(info[3]))).tolist()
 
     def _link_of(self, link_name: str) -> int:
         if link_name == self.model.root:
@@ -444,6 +462,12 @@ class RoverPlant(OwnsClient):
                 forces=[self.model.steering_torque_limit] * n,
                 positionGains=[self.model.steering_position_gain] * n,
                 velocityGains=[1.0] * n, physicsClientId=cid)
+        if self._spring_ids:
+            states = pb.getJointStates(self.body, self._spring_ids, physicsClientId=cid)
+            q = np.array([js[0] for js in states])
+            torque = -self._spring_k * (q - self._spring_rest)
+            pb.setJointMotorControlArray(self.body, self._spring_ids, pb.TORQUE_CONTROL,
+                                         forces=torque.tolist(), physicsClientId=cid)
         for g, contact in self._step_contact.items():
             self._soil_acc(self.soils[g].apply(*contact))
         pb.stepSimulation(physicsClientId=cid)

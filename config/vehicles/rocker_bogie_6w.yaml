@@ -11,7 +11,9 @@
 #
 # A rover is a tree of links joined by joints, plus loop-closing constraints:
 #   joint kinds: passive (free revolute, e.g. rocker, bogie), steering (position controlled),
-#                wheel (torque-controlled continuous axle), fixed.
+#                wheel (torque-controlled continuous axle), fixed. A passive joint may carry a
+#                torsion spring: stiffness (N*m/rad) and rest (rad), torque -stiffness (q - rest).
+#   layout: the module of rover_control/vehicles/ that knows the vehicle's structure.
 #   constraint kinds: gear (two joints held at q_a = ratio * q_b), point (a point fixed in one
 #                link coincides with a point fixed in another; closes a four-bar loop).
 # A joint origin is the child frame's pose in the parent frame (xyz in m, rpy in rad), as in URDF;

@@ -108,7 +108,9 @@ class Joint:
 
     kind: 'passive' (free revolute), 'steering' (position-controlled revolute), 'wheel'
     (torque-controlled continuous), 'fixed'. lower/upper in rad (None for a wheel),
-    damping in N m s/rad, velocity_limit in rad/s, effort_limit in N m.
+    damping in N m s/rad, velocity_limit in rad/s, effort_limit in N m. A passive joint may
+    carry a torsion spring: torque -stiffness (q - rest) (stiffness in N m/rad, rest in rad;
+    stiffness 0 is a free joint). ``sprung`` says it has one.
     """
 
     name: str
@@ -123,6 +125,12 @@ class Joint:
     damping: float = 0.0
     velocity_limit: float = 10.0
     effort_limit: float = 10.0
+    stiffness: float = 0.0
+    rest: float = 0.0
+
+    @property
+    def sprung(self) -> bool:
+        return self.stiffness > 0.0
 
     def origin(self) -> np.ndarray:
         """4x4 pose of the joint frame (at q = 0) in the parent frame."""
@@ -464,6 +472,13 @@ def rover_from_dict(cfg: dict, source: str = '') -> RoverModel:
             vel, effort = steer_rate, steer_torque
         else:
             vel, effort = float(jc.get('velocity_limit', 10.0)), float(jc.get('effort', 10.0))
+        stiffness, rest = float(jc.get('stiffness', 0.0)), float(jc.get('rest', 0.0))
+        if stiffness and kind != 'passive':
+            raise RoverConfigError(f'{where}: only a passive joint can carry a spring '
+                                   '(stiffness)')
+        if not (math.isfinite(stiffness) and stiffness >= 0.0 and math.isfinite(rest)):
+            raise RoverConfigError(f'{where}: spring stiffness must be >= 0 (N m/rad) and '
+                                   'rest finite (rad)')
         jname = jc['name']
         if jname in joints:
             raise RoverConfigError(f'{where}: duplicate joint name {jname!r}')
@@ -472,7 +487,7 @@ def rover_from_dict(cfg: dict, source: str = '') -> RoverModel:
                               rpy=_vec(jc.get('rpy', [0, 0, 0]), 3, where),
                               axis=axis / np.linalg.norm(axis), lower=lower, upper=upper,
                               damping=float(jc.get('damping', 0.0)), velocity_limit=vel,
-                              effort_limit=effort)
+                              effort_limit=effort, stiffness=stiffness, rest=rest)
     if root is None:
         raise RoverConfigError(f'{source}: no root link (a link without a parent)')
 

@@ -50,7 +50,10 @@ virtual work of contact forces, loads and joint torques must vanish:
   passive joints). ``Q_j`` is the generalised force on joint j,
   ``Q_j = sum_i J_ci[:, j] . F_i + sum_k m_k J_pk[:, j] . w``.
 * Steering joints are held by position servos (any torque) and wheel joints give
-  ``Gamma_i = r T_i`` above: neither adds an equation.
+  ``Gamma_i = r T_i`` above: neither adds an equation. A sprung passive joint (a torsion
+  spring, ``Joint.stiffness``; seed 000's back leg) is taken as held by its spring too: its
+  torque is whatever the balance needs, its deflection small, so it adds no equation either
+  (its measured angle still places the links).
 
 For the six-wheel rocker-bogie this is 6 + 3 = 9 equations in 18 unknowns. Given the tractions
 and lateral forces the normal forces follow (the suspension is statically determinate in N), so
@@ -260,7 +263,8 @@ class QuasiStaticModel:
         """Choose independent passive coordinates once (pivoted QR of the constraint Jacobian
         at q = 0); ``_passive_basis(frames)`` then gives the admissible-motion basis V."""
         m = self.model
-        self._passive = [n for n in self._joint_names if m.joints[n].kind == 'passive']
+        self._passive = [n for n in self._joint_names
+                         if m.joints[n].kind == 'passive' and not m.joints[n].sprung]
         col = {name: k for k, name in enumerate(self._passive)}
         self._gear_rows = []
         self._point_constraints = []
