@@ -33,6 +33,7 @@ comes from the vehicle layout (``rover_control.vehicles``, ``turning_centre_x``)
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial
 import math
 from typing import Mapping, Optional, Sequence
 
@@ -315,6 +316,7 @@ class RoverKinematics:
         self.lower = np.array([model.joints[j].lower for j in self.steering_joints], dtype=float)
         self.upper = np.array([model.joints[j].upper for j in self.steering_joints], dtype=float)
         self._layout = layout_of(model)
+        self._skid = self._layout.skid_steered
         self._wheel_axes = [as_vec3(model.joints[w.joint].axis) for w in model.wheels]
         self._tree = TreeWalk(model)
         self._key_joints = self._tree.key_joints
@@ -720,15 +722,22 @@ class RoverKinematics:
             rolling.append(self.radius * omega)
             base_w2.append(1.0 / var)
         gyro_w2 = 1.0 / noise.gyro_noise ** 2 if g is not None else 0.0
+        if self._skid:
+            blocks = _skid_rows(points, geo.axle, geo.x_c)
+            solve = partial(_rows_solve, blocks)
+            residuals = partial(_rows_residuals, blocks)
+        else:
+            solve = partial(_normal_solve, points)
+            residuals = partial(_residuals, points=points)
         factor = [1.0] * n
         for _ in range(ROBUST_ITERATIONS if robust else 1):
             row_w2 = [b * f * f for b, f in zip(base_w2, factor)]
-            twist, cov_unit = _normal_solve(points, rhs, row_w2, gyro_w2, g)
+            twist, cov_unit = solve(rhs, row_w2, gyro_w2, g)
             if not robust:
                 break
             # Huber weights per wheel on its residual in units of its noise, scaled by the
             # median wheel (so general disagreement over bumps down-weights no one)
-            res = _residuals(twist, points, rhs)
+            res = residuals(twist, rhs=rhs)
             err = [math.sqrt((r[0] * r[0] + r[1] * r[1] + r[2] * r[2]) * b)
                    for r, b in zip(res, base_w2)]
             cut = HUBER_K * max(1.0, 1.4826 * _median(err))
@@ -736,7 +745,7 @@ class RoverKinematics:
             if all(abs(a - b) <= 1e-6 + 1e-3 * abs(b) for a, b in zip(new, factor)):
                 break
             factor = new
-        res = _residuals(twist, points, rhs)
+        res = residuals(twist, rhs=rhs)
         sq = [r[0] * r[0] + r[1] * r[1] + r[2] * r[2] for r in res]
         chi2 = math.fsum(s * wgt for s, wgt in zip(sq, row_w2))
         rows = 3 * n
@@ -829,6 +838,54 @@ def _residuals(twist, points, rhs) -> list:
     vx, vy, vz, wx, wy, wz = twist
     return [(vx + wy * c[2] - wz * c[1] - b[0], vy + wz * c[0] - wx * c[2] - b[1],
              vz + wx * c[1] - wy * c[0] - b[2]) for c, b in zip(points, rhs)]
+
+
+def _skid_rows(points, axles, x_c: float) -> np.ndarray:
+    """(n, 3, 6) FK-1 rows of skid-steered wheels: wheel k's rolling and no-penetration rows
+    at its contact c_k, and its lateral row (along its axle a_k) at the point c~_k of the
+    turning-centre line x = x_c beside it (c_k with x replaced by x_c):
+
+        A_k = (I - a_k a_k^T) [I, -[c_k]x] + a_k a_k^T [I, -[c~_k]x],  A_k (v_b, w_b) = b_k.
+
+    A skid-steered rover turns about that line (IK-1 puts the centre of rotation on it), so a
+    wheel at x_k slides sideways at w_z (x_k - x_c): the contact's own lateral row would read
+    that slide as a twist. The rolling rows are unchanged, so the yaw rate comes from the
+    wheel speeds' difference side to side."""
+    out = np.empty((len(points), 3, 6))
+    for k, (c, a) in enumerate(zip(points, axles)):
+        a = np.asarray(a, dtype=float)
+        lateral = np.outer(a, a)
+        at_c = np.hstack([np.eye(3), -_skew(c)])
+        at_line = np.hstack([np.eye(3), -_skew((x_c, c[1], c[2]))])
+        out[k] = (np.eye(3) - lateral) @ at_c + lateral @ at_line
+    return out
+
+
+def _skew(c) -> np.ndarray:
+    return np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])
+
+
+def _rows_solve(blocks, rhs, w2, gyro_w2, gyro) -> tuple:
+    """``_normal_solve`` for general per-wheel rows (``_skid_rows``): the same weighted least
+    squares, sum_k s_k A_k^T A_k (+ the gyro rows), by numpy."""
+    s = np.asarray(w2, dtype=float)
+    b = np.asarray(rhs, dtype=float)
+    normal = np.einsum('k,kri,krj->ij', s, blocks, blocks)
+    vec = np.einsum('k,kri,kr->i', s, blocks, b)
+    if gyro is not None:
+        normal[3:, 3:] += gyro_w2 * np.eye(3)
+        vec[3:] += gyro_w2 * np.asarray(gyro, dtype=float)
+    try:
+        cov_unit = np.linalg.inv(normal)
+    except np.linalg.LinAlgError:
+        cov_unit = np.linalg.pinv(normal)
+    return (cov_unit @ vec).tolist(), cov_unit
+
+
+def _rows_residuals(blocks, twist, rhs) -> list:
+    """Per-wheel residual A_k x - b_k of ``_skid_rows``, m/s."""
+    res = blocks @ np.asarray(twist, dtype=float) - np.asarray(rhs, dtype=float)
+    return [tuple(r) for r in res.tolist()]
 
 
 def _median(values: list) -> float:

@@ -7,7 +7,10 @@ A layout answers, from the vehicle's ``RoverModel`` (``rover_control.model.descr
   form (``rover_control.estimation.contact_angles``);
 * ``turning_centre_x(centres)``: the body x (m) of the line the instantaneous centre of
   rotation must lie on for the unsteered wheels to roll without side slip (the inverse
-  kinematics, ``rover_control.control.kinematics``, IK-1).
+  kinematics, ``rover_control.control.kinematics``, IK-1);
+* ``skid_steered``: whether the rover turns by skid steering (no wheel steers and the wheels
+  are not all on one axle line, so turning slides them sideways: the forward kinematics then
+  takes each wheel's lateral motion about that line, not its own).
 
 Frames and units: ``base_link`` (REP 103: x forward, y left, z up), m.
 """
@@ -74,6 +77,14 @@ class VehicleLayout:
         """
         idx = self._unsteered or range(len(centres))
         return math.fsum(centres[k][0] for k in idx) / len(idx)
+
+    @property
+    def skid_steered(self) -> bool:
+        """True when no wheel steers and the wheel centres' x spread over more than 1 mm."""
+        if any(w.steering for w in self.model.wheels):
+            return False
+        x = self.model.wheel_centres()[:, 0]
+        return float(x.max() - x.min()) > 1e-3
 
     # -- helpers for layouts ------------------------------------------------------------------
     def _front_to_back(self, members) -> tuple:
