@@ -36,6 +36,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from rover_control.model.description import DEFAULT_VEHICLE
+
 NODES = ('plant', 'contact_angle_estimator', 'kinematics', 'torque_optimizer',
          'traction_controller')
 # seed 002's course in one run: flat approach, the 32 x 73 mm ditch, the 100 mm curb, a slope
@@ -57,6 +59,7 @@ class Scenario:
     real_time: bool = False          # pace at wall-clock speed instead of lock-step
     transport: str = 'processes'     # processes (as ros2 run) | inprocess (no DDS)
     seed: int = 0
+    vehicle: str = DEFAULT_VEHICLE               # every node's read-only `vehicle`
     params: dict = field(default_factory=dict)   # node -> {parameter: value} overrides
     nodes: tuple = NODES                          # which nodes to start (the plant always)
 
@@ -203,7 +206,7 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str],
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    model = load_rover()
+    model = load_rover(sc.vehicle)
     finish = sc.finish_x()
     io = (_InProcess() if sc.transport == 'inprocess'
           else _Processes(out_dir, sc.name, client, group))
@@ -222,6 +225,9 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str],
         for node in NODES[1:]:
             if node not in overrides and node in sc.params:
                 overrides[node] = dict(sc.params[node])
+        if sc.vehicle != DEFAULT_VEHICLE:
+            for node in NODES:
+                overrides[node] = {'vehicle': sc.vehicle, **overrides.get(node, {})}
         topics = {'truth': ('ground_truth/odom', Odometry),
                   'contacts': ('ground_truth/contacts', JointState),
                   'joints': ('joint_states', JointState), 'odom': ('odom', Odometry),
@@ -521,6 +527,8 @@ def _parse(argv):
     p.add_argument('--max-time', type=float, default=240.0, help='simulated s')
     p.add_argument('--real-time', action='store_true', help='wall-clock pacing')
     p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--vehicle', default=None,
+                   help='a vehicle file name in config/vehicles/ (default: the six-wheel rover)')
     p.add_argument('--transport', choices=('processes', 'inprocess'), default='processes',
                    help='processes: the installed executables, as ros2 run starts them; '
                         'inprocess: the same node classes in this process without DDS '
@@ -546,7 +554,7 @@ def main(argv=None) -> int:
                   course=course, friction=args.friction, mode=args.mode,
                   feedforward=not args.no_feedforward, speed=args.speed,
                   max_time=args.max_time, real_time=args.real_time, seed=args.seed,
-                  transport=args.transport)
+                  transport=args.transport, vehicle=args.vehicle or DEFAULT_VEHICLE)
     return run_and_report([sc], Path(args.out))
 
 
