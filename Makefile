@@ -18,12 +18,14 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m rover_control.tools.demo
 
-# On two workers (pytest-xdist): the `realtime` tests on one, the rest on the other as a
-# background process (SCHED_IDLE: pytest.ini, test/conftest.py).
-TEST_RUN = $(PY) -m pytest -n 2 --dist loadgroup
+# Two phases (markers in pytest.ini): on two workers (pytest-xdist), the `realtime` tests on
+# one and the rest on the other as a background process (SCHED_IDLE, test/conftest.py); then
+# the `exclusive` ones alone. Both phases always run; the target fails if either did.
+TEST_RUN = $(PY) -m pytest -n 2 --dist loadgroup -m 'not exclusive'; a=$$?; \
+	$(PY) -m pytest -m exclusive; b=$$?; test $$a -eq 0 -a $$b -eq 0
 
 test: $(STAMP)
-	$(TEST_RUN)
+	@$(TEST_RUN)
 
 # The suite with two CPU-bound processes beside it (a busy 2-core machine); they are stopped
 # by PID when it ends, pass or fail.

@@ -48,7 +48,7 @@ from rover_control.model.description import load_rover
 from rover_control.tools.ros_client import velocity_command
 from rover_control.tools.scenario import NODES, start_stack
 
-pytestmark = [pytest.mark.slow, pytest.mark.realtime]   # one worker (pytest.ini)
+pytestmark = [pytest.mark.slow, pytest.mark.exclusive]   # run alone (pytest.ini)
 
 MODEL = load_rover()
 WHEELS = list(MODEL.wheel_names)
