@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from test_plant import QUIET     # the noise-free sensors, shared
 
 from rover_control.control.kinematics import RoverKinematics
 from rover_control.model.description import load_rover
@@ -23,8 +24,6 @@ from rover_sim.terrain import Terrain
 pytestmark = pytest.mark.slow
 
 VEHICLE = 'four_bar_fork_5w'
-QUIET = dict(gyro_noise=0.0, gyro_bias=0.0, accel_noise=0.0, accel_bias=0.0,
-             orientation_noise=0.0, joint_position_noise=0.0, joint_velocity_noise=0.0)
 
 
 @pytest.fixture(scope='module')
@@ -34,6 +33,15 @@ def rover():
 
 def xz(v):
     return np.array([v[0], v[2]])
+
+
+def loop_gap(rover, q: dict, side: str) -> float:
+    """m between C on the coupler and C on the rocker of a side's fork at joint angles q."""
+    loop = next(c for c in rover.constraints if c.name == f'{side}_fork_loop')
+    poses = rover.link_poses(q)
+    ca = poses[f'{side}_coupler'] @ np.append(loop.point_a, 1.0)
+    cb = poses[f'{side}_rocker'] @ np.append(loop.point_b, 1.0)
+    return float(np.linalg.norm(ca - cb))
 
 
 def test_the_file_builds_the_chosen_fork_at_its_standing_pose(rover):
@@ -51,11 +59,8 @@ def test_the_file_builds_the_chosen_fork_at_its_standing_pose(rover):
     lo, hi = fb.stops()['from_p0']['A']
     assert (j['left_crank_joint'].lower, j['left_crank_joint'].upper) == pytest.approx(
         (lo, hi), abs=1e-4)
-    # and the loop closes at C at zero joint angles (the pose the plant spawns in)
-    poses = rover.link_poses({})
-    ca = poses['left_coupler'] @ np.append(loop.point_a, 1.0)
-    cb = poses['left_rocker'] @ np.append(loop.point_b, 1.0)
-    assert np.linalg.norm(ca - cb) < 1e-4
+    # and the loops close at C at zero joint angles (the pose the plant spawns in)
+    assert loop_gap(rover, {}, 'left') < 1e-4 and loop_gap(rover, {}, 'right') < 1e-4
 
 
 def test_it_skid_turns_about_its_middle_wheels_the_load_weighted_median(rover):
@@ -115,12 +120,7 @@ def test_standing_the_quasi_static_loads_match_the_plant(rover, course, start_x)
         assert np.max(np.abs(sol.normal - truth.normal_force)) < 0.1 * weight, objective
         assert sol.normal.sum() == pytest.approx(truth.normal_force.sum(), rel=0.02)
     # the loops stay closed: C on the coupler and on the rocker within 1 mm
-    poses = rover.link_poses(q)
-    for side in ('left', 'right'):
-        loop = next(c for c in rover.constraints if c.name == f'{side}_fork_loop')
-        ca = poses[f'{side}_coupler'] @ np.append(loop.point_a, 1.0)
-        cb = poses[f'{side}_rocker'] @ np.append(loop.point_b, 1.0)
-        assert np.linalg.norm(ca - cb) < 1e-3
+    assert loop_gap(rover, q, 'left') < 1e-3 and loop_gap(rover, q, 'right') < 1e-3
 
 
 def test_odometry_on_a_2m_square(rover):
