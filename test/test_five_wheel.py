@@ -8,18 +8,14 @@ import sys
 
 import numpy as np
 import pytest
-from test_plant import QUIET     # the noise-free sensors, shared
+from test_torque_optimizer import check_loads_match, stand   # shared with the 6-wheel
 
 from rover_control.control.kinematics import RoverKinematics
 from rover_control.model.description import load_rover
-from rover_control.optimization.quasi_static import (
-    load_per_unit_mass, QuasiStaticModel, up_from_quaternion)
-from rover_control.optimization.torque_optimizer import (OBJECTIVES, OptimizerSettings,
-                                                         TorqueOptimizer)
+from rover_control.optimization.quasi_static import QuasiStaticModel
+from rover_control.optimization.torque_optimizer import TorqueOptimizer
 from rover_control.vehicles import four_bar as fb
 from rover_control.vehicles import layout_of
-from rover_sim.plant import GRAVITY, PlantConfig, RoverPlant
-from rover_sim.terrain import Terrain
 
 pytestmark = pytest.mark.slow
 
@@ -98,27 +94,12 @@ def test_skid_steering_inverse_and_forward_kinematics(rover):
     ('flat:0.3,step:0.08,flat:3', 0.0),       # front wheels up on an 8 cm step
 ])
 def test_standing_the_quasi_static_loads_match_the_plant(rover, course, start_x):
-    with RoverPlant(rover, Terrain(course), PlantConfig(**QUIET, start_x=start_x)) as plant:
-        plant.hold()
-        plant.advance(1.5)
-        truth = plant.contacts()
-        imu = plant.imu(noisy=False)
-        q = plant.joint_positions()
-    assert truth.in_contact.all()
+    truth, imu, q = stand(rover, course, start_x, 1.5)
     if 'step' in course:      # really straddling: the forks' cranks have turned the wheels up
         assert q['left_crank_joint'] < -0.1 and q['right_crank_joint'] < -0.1
     else:                     # the back leg's spring holds it near its standing angle
         assert abs(q['back_leg_joint']) < 0.03
-    qs = QuasiStaticModel(rover)
-    up = up_from_quaternion(imu.orientation)
-    eq = qs.equilibrium(q, truth.angle, up, load_per_unit_mass(up, imu.linear_acceleration))
-    weight = rover.total_mass * GRAVITY
-    opt = TorqueOptimizer(qs)
-    for objective in OBJECTIVES:
-        sol = opt.solve(eq, settings=OptimizerSettings(objective=objective))
-        assert sol.status == 'optimal'
-        assert np.max(np.abs(sol.normal - truth.normal_force)) < 0.1 * weight, objective
-        assert sol.normal.sum() == pytest.approx(truth.normal_force.sum(), rel=0.02)
+    check_loads_match(rover, QuasiStaticModel(rover), truth, imu, q)
     # the loops stay closed: C on the coupler and on the rocker within 1 mm
     assert loop_gap(rover, q, 'left') < 1e-3 and loop_gap(rover, q, 'right') < 1e-3
 

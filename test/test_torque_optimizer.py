@@ -507,21 +507,22 @@ def test_solvers_are_set_up_once_and_keep_their_sparsity(qs, model):
 # Against the plant
 # --------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize('course,start_x', [
-    ('flat:30', 0.0),
-    ('slope:20:6', 3.0),
-    ('flat:0.2,step:0.06,flat:3', 0.05),        # front wheels up on the step
-])
-def test_predicted_normal_forces_match_pybullet(model, qs, course, start_x):
+def stand(model, course: str, start_x: float, seconds: float) -> tuple:
+    """(contacts, noise-free IMU, joint angles) of ``model`` braked on ``course`` at
+    ``start_x`` after ``seconds`` in the plant; every wheel must be on the ground."""
     with RoverPlant(model, Terrain(course), PlantConfig(**QUIET, start_x=start_x)) as plant:
         plant.hold()
-        plant.advance(1.0)
+        plant.advance(seconds)
         truth = plant.contacts()
         imu = plant.imu(noisy=False)
         q = plant.joint_positions()
     assert truth.in_contact.all()
-    if 'step' in course:      # really straddling: the front bogie ends are up
-        assert q['left_bogie_joint'] < -0.1 and q['right_bogie_joint'] < -0.1
+    return truth, imu, q
+
+
+def check_loads_match(model, qs, truth, imu, q):
+    """Every objective's normal forces at the plant's state within 10% of the weight of the
+    plant's, and their sum within 2%."""
     up = up_from_quaternion(imu.orientation)
     eq = qs.equilibrium(q, truth.angle, up, load_per_unit_mass(up, imu.linear_acceleration))
     weight = model.total_mass * GRAVITY
@@ -529,8 +530,20 @@ def test_predicted_normal_forces_match_pybullet(model, qs, course, start_x):
     for objective in OBJECTIVES:
         sol = opt.solve(eq, settings=OptimizerSettings(objective=objective))
         assert sol.status == 'optimal'
-        assert np.max(np.abs(sol.normal - truth.normal_force)) < 0.1 * weight
+        assert np.max(np.abs(sol.normal - truth.normal_force)) < 0.1 * weight, objective
         assert sol.normal.sum() == pytest.approx(truth.normal_force.sum(), rel=0.02)
+
+
+@pytest.mark.parametrize('course,start_x', [
+    ('flat:30', 0.0),
+    ('slope:20:6', 3.0),
+    ('flat:0.2,step:0.06,flat:3', 0.05),        # front wheels up on the step
+])
+def test_predicted_normal_forces_match_pybullet(model, qs, course, start_x):
+    truth, imu, q = stand(model, course, start_x, 1.0)
+    if 'step' in course:      # really straddling: the front bogie ends are up
+        assert q['left_bogie_joint'] < -0.1 and q['right_bogie_joint'] < -0.1
+    check_loads_match(model, qs, truth, imu, q)
 
 
 def test_on_soil_the_laws_friction_limit_replaces_the_estimate(qs, model):

@@ -225,9 +225,8 @@ def run_scenario(sc: Scenario, out_dir: Path, progress: Optional[Callable[[str],
         for node in NODES[1:]:
             if node not in overrides and node in sc.params:
                 overrides[node] = dict(sc.params[node])
-        if sc.vehicle != DEFAULT_VEHICLE:
-            for node in NODES:
-                overrides[node] = {'vehicle': sc.vehicle, **overrides.get(node, {})}
+        for node in NODES:
+            overrides[node] = {'vehicle': sc.vehicle, **overrides.get(node, {})}
         topics = {'truth': ('ground_truth/odom', Odometry),
                   'contacts': ('ground_truth/contacts', JointState),
                   'joints': ('joint_states', JointState), 'odom': ('odom', Odometry),
