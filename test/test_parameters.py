@@ -87,6 +87,33 @@ def test_the_nodes_take_integers_for_doubles_and_advertise_the_real_ranges(
     assert 'min_friction_ratio' in desc['objective'].additional_constraints
 
 
+def test_the_torque_ranges_are_the_nodes_own_vehicles(processes, ros, params_dir):
+    """With ``vehicle`` set to the five-wheel rover (motor limit 4 N m, the default vehicle's is
+    3), a start-up torque_limit of 4 N m is taken and the advertised ranges are its limits:
+    the ranges are declared after the vehicle is read, not from the default vehicle."""
+    five = load_rover('four_bar_fork_5w').wheel_torque_limit
+    assert five > MODEL.wheel_torque_limit
+    processes.start_node('traction_controller', name='traction_5w',
+                         params_files=[params_dir / 'traction_controller.yaml'],
+                         params={'vehicle': 'four_bar_fork_5w', 'torque_limit': five},
+                         extra_ros_args=['-r', '__node:=traction_5w'])
+    processes.start_node('torque_optimizer', name='optimizer_5w',
+                         params_files=[params_dir / 'torque_optimizer.yaml'],
+                         params={'vehicle': 'four_bar_fork_5w', 'torque_max': five},
+                         extra_ros_args=['-r', '__node:=optimizer_5w'])
+    for node in ('traction_5w', 'optimizer_5w'):
+        assert ros.wait_for_node(node, 30.0), processes.logs()
+    assert ros.get_parameters('traction_5w', 'torque_limit', timeout=20.0) == {
+        'torque_limit': five}
+    rng = ros.describe_parameters('traction_5w', 'torque_limit',
+                                  timeout=20.0)['torque_limit'].floating_point_range[0]
+    assert (rng.from_value, rng.to_value) == (0.0, five)
+    assert ros.get_parameters('optimizer_5w', 'torque_max', timeout=20.0) == {'torque_max': five}
+    rng = ros.describe_parameters('optimizer_5w', 'torque_min',
+                                  timeout=20.0)['torque_min'].floating_point_range[0]
+    assert (rng.from_value, rng.to_value) == (-five, five)
+
+
 def test_every_shipped_params_file_sets_only_declared_parameters_to_allowed_values():
     """config/nodes/<node>.yaml against the one declaration of each parameter: a misspelt name
     or an out-of-range value in a shipped file fails here, not at a user's start-up."""

@@ -73,7 +73,7 @@ PARAMS = [
     Param('use_stamped_cmd_vel', True, 'cmd_vel is geometry_msgs/TwistStamped (false: Twist)',
           read_only=True),
     # max_linear_speed up to the top speed of the vehicle (the default vehicle's here, for the
-    # docs; the node sets its own vehicle's at start-up)
+    # docs; the node's own vehicle's when it declares it)
     *params_of(CommandLimits, ranges={'max_linear_speed': (0.01, top_speed(load_rover()))}),
     Param('steering_settle_threshold', 0.15, 'hold the drive until every corner wheel is '
           'within this of its steering target', 'rad', 0.001, 3.2),
@@ -121,10 +121,12 @@ class KinematicsNode(Node):
 
     def __init__(self):
         super().__init__('kinematics')
-        self.params = ParamSet(self, PARAMS, validate=self._validate)
+
+        def vehicle_ranges(read_only):
+            self.model = load_rover(read_only['vehicle'])
+            return {'max_linear_speed': (0.01, top_speed(self.model))}
+        self.params = ParamSet(self, PARAMS, validate=self._validate, ranges=vehicle_ranges)
         v = self.params.values
-        self.model = load_rover(v.vehicle)
-        self.params.set_range('max_linear_speed', 0.01, top_speed(self.model))
         self.kin = RoverKinematics(self.model)
         self.wheel_names = self.model.wheel_names
         self.steer_names = self.kin.steered_names

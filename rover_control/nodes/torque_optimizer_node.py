@@ -72,8 +72,8 @@ PARAMS = [
     Param('ground', 'rigid', 'the ground: rigid (friction is the estimate) or a soil preset '
           '(rover_control.contact.soils), whose law sets friction and lateral_friction_ratio; '
           "set it to the plant's ground", choices=GROUNDS, read_only=True),
-    # torque_min / torque_max range over the default vehicle's motor limit here (the docs); the
-    # node sets its own vehicle's at start-up
+    # torque_min / torque_max range over the default vehicle's motor limit here (the docs); over
+    # the node's own vehicle's when it declares them
 ] + params_of(OptimizerSettings, ranges={'torque_min': (-_MOTOR_LIMIT, _MOTOR_LIMIT),
                                          'torque_max': (-_MOTOR_LIMIT, _MOTOR_LIMIT)}) + [
     Param('rate', 50.0, 'highest optimisation rate (data time)', 'Hz', 0.1, 1000.0),
@@ -100,15 +100,13 @@ class TorqueOptimizerNode(Node):
     def __init__(self):
         super().__init__('torque_optimizer')
         self._torque_limit = math.inf
-        self.params = ParamSet(self, PARAMS, validate=self._validate)
+
+        def vehicle_ranges(read_only):
+            self.model = load_rover(read_only['vehicle'])
+            lim = self._torque_limit = self.model.wheel_torque_limit
+            return {'torque_min': (-lim, lim), 'torque_max': (-lim, lim)}
+        self.params = ParamSet(self, PARAMS, validate=self._validate, ranges=vehicle_ranges)
         v = self.params.values
-        self.model = load_rover(v.vehicle)
-        self._torque_limit = self.model.wheel_torque_limit
-        reason = self._validate(v)
-        if reason:
-            raise ValueError(f'torque_optimizer: bad parameters: {reason}')
-        for name in ('torque_min', 'torque_max'):
-            self.params.set_range(name, -self._torque_limit, self._torque_limit)
         self.qs = QuasiStaticModel(self.model)
         wheels = len(self.model.wheels)
         self.law = ground_law(v.ground, self.model.wheel_radius, self.model.wheel_width,

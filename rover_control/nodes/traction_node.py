@@ -115,8 +115,8 @@ PARAMS = [
     Param('compare_odom', False, 'subscribe to odom and report its forward speed minus the '
           "filter's in diagnostics (read at start)", read_only=True),
     REALTIME_PRIORITY,
-    # torque_limit's range: the default vehicle's motor limit here (the docs); the node sets its
-    # own vehicle's at start-up
+    # torque_limit's range: the default vehicle's motor limit here (the docs); the node's own
+    # vehicle's when it declares it
 ] + params_of(TractionParams, ranges={'torque_limit': (0.0, load_rover().wheel_torque_limit)})
 _FLOAT_FIELDS = ('position', 'velocity', 'effort')
 
@@ -132,14 +132,13 @@ class TractionNode(Node):
     def __init__(self):
         super().__init__('traction_controller')
         self._torque_cap = math.inf
-        self.params = ParamSet(self, PARAMS, validate=self._validate)
+
+        def vehicle_ranges(read_only):
+            self.model = load_rover(read_only['vehicle'])
+            self._torque_cap = self.model.wheel_torque_limit
+            return {'torque_limit': (0.0, self._torque_cap)}
+        self.params = ParamSet(self, PARAMS, validate=self._validate, ranges=vehicle_ranges)
         v = self.params.values
-        self.model = load_rover(v.vehicle)
-        self._torque_cap = self.model.wheel_torque_limit
-        reason = self._validate(v)
-        if reason:
-            raise ValueError(f'traction_controller: bad parameters: {reason}')
-        self.params.set_range('torque_limit', 0.0, self._torque_cap)
         self.bounds = PhysicalBounds.from_rover(self.model)
         self.ctl = TractionController(self.model, params_from(v), self.bounds)
         self._params_seen = self.params.version

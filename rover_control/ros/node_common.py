@@ -35,7 +35,6 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -82,6 +81,10 @@ class ParamSet:
         specs: the Param list.
         validate: optional cross-parameter check ``validate(values) -> reason or None`` called
             with the would-be snapshot (a SimpleNamespace) before a change is accepted.
+        ranges: optional ``ranges(read_only_values) -> {name: (lo, hi)}``: ranges that depend
+            on the read-only parameters (a limit of the vehicle file ``vehicle`` names). The
+            read-only parameters are declared first, then the others with these ranges, so a
+            start-up value is checked against the node's own vehicle.
     Raises:
         ValueError at construction when a start-up value breaks a choice or ``validate``.
 
@@ -91,7 +94,8 @@ class ParamSet:
     """
 
     def __init__(self, node: Node, specs: Iterable[Param],
-                 validate: Optional[Callable[[SimpleNamespace], Optional[str]]] = None):
+                 validate: Optional[Callable[[SimpleNamespace], Optional[str]]] = None,
+                 ranges: Optional[Callable[[dict], dict]] = None):
         self._node = node
         self.specs = {p.name: p for p in specs}
         self._validate = validate
@@ -103,8 +107,16 @@ class ParamSet:
             given = overrides.get(p.name)
             if p.is_double and given is not None and given.type_ == Parameter.Type.INTEGER:
                 overrides[p.name] = Parameter(p.name, Parameter.Type.DOUBLE, float(given.value))
-        for p in self.specs.values():
+        first = [p for p in self.specs.values() if p.read_only]
+        for p in first:
             node.declare_parameter(p.name, p.default, descriptor(p))
+        if ranges is not None:
+            for name, (lo, hi) in ranges({p.name: node.get_parameter(p.name).value
+                                          for p in first}).items():
+                self.specs[name] = replace(self.specs[name], lo=lo, hi=hi)
+        for p in self.specs.values():
+            if not p.read_only:
+                node.declare_parameter(p.name, p.default, descriptor(p))
         values = {n: node.get_parameter(n).value for n in self.specs}
         reason = self._check(values)
         if reason:
@@ -113,19 +125,6 @@ class ParamSet:
         self.version = 0
         node.add_pre_set_parameters_callback(self._integers_as_doubles)
         node.add_on_set_parameters_callback(self._on_set)
-
-    def set_range(self, name: str, lo: float, hi: float):
-        """Narrow (or widen) ``name``'s declared range to [lo, hi] once the node knows it (a
-        limit of the rover config the node loaded). Raises ValueError if the current value is
-        outside."""
-        spec = replace(self.specs[name], lo=lo, hi=hi)
-        desc = descriptor(spec)
-        desc.type = self._node.describe_parameter(name).type
-        try:
-            self._node.set_descriptor(name, desc)
-        except InvalidParameterValueException as exc:
-            raise ValueError(f'{self._node.get_name()}: bad parameters: {exc}') from None
-        self.specs[name] = spec
 
     def _integers_as_doubles(self, params) -> list:
         """Pre-set callback: an INTEGER value for a DOUBLE parameter becomes that double."""
