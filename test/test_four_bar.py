@@ -282,7 +282,8 @@ def test_pose_for_the_vehicle_file():
     np.testing.assert_allclose(pts['D'] + FORK.a3 * u(pose.s), pts['C'], atol=1e-12)
     assert pose.margin == pytest.approx(abs(math.sin(pose.angle_c)))
     stop = fb.stops()
-    assert (stop['p_min'], stop['p_max']) == FORK_RANGE
+    # the stroke's top, and FORK_DROOP past its bottom (the wheel is lowest at p = -55 deg)
+    assert (stop['p_min'], stop['p_max']) == (FORK_RANGE[0], FORK_RANGE[1] + fb.FORK_DROOP)
     assert stop['min_margin'] >= fb.MARGIN and stop['singular_inputs'] == ()
     lo_c, hi_c = stop['angle_c_range']
     assert lo_c <= fb.fork_pose(p0).angle_c <= hi_c

@@ -24,11 +24,12 @@
 # wheel hangs under B on a strut of the crank, so the fork is a one-degree-of-freedom bogie:
 # when the front wheel rises (p decreases) the middle wheel goes down, and the two share the
 # side's load about 1.07 : 1 (middle : front) on level ground (0.88 : 1 from the lever arms,
-# the links' own weight on top). The crank's limits are the
-# mechanical stop of four_bar.stops(): p in [-145, -55] deg, the 0.20 m stroke, where the angle
-# at C stays in [-97.7, -49.8] deg (singularity margin >= 0.76; this crank-rocker has no
-# singular pose at all). B and D get limits 2 deg wider than the loop lets them reach, so only
-# the crank's stop acts.
+# the links' own weight on top). The crank's limits are the mechanical stops of
+# four_bar.stops(): p in [-145, -15] deg, the 0.20 m stroke [-145, -55] and 40 deg of droop past
+# it (FORK_DROOP), so the middle wheel can rise up to 0.127 m above the front wheel when it
+# follows it up an obstacle; the angle at C stays in [-97.7, -30.1] deg (singularity margin
+# >= 0.50; this crank-rocker has no singular pose at all). B and D get limits 2 deg wider than
+# the loop lets them reach, so only the crank's stop acts.
 #
 # The back leg carries the fifth wheel on the centre line; its pivot is a torsion spring (the
 # seed's compliant joint): torque -stiffness (q - rest), rest chosen so that on level ground
@@ -62,7 +63,7 @@ links:
     mirror: true
     parent: base_link
     joint: {name: left_crank_joint, kind: passive, xyz: [0.12372, 0.30, -0.0880],
-            axis: [0, 1, 0], lower: -1.3630, upper: 0.2078, damping: 0.02}
+            axis: [0, 1, 0], lower: -1.3630, upper: 0.9059, damping: 0.02}
     mass: 0.25
     shapes:
       - bar: {from: [0.0, 0.0, 0.0], to: [-0.12372, 0.0, 0.05276], size: [0.015, 0.020]}
@@ -74,7 +75,7 @@ links:
     mirror: true
     parent: left_crank
     joint: {name: left_coupler_joint, kind: passive, xyz: [-0.12372, 0.0, 0.05276],
-            axis: [0, 1, 0], lower: -0.1389, upper: 0.6070, damping: 0.02}
+            axis: [0, 1, 0], lower: -0.7444, upper: 0.6070, damping: 0.02}
     mass: 0.30
     shapes:
       - bar: {from: [0.0, 0.0, 0.0], to: [0.43448, 0.0, -0.11482], size: [0.015, 0.020]}
@@ -84,7 +85,7 @@ links:
     mirror: true
     parent: base_link
     joint: {name: left_rocker_joint, kind: passive, xyz: [0.12372, 0.30, 0.1924],
-            axis: [0, 1, 0], lower: -0.1165, upper: 0.0472, damping: 0.02}
+            axis: [0, 1, 0], lower: -0.3084, upper: 0.0472, damping: 0.02}
     mass: 0.20
     shapes:
       - bar: {from: [0.0, 0.0, 0.0], to: [0.09352, 0.0, -0.28505], size: [0.015, 0.020]}

@@ -537,6 +537,11 @@ FORK = FourBar(a1=0.1345, a2=0.2247, a3=0.3000, a4=0.2804)
 FORK_BRANCH = -1
 FORK_RISE = -1
 FORK_RANGE = (math.radians(-145.0), math.radians(-55.0))
+# The crank's stop 40 deg past the stroke's bottom (p = -15 deg, margin >= 0.50): the middle
+# wheel, on the crank, can then rise 0.127 m above the front wheel (chassis frame) when it
+# follows it up an obstacle; with the stop at the stroke's bottom it could rise 0.047 m, and the
+# rover stuck on a 1 D step (docs/design.md, "The five-wheel rover").
+FORK_DROOP = math.radians(40.0)
 
 
 # -- the fork in a vehicle file ---------------------------------------------------------------
@@ -587,12 +592,14 @@ def nominal_input(bar: FourBar = None, branch: int = None, p_range=None,
                         target, xtol=1e-12))
 
 
-def stops(bar: FourBar = None, branch: int = None, p_range=None, p0: float = None) -> dict:
-    """The mechanical stops that keep the singularity margin, for ``bar`` (default FORK) on
-    ``branch`` over ``p_range`` (default FORK_RANGE), standing at ``p0`` (default
-    ``nominal_input``); angles in rad:
+def stops(bar: FourBar = None, branch: int = None, p_range=None, p0: float = None,
+          droop: float = None) -> dict:
+    """The mechanical stops of ``bar`` (default FORK) on ``branch`` with the stroke
+    ``p_range`` (default FORK_RANGE), standing at ``p0`` (default ``nominal_input`` over the
+    stroke): at the stroke's top end, and ``droop`` (rad, default FORK_DROOP) past its bottom
+    end, where the wheel is lowest relative to the chassis. Angles in rad:
 
-    * 'p_min', 'p_max': the input limits, the ends of the stroke;
+    * 'p_min', 'p_max': the input limits;
     * 'angle_c_at_p_min', 'angle_c_at_p_max', 'angle_c_range': what they mean at C, the range
       of angle_c = p + q - s between them (a stop at C holding angle_c inside it does the
       same), and 'min_margin' the least |sin(angle_c)| inside;
@@ -605,6 +612,12 @@ def stops(bar: FourBar = None, branch: int = None, p_range=None, p0: float = Non
     branch = FORK_BRANCH if branch is None else branch
     lo, hi = FORK_RANGE if p_range is None else p_range
     p0 = nominal_input(bar, branch, (lo, hi)) if p0 is None else p0
+    droop = FORK_DROOP if droop is None else float(droop)
+    z = bar.coupler_curve(np.array([lo, hi]), branch)[:, 1]
+    if z[1] < z[0]:        # the wheel is lowest at hi
+        hi += droop
+    else:
+        lo -= droop
     p = np.linspace(lo, hi, 401)
     q, s = bar.closed_form(p, branch)
     q0, s0 = bar.closed_form(p0, branch)
