@@ -5,7 +5,7 @@ from the rover's start point (x = 0, where base_link starts); a 3 m level run-up
 and a 3 m level run-out after the last feature. Lengths in m, angles in degrees:
 
     flat:L                      level ground for L metres
-    slope:DEG:L                 a constant incline of DEG degrees over L metres of x
+    slope:DEG:L                 a constant incline of DEG degrees (|DEG| < 85) over L metres of x
     step:H                      a vertical step of H metres (negative: a step down)
     ditch:DEPTH:WIDTH           a flat-bottomed ditch with vertical walls
     rough:L:AMP:WAVELENGTH[:SEED]   random rough ground, peak height AMP, smallest bumps about
@@ -129,8 +129,9 @@ def parse_course(course: str, grounds: bool = False) -> list:
         length_arg = {'flat': 0, 'slope': 1, 'rough': 0, 'hills': 0}.get(kind)
         if length_arg is not None and vals[length_arg] <= 0:
             raise TerrainError(f'{item!r}: length must be positive')
-        if kind == 'slope' and not -60.0 < vals[0] < 60.0:
-            raise TerrainError(f'{item!r}: slope must be within (-60, 60) degrees')
+        if kind == 'slope' and not -85.0 < vals[0] < 85.0:
+            raise TerrainError(f'{item!r}: slope must be within (-85, 85) degrees; steeper is '
+                               'a step')
         if kind == 'ditch' and (vals[0] <= 0 or vals[1] <= 0):
             raise TerrainError(f'{item!r}: ditch depth and width must be positive')
         if kind in ('rough', 'hills') and (vals[1] < 0 or vals[2] <= 0):

@@ -68,7 +68,9 @@ def test_the_bound_is_the_path_maximum_without_transients_and_joint_limits():
 _END_TO_END = '''
 import json
 from rover_control.tools.bench import climb
-res = climb._attempt(climb.OBSTACLES['step_0.5D'], 'lq', True, 0.8, 0.1, 10.0, True)
+from rover_control.model.description import DEFAULT_VEHICLE, load_rover
+course = climb.obstacle_course('step_0.5D', load_rover(DEFAULT_VEHICLE))
+res = climb._attempt(DEFAULT_VEHICLE, course, 'lq', True, 0.8, 0.1, 10.0, True)
 path = res['path']
 b = climb._bound(path, friction=0.8)
 print(json.dumps({'crossed': res['crossed'], 'samples': len(path),
@@ -155,3 +157,72 @@ def test_killing_the_climb_bench_leaves_no_worker_behind():
                 os.kill(w, signal.SIGKILL)
             except ProcessLookupError:
                 pass
+
+
+def test_the_obstacles_scale_with_the_wheel_diameter_and_start_ahead_of_the_front_wheels():
+    """Steps and the 70 degree ramp are multiples of the vehicle's wheel diameter D, laid
+    APPROACH_GAP ahead of its front wheels' rims: the six-wheel rover's courses are the ones
+    its figures were measured on; the five-wheel rover's front wheels reach 0.43 m ahead."""
+    from rover_sim.terrain import Terrain
+    six, five = load_rover('rocker_bogie_6w'), load_rover('four_bar_fork_5w')
+    assert climb.obstacle_course('step_1.5D', six) == 'flat:0.45,step:0.18,flat:1.0'
+    assert climb.obstacle_course('slope_25', six) == 'flat:0.45,slope:25:1.0,flat:0.8'
+    for model in (six, five):
+        d = 2 * model.wheel_radius
+        rim = max(model.wheel_centres()[:, 0]) + model.wheel_radius
+        step = Terrain(climb.obstacle_course('step_2.0D', model))
+        x0 = rim + climb.APPROACH_GAP
+        assert step.height(x0 - 0.01) == 0.0
+        assert step.height(x0 + 0.01) == pytest.approx(2 * d, abs=1e-3)
+        ramp = Terrain(climb.obstacle_course('ramp70_2D', model))
+        mid = x0 + 0.5 * 2 * d / math.tan(math.radians(70.0))
+        assert math.degrees(ramp.profile_angle(mid)) == pytest.approx(70.0, abs=0.1)
+        assert ramp.height(x0 + 0.2) == pytest.approx(2 * d, abs=1e-3)
+        hills = Terrain(climb.obstacle_course('hills', model))
+        assert hills.patches and hills.patches[0].x0 == pytest.approx(x0, abs=1e-3)
+
+
+def _result(vehicle, obstacle, mode, lowest, torque=1.0, bound=None):
+    crossed = lowest is not None
+    r = {'vehicle': vehicle, 'obstacle': obstacle, 'mode': mode, 'crossable': crossed,
+         'lowest': lowest, 'runs': [(1.6, 'crossed')], 'wall_s': 1.0, 'course': 'flat:1'}
+    if crossed:
+        r['at_lowest'] = {'peak_torque_Nm': torque, 'lateral_to_forward': 0.01}
+        r['bound_from_path'] = bound
+        r['bound_detail'] = {'worst_t_s': None}
+    return r
+
+
+def test_the_comparison_takes_each_vehicles_best_mode_and_says_which_did_not_cross():
+    from types import SimpleNamespace
+    args = SimpleNamespace(tolerance=0.02, speed=0.1)
+    modes = list(climb.MODES)
+    results = [_result('a', 'step_2.0D', 'speed_pi', 0.9, 2.0, 0.85),
+               _result('a', 'step_2.0D', 'lq_ff', 0.8, 1.5, 0.78),
+               _result('b', 'step_2.0D', 'speed_pi', None),
+               _result('b', 'step_2.0D', 'lq_ff', None)]
+    per = {v: climb._vehicle_table(v, ['step_2.0D'], modes, results, args)[1] for v in 'ab'}
+    assert per['a']['obstacles']['step_2.0D']['bound'] == 0.78      # the least path bound
+    assert per['a']['obstacles']['step_2.0D']['bound_valid']
+    assert per['b']['obstacles']['step_2.0D']['lq_ff']['lowest'] is None
+    lines, table = climb._comparison(['a', 'b'], ['step_2.0D'], modes, per)
+    assert table['step_2.0D']['a'] == {'lowest': 0.8, 'mode': 'lq_ff', 'peak_torque_Nm': 1.5,
+                                       'lateral_to_forward': 0.01, 'bound': 0.78}
+    assert table['step_2.0D']['b'] == {'lowest': None}
+    assert 'no cross' in lines[-1]
+
+
+def test_the_end_state_says_what_held_the_rover():
+    """A run that did not cross reports where it ended: the links other than wheels on the
+    ground (high-centred), the wheels down and the passive joints at a stop."""
+    model = load_rover()
+    at_stop = {j: 0.0 for j in model.movable_joints}
+    at_stop['left_bogie_joint'] = model.joints['left_bogie_joint'].upper
+    sample = _sample(0.0, False, 3.0, q=at_stop)
+    sample['points'] = sample['points'][:2] + [{'link': 'base_link', 'wheel': -1,
+                                                'point': [0.0, 0.0, -0.2],
+                                                'normal': [0.0, 0.0, 1.0]}]
+    end = climb.end_state([_sample(0.0, True, 2.0), sample, {'points': None}], 0.8123)
+    assert end == {'x_m': 0.812, 'links': ['base_link'],
+                   'wheels': sorted(w.link for w in model.wheels[:2]),
+                   'at_stop': ['left_bogie_joint']}

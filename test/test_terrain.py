@@ -33,7 +33,7 @@ def test_level_pieces_are_one_box():
     assert len(Terrain('flat:1,flat:2').segments) == 1
 
 
-@pytest.mark.parametrize('bad', ['', 'wobble:1', 'flat:-1', 'slope:80:1', 'ditch:0:1',
+@pytest.mark.parametrize('bad', ['', 'wobble:1', 'flat:-1', 'slope:88:1', 'ditch:0:1',
                                  'step', 'flat:x', 'rough:1:0.1:0', 'flat:nan'])
 def test_bad_course_is_refused(bad):
     with pytest.raises(TerrainError):

@@ -333,7 +333,8 @@ def _table(model, rec, required) -> dict:
     wheel_joints = [w.joint for w in model.wheels]
     stamps = sorted(rec['truth'].by_stamp)
     n, k = len(stamps), len(names)
-    cols = {c: np.full(n, np.nan) for c in ('t', 'x', 'y', 'z', 'pitch', 'speed', 'odom_x',
+    cols = {c: np.full(n, np.nan) for c in ('t', 'x', 'y', 'z', 'pitch', 'speed', 'speed_y',
+                                            'odom_x',
                                             'odom_y', 'required_friction')}
     per = {c: np.full((n, k), np.nan) for c in ('omega', 'torque', 'slip', 'angle_est',
                                                 'observed', 'angle_true', 'in_contact',
@@ -349,7 +350,8 @@ def _table(model, rec, required) -> dict:
         q = m.pose.pose.orientation
         cols['pitch'][i] = _pitch_from_quat(q)
         per['orientation'][i] = (q.x, q.y, q.z, q.w)
-        cols['speed'][i] = m.twist.twist.linear.x
+        cols['speed'][i] = m.twist.twist.linear.x      # base_link frame (truth)
+        cols['speed_y'][i] = m.twist.twist.linear.y
         o = rec['odom'].by_stamp.get(s)
         if o is not None:
             cols['odom_x'][i], cols['odom_y'][i] = o.pose.pose.position.x, o.pose.pose.position.y
@@ -412,6 +414,10 @@ def _summary(sc, model, tab, outcome, finish, wall) -> dict:
         'peak_abs_slip': _r(np.nanmax(slip)) if slip.size else None,
         'energy_per_m_J': _r(energy / max(dist, 1e-6)),
         'peak_torque_Nm': _r(np.nanmax(np.abs(tab['torque']))),
+        # mean |lateral| over mean |forward| body speed after the first second (truth)
+        'lateral_to_forward': _r(np.nanmean(np.abs(tab['speed_y'][moving]))
+                                 / max(float(np.nanmean(np.abs(tab['speed'][moving]))), 1e-9))
+        if np.any(moving) else None,
         'contact_angle_rms_deg': _r(math.degrees(float(np.sqrt(np.mean(err ** 2)))))
         if err.size else None,
         'contact_angle_observed_fraction': _r(float(np.mean(tab['observed'][moving] > 0.5))),
