@@ -90,10 +90,12 @@ def test_states_the_recorder_missed_neither_lose_energy_nor_go_unsaid(model):
     tab = {'t': t, 'x': t / 10.0, 'y': np.zeros(n), 'odom_x': t / 10.0, 'odom_y': np.zeros(n),
            'required_friction': np.full(n, 0.3), 'torque': wheels, 'omega': 2.0 * wheels,
            'slip': 0.1 * wheels, 'angle_est': 0.0 * wheels, 'angle_true': 0.0 * wheels,
-           'observed': wheels, 'in_contact': wheels}
+           'observed': wheels, 'in_contact': wheels,
+           'speed': np.full(n, 0.1), 'speed_y': np.where(np.arange(n) % 2, 0.01, -0.01)}
     sc = Scenario(name='synthetic')
     full = _summary(sc, model, tab, 'crossed', 1.0, 10.0)
     assert full['energy_per_m_J'] == pytest.approx(120.0)
+    assert full['lateral_to_forward'] == pytest.approx(0.1)   # mean |v_y| / mean |v_x|
     assert full['states_recorded_pct'] == 100.0
     gappy = dict(tab, omega=tab['omega'].copy())
     gappy['omega'][1::2] = np.nan
