@@ -15,6 +15,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config/nodes', sorted(glob('config/nodes/*.yaml'))),
         ('share/' + PACKAGE + '/config/vehicles', sorted(glob('config/vehicles/*.yaml'))),
+        ('share/' + PACKAGE + '/config/terrains', sorted(glob('config/terrains/*.yaml'))),
         ('share/' + PACKAGE + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     install_requires=['setuptools'],

@@ -12,6 +12,13 @@ and a 3 m level run-out after the last feature. Lengths in m, angles in degrees:
                                 WAVELENGTH long, tapered into the level ground at both ends
     hills:L:AMP:WAVELENGTH[:SEED[:ROLL_DEG]]   fully 3D ground: crossing plane waves plus a
                                 lateral tilt, so the surface slopes about x and y
+    bspline:NAME_OR_PATH        a bicubic B-spline patch (``rover_control.model.bspline_terrain``;
+                                NAME: a file of ``config/terrains/`` without ``.yaml``, else a
+                                path): its x-start at the current x, its heights added to the
+                                current z; the course goes on from its x-end. Across the width,
+                                y outside the patch's y-bounds takes the height at the nearest
+                                bound (y clamped), so the patch is always full width (the
+                                surface may kink at those bounds)
 
 Example: ``flat:1.0,ditch:0.032:0.073,flat:1.0,step:0.1,flat:1.0,slope:30:1.5``.
 
@@ -21,9 +28,11 @@ A step's wall belongs to the piece after it, so ``flat:0.4,step:0.1,flat:0.3@rig
 rigid curb rising from the default ground. Example: ``flat:1,slope:5:2@lete_sand`` is a sand
 slope after a run-up of the plant's ground.
 
-Level and sloped pieces are boxes (exact planes and exact vertical walls); rough and hills are
-heightfields with ``resolution`` spacing. ``Terrain.height(x, y)`` gives the surface the bodies
-make (tests check it against pybullet ray casts).
+Level and sloped pieces are boxes (exact planes and exact vertical walls); rough, hills and
+bspline are heightfields with ``resolution`` spacing (a bspline patch's spacing along x is its
+length divided evenly, closest to ``resolution``; the triangulated heightfield departs from the
+spline by about resolution^2 |curvature| / 8). ``Terrain.height(x, y)`` gives the surface the
+bodies make (tests check it against pybullet ray casts).
 """
 
 from __future__ import annotations
@@ -38,7 +47,7 @@ RUN_UP = 3.0      # m of level ground behind the start
 RUN_OUT = 3.0     # m of level ground after the last feature
 THICKNESS = 0.5   # m, depth of the terrain boxes below their top face
 _KINDS = {'flat': (1, 1), 'slope': (2, 2), 'step': (1, 1), 'ditch': (2, 2),
-          'rough': (3, 4), 'hills': (3, 5)}
+          'rough': (3, 4), 'hills': (3, 5), 'bspline': (1, 1)}
 
 
 class TerrainError(ValueError):
@@ -112,7 +121,9 @@ def _floats(parts, kind, lo, hi):
 
 def parse_course(course: str, grounds: bool = False) -> list:
     """``'flat:1,step:0.1'`` -> ``[('flat', [1.0]), ('step', [0.1])]``; TerrainError if bad.
-    With ``grounds``, triples with each feature's ground (None: the plant's)."""
+    With ``grounds``, triples with each feature's ground (None: the plant's). A bspline
+    feature's argument stays a string (``('bspline', ['saddle'])``); its file is loaded here,
+    so that a missing or malformed one is refused with the course."""
     from rover_control.contact import GROUNDS
     out = []
     for item in (s.strip() for s in course.split(',')):
@@ -125,6 +136,11 @@ def parse_course(course: str, grounds: bool = False) -> list:
         kind, *args = item.split(':')
         if kind not in _KINDS:
             raise TerrainError(f'unknown feature {kind!r} in {item!r}; one of {sorted(_KINDS)}')
+        if kind == 'bspline':
+            name = item.partition(':')[2]       # a path may hold ':'
+            _bspline(name, item)
+            out.append((kind, [name], ground or None) if grounds else (kind, [name]))
+            continue
         vals = _floats(args, kind, *_KINDS[kind])
         length_arg = {'flat': 0, 'slope': 1, 'rough': 0, 'hills': 0}.get(kind)
         if length_arg is not None and vals[length_arg] <= 0:
@@ -140,6 +156,17 @@ def parse_course(course: str, grounds: bool = False) -> list:
     if not out:
         raise TerrainError('empty course')
     return out
+
+
+def _bspline(name: str, item: str):
+    """The BSplineTerrain of feature ``item`` (argument ``name``); TerrainError if bad."""
+    from rover_control.model.bspline_terrain import load_terrain
+    if not name:
+        raise TerrainError(f'{item!r}: bspline takes a terrain name or path')
+    try:
+        return load_terrain(name)
+    except ValueError as exc:
+        raise TerrainError(f'{item!r}: {exc}') from None
 
 
 def named_course(kind: str, feature_x: float = 1.0, slope_deg: float = 20.0,
@@ -219,6 +246,10 @@ class Terrain:
                 x, z = x + length, z1
             elif kind == 'step':
                 z += vals[0]
+            elif kind == 'bspline':
+                self.patches.append(self._bspline_patch(_bspline(vals[0], f'bspline:{vals[0]}'),
+                                                        x, z, ground))
+                x = self.patches[-1].x1
             elif kind == 'ditch':
                 depth, ditch_w = vals
                 self._level(x, z - depth, x + ditch_w, ground)
@@ -270,6 +301,19 @@ class Terrain:
             bumps += math.tan(roll) * gy
         window = _taper(nx, res)[:, None]
         return Patch(x0=x0, dx=res, dy=res, heights=z + window * bumps, ground=ground)
+
+    def _bspline_patch(self, spline, x0, z, ground) -> Patch:
+        """Heightfield of B-spline terrain ``spline`` with its x-start at course x ``x0`` and
+        its heights raised by ``z``; y clamped into the spline's bounds over the width."""
+        sx0, sx1, _, _ = spline.bounds
+        nx = max(int(round((sx1 - sx0) / self.resolution)), 1) + 1
+        dx = (sx1 - sx0) / (nx - 1)
+        ny = int(round(self.width / self.resolution)) + 1
+        xs = np.minimum(sx0 + np.arange(nx) * dx, sx1)
+        ys = np.arange(ny) * self.resolution - (ny - 1) * self.resolution / 2.0
+        gx, gy = spline.clamp(*np.meshgrid(xs, ys, indexing='ij'))
+        return Patch(x0=x0, dx=dx, dy=self.resolution, heights=z + spline.height(gx, gy),
+                     ground=ground)
 
     # -- queries ------------------------------------------------------------------------------
     def height(self, x: float, y: float = 0.0) -> float:

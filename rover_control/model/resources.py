@@ -1,6 +1,7 @@
 """Where the package's config files are, however it was installed.
 
 ``config/vehicles/<name>.yaml``: the vehicle descriptions (``vehicle_path``, ``vehicles``);
+``config/terrains/<name>.yaml``: the B-spline terrain patches (``terrain_path``);
 ``config/nodes/<node>.yaml``: each node's shipped params file (``node_config``,
 ``node_parameters``), keyed ``/**`` so that it applies under any namespace.
 
@@ -52,6 +53,15 @@ def vehicle_path(name: str) -> Path:
     if p.is_file():
         return p.resolve()
     return config_path(f'vehicles/{name if name.endswith(".yaml") else name + ".yaml"}')
+
+
+def terrain_path(name: str) -> Path:
+    """The file of B-spline terrain ``name``: a path to a YAML file, or the name of a file in
+    ``config/terrains/`` (with or without ``.yaml``)."""
+    p = Path(os.path.expanduser(name))
+    if p.is_file():
+        return p.resolve()
+    return config_path(f'terrains/{name if name.endswith(".yaml") else name + ".yaml"}')
 
 
 def vehicles() -> list:
