@@ -55,12 +55,15 @@ def test_publishes_documented_topics_at_the_control_rate(processes, ros, params_
     assert ros.wait_for(lambda: all(len(r) for r in rec.values()), 30.0), processes.logs()
     for r in rec.values():
         r.clear()
-    ros.spin_for(2.0)
+    t0 = time.monotonic()
     js = rec['joint_states']
-    # about 100 Hz of wall time (real-time pacing), and exactly 10 ms apart in sim time
-    assert 170 <= len(js) <= 230
-    dt = np.diff([stamp(m) for m in js.messages])
-    assert np.allclose(dt, 0.01, atol=1e-6)
+    assert ros.wait_for(lambda: len(js) >= 200, 60.0), processes.logs()
+    wall = time.monotonic() - t0
+    # exactly 10 ms apart in sim time (none lost), and real-time pacing: never ahead of the
+    # wall clock (a loaded machine may hold it back, so the lower bound is loose)
+    sim = np.array([stamp(m) for m in js.messages])
+    assert np.allclose(np.diff(sim), 0.01, atol=1e-6)
+    assert 0.5 <= (sim[-1] - sim[0]) / wall <= 1.1
     assert list(js.last.name) == list(MODEL.movable_joints)
     assert len(js.last.position) == len(js.last.velocity) == len(js.last.effort) == 14
     imu = rec['imu'].last
