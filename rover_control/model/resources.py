@@ -46,22 +46,24 @@ def config_path(name: str) -> Path:
     raise FileNotFoundError(f'config file {name!r} not found; looked in: ' + ', '.join(tried))
 
 
-def vehicle_path(name: str) -> Path:
-    """The description file of vehicle ``name``: a path to a YAML file, or the name of a file in
-    ``config/vehicles/`` (with or without ``.yaml``)."""
+def _named_file(folder: str, name: str) -> Path:
+    """``name`` as a path to a file, else the file ``<folder>/<name>[.yaml]`` of the config."""
     p = Path(os.path.expanduser(name))
     if p.is_file():
         return p.resolve()
-    return config_path(f'vehicles/{name if name.endswith(".yaml") else name + ".yaml"}')
+    return config_path(f'{folder}/{name if name.endswith(".yaml") else name + ".yaml"}')
+
+
+def vehicle_path(name: str) -> Path:
+    """The description file of vehicle ``name``: a path to a YAML file, or the name of a file in
+    ``config/vehicles/`` (with or without ``.yaml``)."""
+    return _named_file('vehicles', name)
 
 
 def terrain_path(name: str) -> Path:
     """The file of B-spline terrain ``name``: a path to a YAML file, or the name of a file in
     ``config/terrains/`` (with or without ``.yaml``)."""
-    p = Path(os.path.expanduser(name))
-    if p.is_file():
-        return p.resolve()
-    return config_path(f'terrains/{name if name.endswith(".yaml") else name + ".yaml"}')
+    return _named_file('terrains', name)
 
 
 def vehicles() -> list:
