@@ -273,10 +273,10 @@ class RoverPlant(OwnsClient):
         self.joint_names = m.movable_joints
         self._joint_ids = [self._index[n] for n in self.joint_names]
         self._wheel_ids = [self._index[w.joint] for w in m.wheels]
-        self._steer_wheels = m.steered_wheels
-        self._steer_ids = [self._index[w.steering] for w in self._steer_wheels]
-        self._steer_lo = np.array([m.joints[w.steering].lower for w in self._steer_wheels])
-        self._steer_hi = np.array([m.joints[w.steering].upper for w in self._steer_wheels])
+        steer = m.steering_channels
+        self._steer_ids = [self._index[ch.joint] for ch in steer]
+        self._steer_lo = np.array([m.joints[ch.joint].lower for ch in steer])
+        self._steer_hi = np.array([m.joints[ch.joint].upper for ch in steer])
         self._link_wheel = {self._index[w.joint]: k for k, w in enumerate(m.wheels)}
         self._link_names = {i: m.joints[name].child if name in m.joints else name
                             for name, i in self._index.items()}

@@ -221,10 +221,10 @@ class PlantNode(Node):
             raise ValueError(str(exc)) from None
         self.period = 1.0 / v.control_rate
         self.wheel_names = self.model.wheel_names
-        self.steer_names = tuple(w.name for w in self.model.steered_wheels)
+        self.steer_names = tuple(ch.name for ch in self.model.steering_channels)
         limit = self.model.wheel_torque_limit
         self._torque_bounds = {'effort': (-limit, limit)}
-        joints = [self.model.joints[w.steering] for w in self.model.steered_wheels]
+        joints = [self.model.joints[ch.joint] for ch in self.model.steering_channels]
         self._steer_lo = np.array([j.lower for j in joints])
         self._steer_hi = np.array([j.upper for j in joints])
         # a command answers a published state: never after the latest one

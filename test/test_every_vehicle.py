@@ -59,7 +59,10 @@ def test_inverse_then_forward_kinematics_give_the_command(vehicle, v, w):
     qdot = {wh.joint: rate for wh, rate in zip(vehicle.wheels, ik.rolling_rate)}
     fk = kin.forward(q, qdot)
     assert fk.twist == pytest.approx([ik.v, 0.0, 0.0, 0.0, 0.0, ik.w], abs=1e-6)
-    assert ik.v == pytest.approx(v) and ik.w == pytest.approx(w)
+    assert ik.v == pytest.approx(v)
+    # a turn tighter than the steering allows is widened, and the IK says so
+    assert ik.w == pytest.approx(w * ik.yaw_scale)
+    assert ik.yaw_scale == 1.0 or (ik.limited and 0.0 < ik.yaw_scale < 1.0)
 
 
 def test_the_optimiser_holds_it_on_level_ground(vehicle):

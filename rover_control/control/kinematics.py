@@ -273,10 +273,12 @@ class _Geometry:
     (origin, axis) of the movable joints on its chain (FK-1; their names and which is the axle:
     ``RoverKinematics._chain_meta``); steer: per wheel
     None (unsteered) or (steering index, joint origin, joint axis, centre offset and axle at zero
-    steering, ``_root_coefficients``); x_c: the turning-centre line, m.
+    steering, ``_root_coefficients``); shared: {steering index: (the same tuple for the mean
+    of the wheels one joint turns, their indices)} for joints that turn several wheels; x_c:
+    the turning-centre line, m.
     """
 
-    __slots__ = ('links', 'frames', 'centre', 'axle', 'chains', 'steer', 'x_c')
+    __slots__ = ('links', 'frames', 'centre', 'axle', 'chains', 'steer', 'shared', 'x_c')
 
 
 class RoverKinematics:
@@ -301,9 +303,10 @@ class RoverKinematics:
     def __init__(self, model: RoverModel):
         self.model = model
         self.wheel_names = model.wheel_names
-        self.steered = model.steered_wheels
-        self.steered_names = tuple(w.name for w in self.steered)
-        self.steering_joints = tuple(w.steering for w in self.steered)
+        # one entry per steering joint (an articulated axle's joint turns two wheels)
+        self.steered = model.steering_channels
+        self.steered_names = tuple(c.name for c in self.steered)
+        self.steering_joints = tuple(c.joint for c in self.steered)
         self.radius = float(model.wheel_radius)
         self.movable = model.movable_joints
         self._wheel_steer_index = {}
@@ -364,6 +367,16 @@ class RoverKinematics:
             steer.append((self._wheel_steer_index[k], origin, axis, turn3(axis, c, s, offset),
                           axle0, _root_coefficients(axis, axle0)))
         geo.steer = steer
+        geo.shared = {}
+        for s, channel in enumerate(self.steered):
+            if len(channel.wheels) > 1:
+                ks = channel.wheels
+                e = [steer[k] for k in ks]
+                offset = tuple(math.fsum(x[3][i] for x in e) / len(e) for i in range(3))
+                axle0 = as_vec3(np.mean([x[4] for x in e], axis=0))
+                axle0 = tuple(a / math.sqrt(sum(b * b for b in axle0)) for a in axle0)
+                geo.shared[s] = ((s, e[0][1], e[0][2], offset, axle0,
+                                  _root_coefficients(e[0][2], axle0)), ks)
         geo.x_c = self._layout.turning_centre_x(geo.centre)
         self._geo_cache = (key, geo)
         return geo
@@ -605,26 +618,52 @@ class RoverKinematics:
                 speed[k] = along((v - w * p[1], w * (p[0] - x_c)), t)
                 continue
             s = g[0]
-            vel, _ = self._wheel_at(g, 0.0, v, w, x_c, gk, z_world)
-            roots = self._roots(g[5], vel)
-            lo, hi = lower[s], upper[s]
-            if roots is None:       # the wheel's contact does not move: keep its angle
-                cands = [(min(max(current[s], lo), hi), False, 0.0)]
-            else:
-                cands = []
-                for r in roots:
-                    # a root well outside the limits is not refined (the usual flipped one)
-                    if not lo - 0.1 <= wrap_angle(r) <= hi + 0.1:
-                        continue
-                    psi, vel, t = self._branch(g, r, v, w, x_c, gk, z_world)
-                    u = along(vel, t)
-                    cands.append((wrap_angle(psi), u < 0.0, u))
-                cands.sort(key=lambda c: c[1])     # the forward-rolling one first
-            choice = self._pick(cands, current[s], lo, hi)
+            if s in geo.shared:
+                continue
+            choice = self._steer_choice(g, v, w, x_c, gk, z_world, current[s], lower[s],
+                                        upper[s])
             if choice is None:
                 return None
             steering[s], flipped[s], speed[k] = choice
+        for s, (g, ks) in geo.shared.items():
+            # One joint turns several wheels (an articulated axle): the joint's angle is the
+            # root of the wheels' mean (their midpoint on the axle, on its mean ground), the
+            # angle that points the axle line at the turning centre; each wheel then rolls at
+            # its own speed along its own heading at that angle.
+            known = [ground[k] for k in ks if ground[k][0]]
+            if known:
+                rho = math.fsum(gk[3] for gk in known) / len(known)
+                gm = (True, math.sin(rho), math.cos(rho), rho)
+            else:
+                gm = (False, 0.0, 1.0, math.nan)
+            choice = self._steer_choice(g, v, w, x_c, gm, z_world, current[s], lower[s],
+                                        upper[s])
+            if choice is None:
+                return None
+            steering[s] = psi = choice[0]
+            for k in ks:
+                vel, t = self._wheel_at(geo.steer[k], psi, v, w, x_c, ground[k], z_world)
+                speed[k] = along(vel, t)
+            flipped[s] = choice[1]
         return steering, flipped, speed
+
+    def _steer_choice(self, g, v, w, x_c, gk, z_world, current, lo, hi):
+        """(angle, flipped, ground speed) of steered wheel g at (v, w) inside [lo, hi] (the
+        root nearer ``current`` when both fit), or None when neither fits."""
+        vel, _ = self._wheel_at(g, 0.0, v, w, x_c, gk, z_world)
+        roots = self._roots(g[5], vel)
+        if roots is None:       # the wheel's contact does not move: keep its angle
+            return self._pick([(min(max(current, lo), hi), False, 0.0)], current, lo, hi)
+        cands = []
+        for r in roots:
+            # a root well outside the limits is not refined (the usual flipped one)
+            if not lo - 0.1 <= wrap_angle(r) <= hi + 0.1:
+                continue
+            psi, vel, t = self._branch(g, r, v, w, x_c, gk, z_world)
+            u = self._along(vel, t)
+            cands.append((wrap_angle(psi), u < 0.0, u))
+        cands.sort(key=lambda c: c[1])     # the forward-rolling one first
+        return self._pick(cands, current, lo, hi)
 
     @staticmethod
     def _pick(cands: list, current: float, lower: float, upper: float):

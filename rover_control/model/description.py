@@ -154,6 +154,19 @@ class Wheel:
 
 
 @dataclass(frozen=True)
+class SteeringChannel:
+    """One steering joint and the wheels it turns (indices into model.wheels).
+
+    ``name`` is what ``steering_cmd`` calls it: the wheel's name when the joint turns one wheel
+    (a steered corner), the joint's name when it turns several (an articulated axle).
+    """
+
+    name: str
+    joint: str
+    wheels: tuple
+
+
+@dataclass(frozen=True)
 class Constraint:
     """A loop-closing constraint the tree alone does not express.
 
@@ -214,6 +227,18 @@ class RoverModel:
     def steered_wheels(self) -> tuple:
         """The wheels that have a steering joint, in wheel order."""
         return tuple(w for w in self.wheels if w.steering)
+
+    @property
+    def steering_channels(self) -> tuple:
+        """The steering joints as ``SteeringChannel``s, in the order of their first wheel: the
+        entries of every steering array (``steering_cmd``, the IK's steering angles)."""
+        joints: dict = {}
+        for k, w in enumerate(self.wheels):
+            if w.steering:
+                joints.setdefault(w.steering, []).append(k)
+        return tuple(SteeringChannel(name=self.wheels[ks[0]].name if len(ks) == 1 else joint,
+                                     joint=joint, wheels=tuple(ks))
+                     for joint, ks in joints.items())
 
     @property
     def movable_joints(self) -> tuple:

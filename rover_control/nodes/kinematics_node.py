@@ -8,10 +8,11 @@ A thin wrapper of ``rover_control.control.kinematics`` (seed 002 sections 4-5). 
    to zero once older than ``cmd_timeout``; NaN/inf or absurd commands (beyond
    ``reject_factor`` x a limit: a unit mistake more likely than intent) are refused with a
    diagnostic and the previous command stays;
-2. inverse kinematics -> ``steering_cmd`` (JointState, position = angle, rad, the steered
-   wheels) and ``wheel_setpoints`` (JointState, velocity = rolling rate, rad/s, every wheel).
-   While any corner wheel is further than ``steering_settle_threshold`` from its target the
-   drive is held (zero rates) and the command ramps up again from rest once it has settled;
+2. inverse kinematics -> ``steering_cmd`` (JointState, position = angle, rad, one per steering
+   joint: ``RoverModel.steering_channels``) and ``wheel_setpoints`` (JointState, velocity =
+   rolling rate, rad/s, every wheel). While any steering joint is further than
+   ``steering_settle_threshold`` from its target the drive is held (zero rates) and the
+   command ramps up again from rest once it has settled;
 3. forward kinematics (stacked wheel Jacobians, fused with the gyro, a spinning or sliding
    wheel down-weighted and named in the diagnostics) + 3D odometry with the IMU attitude ->
    ``odom`` (nav_msgs/Odometry, ``odom_frame_id`` -> ``base_frame_id``, twist in the

@@ -16,8 +16,10 @@ slip                       slip ratio         wheel ground speed, m/s  r * omega
 wheel_torque_feedforward   normal force, N    friction used T/N       torque, N m
 =========================  =================  ======================  =====================
 
-(steering_cmd names only the steered wheels. A wheel_torque_cmd with an empty effort and
-velocity 0 for every wheel is a brake request: the plant holds the wheels at once.)
+(steering_cmd names one entry per steering joint: the steered wheel's name, or the joint's
+name for a joint that turns several wheels, ``RoverModel.steering_channels``. A
+wheel_torque_cmd with an empty effort and velocity 0 for every wheel is a brake request: the
+plant holds the wheels at once.)
 
 ``read_wheel_array`` validates an incoming message and returns its arrays in the expected
 wheel order, or raises WheelArrayError saying what was wrong: unknown or duplicate names,

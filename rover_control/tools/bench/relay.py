@@ -55,7 +55,7 @@ class Relay(Node):
                                                     velocity=[1.0] * n, effort=[0.05] * n))
             self._listen(('joint_states', JointState), ('imu', Imu))
         elif role == 'kinematics':
-            steered = [w.name for w in model.steered_wheels]
+            steered = [ch.name for ch in model.steering_channels]
             odom = Odometry()
             odom.header.frame_id, odom.child_frame_id = 'odom', 'base_link'
             odom.pose.pose.orientation.w = 1.0
