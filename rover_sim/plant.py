@@ -288,6 +288,10 @@ class RoverPlant(OwnsClient):
         self._spring_rest = np.array([j.rest for j in sprung])
         dyn = c.getDynamicsInfo(self.body, -1)
         self._base_com_local = np.array(dyn[3])
+        # pybullet's base frame is the base link's inertial frame: its centre of mass, and its
+        # principal axes (the URDF importer diagonalises an inertia with products of inertia,
+        # e.g. a body whose shapes are off-centre in x and z). base_link = inertial @ this.
+        self._base_inertial_rot = quaternion_matrix(dyn[4])
         # Free every joint (pybullet adds a velocity motor to each), then set friction.
         c.setJointMotorControlArray(self.body, self._joint_ids, c.VELOCITY_CONTROL,
                                     forces=[0.0] * len(self._joint_ids))
@@ -389,7 +393,7 @@ class RoverPlant(OwnsClient):
         clearance = min(world[k, 2] - r - self.terrain.height(world[k, 0], world[k, 1])
                         for k in range(len(world)))
         origin = np.array([cfg.start_x, cfg.start_y, 0.003 - clearance])
-        quat = matrix_quaternion(rot)
+        quat = matrix_quaternion(rot @ self._base_inertial_rot)
         self.client.resetBasePositionAndOrientation(
             self.body, (origin + rot @ self._base_com_local).tolist(), quat.tolist())
         for jid in self._joint_ids:
@@ -580,10 +584,10 @@ class RoverPlant(OwnsClient):
             return self._base_cache[1]
         com, quat = pb.getBasePositionAndOrientation(self.body, physicsClientId=self._cid)
         v_com, w = pb.getBaseVelocity(self.body, physicsClientId=self._cid)
-        rot = quaternion_matrix(quat)
+        rot = quaternion_matrix(quat) @ self._base_inertial_rot.T      # base_link's axes
         offset = rot @ self._base_com_local
         w = np.array(w)
-        state = BaseState(position=np.array(com) - offset, orientation=np.array(quat),
+        state = BaseState(position=np.array(com) - offset, orientation=matrix_quaternion(rot),
                           linear_velocity=np.array(v_com) - cross(w, offset),
                           angular_velocity=w)
         self._base_cache = (self.steps, state)

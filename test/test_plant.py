@@ -207,3 +207,29 @@ def test_before_step_runs_before_every_physics_step_and_its_commands_act_at_once
     idx = [list(late.names).index(w.joint) for w in model.wheels]
     assert np.all(late.velocity[idx] > 0.0)
     assert np.all(early.velocity[idx] > 1.5 * late.velocity[idx])   # 4 steps of torque vs 2
+
+
+@pytest.mark.parametrize('vehicle', ['articulated_4w', 'four_bar_fork_5w'])
+def test_base_link_is_the_urdf_frame_when_the_base_inertia_is_not_diagonal(vehicle):
+    """pybullet's base frame is the base's principal inertial frame; for a body whose shapes
+    are off-centre in x and z (products of inertia) it is turned from base_link (1.0 deg in
+    pitch for the articulated vehicle). The plant reports base_link: every link frame seen
+    from it is where the model puts it, and the body stands level on flat ground."""
+    import pybullet as pb
+    from rover_control.model.description import load_rover
+    model = load_rover(vehicle)
+    assert abs(model.links[model.root].inertial.inertia[0, 2]) > 1e-4     # the case at hand
+    with make(model) as plant:
+        plant.hold()
+        plant.advance(1.0)
+        base = plant.base_state()
+        poses = model.link_poses(plant.joint_positions())
+        for name, joint in model.joints.items():
+            state = pb.getLinkState(plant.body, plant._index[name], computeForwardKinematics=1,
+                                    physicsClientId=plant._cid)
+            seen = base.rotation.T @ (np.array(state[4]) - base.position)
+            assert seen == pytest.approx(poses[joint.child][:3, 3], abs=5e-4), joint.child
+        roll, pitch, _ = euler_from_quaternion(base.orientation)
+        centres_z = model.wheel_centres(plant.joint_positions())[:, 2]
+        if np.ptp(centres_z) < 1e-3:          # wheel centres level in the body: body level
+            assert abs(pitch) < math.radians(0.1) and abs(roll) < math.radians(0.1)
