@@ -107,8 +107,13 @@ from rover_control.contact import contact_law, ContactLaw, friction_gauge
 from rover_control.model.settings import check, setting
 from rover_control.optimization.quasi_static import (Equilibrium, load_per_unit_mass,
                                                      QuasiStaticModel, up_from_quaternion)
+from rover_control.optimization.symmetry import ClosureError, symmetry_closure
+from rover_control.vehicles import layout_of
 
 OBJECTIVES = ('min_traction_sum', 'min_friction_ratio', 'min_power')
+# Closures of the static indeterminacy by assumption instead of by optimisation: valid only
+# for vehicles whose layout has them (``symmetry``: two axles, ``vehicles.articulated``).
+CLOSURES = ('symmetry',)
 _OK = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 _INFEASIBLE = (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
                osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
@@ -147,8 +152,9 @@ class OptimizerSettings:
     more sensitive to it, hence its smaller default).
     """
 
-    objective: str = setting('min_friction_ratio', 'what the torque distribution minimises',
-                             choices=OBJECTIVES)
+    objective: str = setting('min_friction_ratio', 'what the torque distribution minimises, or '
+                             'symmetry: seed 001 closure (two-axle vehicles)',
+                             choices=OBJECTIVES + CLOSURES)
     friction: float = setting(0.8, 'wheel-ground friction coefficient estimate mu', '', 0.001, 5.0)
     lateral_friction_ratio: float = setting(1.0, 'lateral / longitudinal friction (axis ratio of '
                                             'the friction ellipse)', '', 0.001, 10.0)
@@ -357,7 +363,9 @@ class TorqueOptimizer:
         self._off_pattern = np.flatnonzero(~self._eq_pattern.ravel())
         self._row_scale = np.ones(self.m)
         self._row_scale[3:] = 1.0 / self._length
-        self.settings = self._on_ground(settings.validated(self.torque_limit))
+        layout = layout_of(model.model)
+        self._axles = layout.axles() if hasattr(layout, 'axles') else None
+        self.settings = self._on_ground(self._checked(settings))
         self._build()
         self._s_prev: Optional[float] = None
         self._n_prev: Optional[np.ndarray] = None
@@ -365,7 +373,7 @@ class TorqueOptimizer:
     # -- settings -----------------------------------------------------------------------------
     def update_settings(self, settings: OptimizerSettings):
         """Apply new settings: tolerances at once, the friction polygon by rebuilding."""
-        settings = self._on_ground(settings.validated(self.torque_limit))
+        settings = self._on_ground(self._checked(settings))
         old = self.settings
         self.settings = settings
         if (settings.friction_facets, settings.lateral_friction_ratio,
@@ -380,6 +388,14 @@ class TorqueOptimizer:
             for prog in self._programs():
                 prog.update_settings(eps_abs=settings.eps_abs, eps_rel=settings.eps_rel,
                                      max_iter=settings.max_iter)
+
+    def _checked(self, settings: OptimizerSettings) -> OptimizerSettings:
+        settings = settings.validated(self.torque_limit)
+        if settings.objective == 'symmetry' and self._axles is None:
+            raise OptimizerError(f'objective symmetry needs a two-axle vehicle (layout '
+                                 f'articulated); {self.model.model.name} is '
+                                 f'{self.model.model.layout}')
+        return settings
 
     def _on_ground(self, settings: OptimizerSettings) -> OptimizerSettings:
         limit = self.law.friction_limit()
@@ -623,6 +639,9 @@ class TorqueOptimizer:
         limited = s_star > s.friction
         status = 'friction_limited' if limited else 'optimal'
         broken = 'friction' if limited else ''
+        if s.objective == 'symmetry':
+            return self._solve_symmetry(eq, x_ratio[:3 * self.n], weight, log, t0, s_star,
+                                        contact)
         if s.objective == 'min_friction_ratio':
             # P(s*)'s regulariser already picked the least-norm distribution using s*.
             return self._result(eq, x_ratio[:3 * self.n], weight, log, t0, status=status,
@@ -635,6 +654,33 @@ class TorqueOptimizer:
         if x is None:                          # the ratio iterate is a valid distribution
             x = x_ratio[:3 * self.n]
         return self._result(eq, x, weight, log, t0, status=status, broken=broken,
+                            required=s_star, contact=contact)
+
+    def _solve_symmetry(self, eq, x_ratio, weight, log, t0, s_star, contact):
+        """Seed 001's symmetry closure (``optimization.symmetry``): the forces are determined,
+        not chosen. 'optimal' when they fit the friction polygon and the torque limits, else
+        'friction_limited' with what they break; with a wheel off the ground or a negative
+        normal force the closure does not hold, and the least-friction distribution is
+        published instead (broken 'closure')."""
+        s = self.settings
+        try:
+            if not contact.all():
+                raise ClosureError('a wheel is off the ground')
+            c = symmetry_closure(eq, self._axles.front, self._axles.rear)
+            if np.min(c.normal) < -_N_FLOOR * weight:
+                raise ClosureError('a normal force would be negative')
+        except ClosureError:
+            return self._result(eq, x_ratio, weight, log, t0, status='friction_limited',
+                                broken='closure', required=s_star, contact=contact)
+        x = np.concatenate([c.normal, c.traction, c.lateral]) / weight
+        used = friction_gauge(self._polygon, c.normal, c.traction, c.lateral, _N_FLOOR * weight)
+        tau = self.radius * c.traction
+        over = [self.wheel_names[i] for i in range(self.n)
+                if not s.torque_min - 1e-9 <= tau[i] <= s.torque_max + 1e-9]
+        broken = ('friction' if float(used.max()) > s.friction * (1.0 + 1e-9) else
+                  f'torque_limit:{over[0]}' if over else '')
+        return self._result(eq, x, weight, log, t0,
+                            status='friction_limited' if broken else 'optimal', broken=broken,
                             required=s_star, contact=contact)
 
     def evaluate(self, eq: Equilibrium, torques: Optional[Sequence[float]] = None,
@@ -838,6 +884,8 @@ class TorqueOptimizer:
             value = float(np.abs(tt).sum())
         elif objective == 'min_power':
             value = float(np.sum(torques ** 2))
+        elif objective == 'symmetry':
+            value = of_solution
         else:
             value = float(required) if math.isfinite(required) else of_solution
         return TorqueSolution(
