@@ -20,10 +20,11 @@ ALLOWED = {
     'estimation': _BELOW | {'estimation'},
     'control': _BELOW | {'estimation', 'control'},
     'optimization': _BELOW | {'optimization'},
+    'planning': _BELOW | {'estimation', 'control', 'optimization', 'planning'},
     'ros': {'model', 'ros'},
-    'nodes': _BELOW | {'estimation', 'control', 'optimization', 'ros', 'nodes'},
-    'tools': _BELOW | {'estimation', 'control', 'optimization', 'ros', 'nodes', 'tools',
-                       'rover_sim'},
+    'nodes': _BELOW | {'estimation', 'control', 'optimization', 'planning', 'ros', 'nodes'},
+    'tools': _BELOW | {'estimation', 'control', 'optimization', 'planning', 'ros', 'nodes',
+                       'tools', 'rover_sim'},
 }
 SIM_ALLOWED = {'model', 'ros', 'contact'}   # what rover_sim may import of rover_control
 
