@@ -26,7 +26,8 @@ wheel:
   width: 0.060          # m
   mass: 0.40            # kg
   max_speed: 6.0        # rad/s (0.6 m/s at the rim)
-  torque_limit: 4.0     # N*m, motor limit, both directions
+  torque_limit: 6.0     # N*m, motor limit, both directions: 60 N at the rim, about twice a
+                        # wheel's share of the weight (31 N), as the other rovers' motors
   rotor_inertia: 0.005  # kg*m^2, gear motor rotor reflected to the axle
   collision: sphere
 
