@@ -116,7 +116,7 @@ import math
 from typing import Optional, Sequence
 
 import numpy as np
-from scipy.interpolate import CubicSpline, PchipInterpolator, RectBivariateSpline
+from scipy.interpolate import CubicSpline, PchipInterpolator
 
 from rover_control.model.bspline_terrain import BSplineTerrain
 from rover_control.model.description import RoverModel
@@ -125,6 +125,7 @@ LATERAL = ('mean', 'left', 'right')
 LAWS = ('planar', 'heading', 'track')
 PROJECTION_TOL = 1e-10     # m, contact distance error the projection stops at
 FOOT_LINEAR = 1e-6         # m, foot-point Newton step finished to first order
+FOOT_MAX_STEP = 0.5         # foot-point Newton steps are at most this many wheel radii
 _INF = math.inf
 
 
@@ -226,10 +227,9 @@ class SplineSurface(Surface):
 
     def __init__(self, terrain: BSplineTerrain, x_start: Optional[float] = None,
                  level: float = 0.0, extent: Optional[Sequence[float]] = None):
-        # the same interpolating spline as the terrain's, built from its public grid: its
-        # queries cost 4 us where BSplineTerrain's checked ones cost 40 us
-        self._spline = RectBivariateSpline(terrain.xs, terrain.ys, terrain.heights, kx=3, ky=3,
-                                           s=0)
+        # the terrain's own spline, queried unchecked (BSplineTerrain's checked queries cost
+        # ten times more; ``check`` bounds the points here)
+        self._spline = terrain.spline
         self.name = terrain.name or 'bspline'
         sx0, sx1, sy0, sy1 = terrain.bounds
         self._sb = (sx0, sx1, sy0, sy1)
@@ -609,7 +609,8 @@ class Articulated3D:
             x += warm[:, 0]
             y += warm[:, 1]
         surf = self.surface
-        for _ in range(12):
+        limit = FOOT_MAX_STEP * self.radius
+        for _ in range(40):
             h, hx, hy, hxx, hxy, hyy = surf.derivatives(x, y)
             dz = cz - h
             g1 = cx - x + dz * hx
@@ -625,6 +626,10 @@ class Articulated3D:
                     'more tightly than the wheel radius there (no single contact point)')
             step_x = (j12 * g2 - j22 * g1) / det
             step_y = (j12 * g1 - j11 * g2) / det
+            # damped on rough ground: a full step can jump to another slope and oscillate
+            big = np.hypot(step_x, step_y)
+            shrink = np.where(big > limit, limit / np.maximum(big, 1e-300), 1.0)
+            step_x, step_y = step_x * shrink, step_y * shrink
             x += step_x
             y += step_y
             if max(abs(step_x).max(), abs(step_y).max()) < FOOT_LINEAR:

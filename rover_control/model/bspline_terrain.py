@@ -4,10 +4,14 @@ Seed 001 (Ben Amar et al. 1993, section on terrain geometry) represents the grou
 second-order continuous B-spline patches, each a bicubic spline over control points, so that the
 normal and tangent vectors at a wheel-ground contact point follow from the surface directly, as
 the kinestatic analysis needs. ``BSplineTerrain`` is such a surface: the bicubic (degree 3 in x
-and in y) interpolating spline through a grid of heights, built with
-``scipy.interpolate.RectBivariateSpline`` (``s=0``: it passes through every grid height; a
-polynomial of degree <= 3 in each of x and y is reproduced exactly). It is C2, so height,
-gradient, normal and curvature are continuous.
+and in y) interpolating spline through a grid of heights (``GridSpline``: scipy's
+``make_interp_spline`` along each axis, evaluated as an ``NdBSpline``). It passes through every
+grid height; its ends are not-a-knot (a polynomial of degree <= 3 in each of x and y is
+reproduced exactly), or, with ``level_x_ends`` (the default for generated terrains, and a file
+key), clamped in x: dz/dx = 0 along both x-end edges, so a patch meets the level ground of a
+course before and after it without a crease (with free ends the generated saddle met it at a
+slope of 0.087 and the random patch at 0.83). It is C2, so height, gradient, normal and
+curvature are continuous.
 
 Frame and units: the terrain frame is the world frame of the plant (REP 103: x forward, y left,
 z up); lengths in m, angles in rad. ``heights[i, j]`` is z at (x0 + i dx, y0 + j dy).
@@ -24,6 +28,8 @@ File format (YAML, ``config/terrains/<name>.yaml``; ``load_terrain``)::
     origin: [0.0, -1.5]              # x0, y0, m; optional, default x0 = 0 and the grid
                                      # centred on y = 0
     heights: [[...], ...]            # rows along x, columns along y, m; at least 4 x 4
+    level_x_ends: false              # optional: true clamps dz/dx = 0 at both x-ends (default
+                                     # true for a generator, false for heights)
     # or, instead of heights, a deterministic generator:
     generator: {kind: saddle, size: [3.0, 3.0], amplitude: 0.15, ramp: 0.75}
     generator: {kind: valley_ridge, size: [3.0, 3.0], depth: 0.1, valley_width: 0.8,
@@ -40,7 +46,10 @@ level run-up meets the patch level):
                          + ridge_height exp(-(x - xc)^2 / ridge_width^2)) w(x): a valley along
                     x with a ridge across it at mid-length
     random          uniform random heights on an nx x ny grid (``numpy.random.default_rng(seed)``),
-                    the first two and last two rows 0, scaled to max |z| = ``amplitude``
+                    the first three and last three rows 0 and a raised-cosine taper over
+                    ``ramp`` m (default 0.75) inside them, scaled to max |z| = ``amplitude``
+                    (the interpolating spline overshoots between zero rows next to a full
+                    random row: with two zero rows and no taper it rose 42 mm between them)
 
 ``size`` is the patch's extent [Lx, Ly], m (the grid has round(L / spacing) + 1 points).
 Malformed files raise ``TerrainFileError`` (a ValueError) naming the file and the key.
@@ -53,12 +62,13 @@ from pathlib import Path
 from typing import NamedTuple, Union
 
 import numpy as np
-from scipy.interpolate import RectBivariateSpline
+from scipy.interpolate import make_interp_spline, NdBSpline
 import yaml
 
 from rover_control.model.resources import terrain_path
 
 MIN_POINTS = 4          # a bicubic interpolating spline needs at least 4 points per direction
+_RANDOM_ZERO_ROWS = 3   # rows at z = 0 at each x-end of a random patch
 GENERATORS = ('saddle', 'valley_ridge', 'random')
 
 
@@ -76,6 +86,32 @@ class Curvature(NamedTuple):
     gaussian: np.ndarray    # K, 1/m^2 (negative on a saddle)
 
 
+class GridSpline:
+    """The bicubic tensor-product B-spline through a grid of heights.
+
+    Along each axis the interpolating cubic spline of ``scipy.interpolate.make_interp_spline``
+    (not-a-knot ends, as RectBivariateSpline with s=0), or along x with clamped ends
+    (``level_x_ends``: dz/dx = 0 along both x-end edges, so a patch meets the level ground
+    before and after it without a crease); the coefficients along x become the data along y,
+    so the tensor product passes through every grid height. Evaluated by
+    ``scipy.interpolate.NdBSpline``; ``ev(x, y, dx, dy)`` as RectBivariateSpline's (no bounds
+    check: ``BSplineTerrain`` checks).
+    """
+
+    def __init__(self, xs: np.ndarray, ys: np.ndarray, heights: np.ndarray,
+                 level_x_ends: bool = False):
+        along_x = make_interp_spline(xs, heights, k=3, axis=0,
+                                     bc_type='clamped' if level_x_ends else None)
+        along_y = make_interp_spline(ys, along_x.c, k=3, axis=1)    # its c: (y, x) coefficients
+        self._nd = NdBSpline((along_x.t, along_y.t), np.moveaxis(along_y.c, 0, 1), 3)
+
+    def ev(self, x, y, dx: int = 0, dy: int = 0) -> np.ndarray:
+        """d^(dx+dy) z / dx^dx dy^dy at the points (x, y) (arrays of one shape), m^(1-dx-dy)."""
+        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        pts = np.stack([x.ravel(), y.ravel()], axis=-1)
+        return self._nd(pts, nu=(dx, dy)).reshape(x.shape)
+
+
 class BSplineTerrain:
     """Bicubic interpolating B-spline surface z(x, y) through a grid of heights.
 
@@ -87,7 +123,7 @@ class BSplineTerrain:
     """
 
     def __init__(self, heights, dx: float, dy: float, x0: float = 0.0, y0: float = 0.0,
-                 name: str = '', description: str = ''):
+                 name: str = '', description: str = '', level_x_ends: bool = False):
         h = np.asarray(heights, dtype=float)
         if h.ndim != 2 or min(h.shape) < MIN_POINTS:
             raise ValueError(f'heights must be a 2-D grid of at least {MIN_POINTS} x '
@@ -103,7 +139,8 @@ class BSplineTerrain:
         nx, ny = h.shape
         self.xs = self.x0 + np.arange(nx) * self.dx
         self.ys = self.y0 + np.arange(ny) * self.dy
-        self._spline = RectBivariateSpline(self.xs, self.ys, h, kx=3, ky=3, s=0)
+        self.level_x_ends = bool(level_x_ends)
+        self.spline = GridSpline(self.xs, self.ys, h, self.level_x_ends)
 
     @property
     def bounds(self) -> tuple:
@@ -130,7 +167,7 @@ class BSplineTerrain:
 
     def _ev(self, x, y, ddx: int = 0, ddy: int = 0):
         x, y = self._inside(x, y)
-        out = self._spline.ev(x.ravel(), y.ravel(), dx=ddx, dy=ddy).reshape(x.shape)
+        out = self.spline.ev(x.ravel(), y.ravel(), dx=ddx, dy=ddy).reshape(x.shape)
         return float(out) if out.ndim == 0 else out
 
     def height(self, x, y):
@@ -233,13 +270,17 @@ def _generate(gen, where: str, spacing: tuple) -> np.ndarray:
     if kind == 'random':
         sub = {k: gen.get(k) for k in ('nx', 'ny', 'seed') if k in gen}
         nx, ny, seed = (int(_number(sub, k, where)) for k in ('nx', 'ny', 'seed'))
-        if min(nx, ny) < MIN_POINTS + 1:
-            raise TerrainFileError(f'{where}: nx and ny must be at least {MIN_POINTS + 1}, '
-                                   f'got {nx} x {ny}')
+        if nx < 2 * _RANDOM_ZERO_ROWS + 1 or ny < MIN_POINTS + 1:
+            raise TerrainFileError(f'{where}: nx must be at least {2 * _RANDOM_ZERO_ROWS + 1} '
+                                   f'and ny at least {MIN_POINTS + 1}, got {nx} x {ny}')
         amp = _number(gen, 'amplitude', where)
+        ramp = _number(gen, 'ramp', where, default=0.75)
         z = np.random.default_rng(seed).uniform(-1.0, 1.0, (nx, ny))
-        z[:2] = 0.0
-        z[-2:] = 0.0
+        lead = _RANDOM_ZERO_ROWS - 1
+        xs = np.arange(nx) * spacing[0]
+        w = _taper(xs[lead:nx - lead], ramp)
+        z[:lead] = z[nx - lead:] = 0.0
+        z[lead:nx - lead] *= w[:, None]
         return _scaled(z, amp)
     xs, ys = _grid(gen, where, spacing)
     ramp = _number(gen, 'ramp', where, default=0.5)
@@ -290,9 +331,13 @@ def terrain_from_dict(cfg, where: str = '<terrain>') -> BSplineTerrain:
         x0, y0 = _pair(cfg, 'origin', where, positive=False)
     else:
         x0, y0 = 0.0, -(h.shape[1] - 1) * spacing[1] / 2.0
+    level = cfg.get('level_x_ends', has_g)
+    if not isinstance(level, bool):
+        raise TerrainFileError(f'{where}: {"level_x_ends"!r} must be true or false, got '
+                               f'{level!r}')
     return BSplineTerrain(h, spacing[0], spacing[1], x0, y0,
                           name=str(cfg.get('name', Path(where).stem)),
-                          description=str(cfg.get('description', '')))
+                          description=str(cfg.get('description', '')), level_x_ends=level)
 
 
 def load_terrain(name_or_path: Union[str, Path]) -> BSplineTerrain:
