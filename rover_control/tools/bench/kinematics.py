@@ -25,7 +25,7 @@ import numpy as np
 from rover_control.control.kinematics import (CommandLimits, CommandShaper, FKNoise, Odometry,
                                               RoverKinematics, steering_settled)
 from rover_control.model.description import DEFAULT_VEHICLE, load_rover, RoverModel
-from rover_control.model.spatial import yaw_of
+from rover_control.model.spatial import euler_from_quaternion, yaw_of
 from rover_sim.terrain import named_course
 
 FLAT_COURSE = 'flat:30'
@@ -33,6 +33,12 @@ ROUGH_COURSE = named_course('rough')   # 4 m of bumps up to 4 cm, 0.3 m waveleng
 ROUGH_START_X = 0.8                    # m: start just before the bumps
 GOAL_FLAT_PCT = 2.0
 GOAL_ROUGH_PCT = 5.0
+# Seed 001's terrains: each patch is 3 m long from x = 1 m; the S-curve starts on the level
+# run-up, 0.3 m to the right of the patch's centre line, and ends past it.
+BSPLINE_TERRAINS = ('saddle', 'valley_ridge', 'random_patch')
+BSPLINE_START_Y = -0.3
+GOAL_TERRAIN_PCT = 5.0
+GOAL_MODEL_DEG = 1.0        # the 3D model's roll and pitch RMS against the plant's
 
 
 # --------------------------------------------------------------------------------------------
@@ -75,7 +81,8 @@ class WheelSpeedLoop:
 @dataclass
 class Segment:
     """('line', metres, m/s) drives straight; ('turn', rad, rad/s) turns in place; ('arc',
-    metres, m/s, rad/s) drives an arc; ('wait', s) stands still."""
+    metres, m/s, rad/s) drives an arc; ('wave', metres, m/s, rad/s) a smooth S-bend, yaw rate
+    w sin(2 pi d / metres) after d m of it; ('wait', s) stands still."""
 
     kind: str
     amount: float
@@ -138,11 +145,12 @@ def drive(plant, kin: RoverKinematics, segments: Sequence[Segment], period: floa
           use_gyro: bool = True, settle_threshold: float = 0.15,
           limits: CommandLimits = CommandLimits(max_linear_speed=0.5, max_angular_speed=1.5),
           max_time: float = 120.0, noise: FKNoise = FKNoise(),
-          loop: Optional[WheelSpeedLoop] = None) -> DriveResult:
+          loop: Optional[WheelSpeedLoop] = None, on_step=None) -> DriveResult:
     """Drive ``segments`` on ``plant`` with IK + PI loop, integrate odometry, compare to truth.
 
     use_contact_angles: feed the plant's truth contact angles to IK and FK (an upper bound on
     what the contact-angle estimator can give); otherwise the kinematics run without them.
+    on_step: called as ``on_step(t, plant)`` after every control period (a recorder).
     """
     model = kin.model
     steer_joints = kin.steering_joints
@@ -169,7 +177,7 @@ def drive(plant, kin: RoverKinematics, segments: Sequence[Segment], period: floa
     seg_i = 0
     seg_start = None
     for seg in segments:
-        if seg.kind not in ('line', 'turn', 'arc', 'wait'):
+        if seg.kind not in ('line', 'turn', 'arc', 'wave', 'wait'):
             raise ValueError(f'unknown segment kind {seg.kind!r}')
     while seg_i < len(segments) and t < max_time:
         js = plant.joint_state(noisy=True)
@@ -186,7 +194,7 @@ def drive(plant, kin: RoverKinematics, segments: Sequence[Segment], period: floa
         if seg_start is None:
             seg_start = (state.distance, _odom_yaw(state), t)
         done = False
-        if seg.kind in ('line', 'arc'):
+        if seg.kind in ('line', 'arc', 'wave'):
             done = state.distance - seg_start[0] >= seg.amount
         elif seg.kind == 'turn':
             turned = abs(_unwrap(_odom_yaw(state) - seg_start[1]))
@@ -201,8 +209,11 @@ def drive(plant, kin: RoverKinematics, segments: Sequence[Segment], period: floa
             if seg_i >= len(segments):
                 break
             continue
-        v_cmd = seg.v if seg.kind in ('line', 'arc') else 0.0
+        v_cmd = seg.v if seg.kind in ('line', 'arc', 'wave') else 0.0
         w_cmd = seg.w if seg.kind in ('turn', 'arc') else 0.0
+        if seg.kind == 'wave':
+            w_cmd = seg.w * math.sin(2.0 * math.pi * (state.distance - seg_start[0])
+                                     / seg.amount)
         # Slow down at the end of a segment so it does not overshoot.
         if seg.kind in ('line', 'arc'):
             remaining = seg.amount - (state.distance - seg_start[0])
@@ -227,6 +238,8 @@ def drive(plant, kin: RoverKinematics, segments: Sequence[Segment], period: floa
         plant.advance(period)
         t += period
         steps += 1
+        if on_step is not None:
+            on_step(t, plant)
         truth = plant.base_state()
         xy = truth.position[:2]
         distance += float(np.linalg.norm(xy - prev_xy))
@@ -311,7 +324,7 @@ def throughput(model: RoverModel, min_time: float = 0.5) -> dict:
 # --------------------------------------------------------------------------------------------
 
 def add_arguments(parser):
-    parser.add_argument('--rover', default=DEFAULT_VEHICLE,
+    parser.add_argument('--rover', '--vehicle', dest='rover', default=DEFAULT_VEHICLE,
                         help='vehicle (name in config/vehicles/ or path)')
     parser.add_argument('--side', type=float, default=2.0, help='flat square side, m')
     parser.add_argument('--speed', type=float, default=0.3, help='driving speed, m/s')
@@ -326,7 +339,84 @@ def add_arguments(parser):
                         help='odometry heading source')
     parser.add_argument('--contact-angles', action='store_true',
                         help='also run the rough course with the truth contact angles')
+    parser.add_argument('--terrains', default=','.join(BSPLINE_TERRAINS),
+                        help='B-spline terrains (config/terrains/) to drive the S-curve over, '
+                        'comma separated; "" for none')
     parser.add_argument('--quick', action='store_true', help='shorter runs (a smoke test)')
+
+
+def s_curve(v: float = 0.1, radius: float = 1.5, scale: float = 1.0) -> list:
+    """Straight, a smooth S-bend (left then right, tightest radius ``radius`` m), straight:
+    4.2 m at ``scale`` 1, for a vehicle that cannot turn in place (seed 001's articulated one:
+    radius >= 0.73 m); the yaw rate changes continuously, so the steering never waits."""
+    return [Segment('line', 0.8 * scale, v=v), Segment('wave', 2.8 * scale, v=v, w=v / radius),
+            Segment('line', 0.6 * scale, v=v)]
+
+
+def turns_in_place(kin: RoverKinematics) -> bool:
+    """Whether the vehicle can turn on the spot (its IK gives a yaw rate at zero speed)."""
+    ik = kin.inverse(0.0, 0.5)
+    return not ik.hold and ik.w > 0.25
+
+
+class _TruthRecorder:
+    """``drive``'s on_step: per control period the truth the 3D model is compared with: t,
+    base_link x, y, z, roll, pitch, yaw, the steering and roll joints, the front point's x, y
+    (the steering joint's origin, world)."""
+
+    def __init__(self, model: RoverModel, rows: list):
+        from rover_control.vehicles import layout_of
+        axles = layout_of(model).axles()
+        self.steering, self.roll = axles.steering, axles.roll
+        self.front = model.joint_frames({})[self.steering][0]
+        self.rows = rows
+
+    def __call__(self, t: float, plant):
+        base = plant.base_state()
+        q = plant.joint_positions()
+        front = base.position + base.rotation @ self.front
+        self.rows.append((t, *base.position, *euler_from_quaternion(base.orientation),
+                          q[self.steering], q[self.roll], front[0], front[1]))
+
+
+def model_against_truth(model: RoverModel, name: str, course: str, truth: np.ndarray,
+                        spacing: float = 0.02, ds: float = 0.02) -> dict:
+    """Seed 001's 3D kinematic model fed the plant's front-point path (every ``spacing`` m from
+    where it starts moving), started from the plant's pose, steering by its 'track' law (the
+    angle the 3D vehicle needs to follow that path): RMS and max of model - truth of roll,
+    pitch, the steering and roll joints (deg) and elevation (mm) over the path (the truth
+    interpolated at the model's arc lengths), and the model's cost per RK4 step (us)."""
+    from rover_control.model.articulated_3d import Articulated3D, Pose, SplineSurface
+    from rover_control.model.bspline_terrain import load_terrain
+    from rover_sim.terrain import Terrain
+    terrain = Terrain(course)
+    (patch,) = terrain.patches
+    surface = SplineSurface(load_terrain(name), x_start=patch.x0, level=0.0,
+                            extent=(-3.0, terrain.x_end, -terrain.width / 2,
+                                    terrain.width / 2))
+    m3 = Articulated3D(model, surface)
+    front = truth[:, 9:11]
+    arc = np.r_[0.0, np.cumsum(np.hypot(*np.diff(front, axis=0).T))]
+    keep = [int(np.searchsorted(arc, 0.002))]
+    for i in range(keep[0], len(front)):
+        if arc[i] - arc[keep[-1]] >= spacing:
+            keep.append(i)
+    keep = np.array(keep)
+    path = front[keep]
+    s_path = np.r_[0.0, np.cumsum(np.hypot(*np.diff(path, axis=0).T))]
+    t0 = time.perf_counter()
+    tr = m3.follow_path(path, start=Pose(*truth[keep[0], 1:9]), law='track', ds=ds)
+    cost = (time.perf_counter() - t0) / max(len(tr.s) - 1, 1)
+    out = {'us_per_step': 1e6 * cost, 'path_m': float(tr.s[-1])}
+    for key, col, scale, unit in (('roll', 4, 180 / math.pi, 'deg'),
+                                  ('pitch', 5, 180 / math.pi, 'deg'),
+                                  ('z', 3, 1000.0, 'mm'),
+                                  ('theta', 7, 180 / math.pi, 'deg'),
+                                  ('gamma', 8, 180 / math.pi, 'deg')):
+        e = (getattr(tr, key) - np.interp(tr.s, s_path, truth[keep, col])) * scale
+        out[f'{key}_rms_{unit}'] = float(np.sqrt(np.mean(e ** 2)))
+        out[f'{key}_max_{unit}'] = float(np.max(np.abs(e)))
+    return out
 
 
 def _rough_segments(length: float, v: float) -> list:
@@ -353,15 +443,44 @@ def run(args) -> tuple:
     side = 0.5 if args.quick else args.side
     rough_len = 1.0 if args.quick else args.rough_length
     rows = []
-    with _plant(model, FLAT_COURSE, args.seed, start_y=-side / 2.0) as plant:
-        flat = drive(plant, kin, square(side, v=args.speed), heading_source=args.heading)
-    rows.append((f'flat {side:g} m square', FLAT_COURSE, flat))
+    if turns_in_place(kin):
+        with _plant(model, FLAT_COURSE, args.seed, start_y=-side / 2.0) as plant:
+            flat = drive(plant, kin, square(side, v=args.speed), heading_source=args.heading)
+        rows.append((f'flat {side:g} m square', FLAT_COURSE, flat))
+    else:
+        scale = 0.5 if args.quick else 1.0
+        with _plant(model, FLAT_COURSE, args.seed) as plant:
+            flat = drive(plant, kin, s_curve(args.speed, scale=scale),
+                         heading_source=args.heading, max_time=400.0)
+        rows.append((f'flat S-curve {4.2 * scale:g} m', FLAT_COURSE, flat))
     with _plant(model, args.rough_course, args.seed, start_x=args.rough_start_x) as plant:
         rough = drive(plant, kin, _rough_segments(rough_len, args.speed),
                       heading_source=args.heading)
     rows.append(('rough', args.rough_course, rough))
     figures.update(_figures('flat', flat))
     figures.update(_figures('rough', rough))
+    terrains = [t for t in args.terrains.split(',') if t]
+    articulated = model.layout == 'articulated'
+    model_rows = []
+    for name in terrains:
+        course = f'flat:1,bspline:{name},flat:3'
+        truth = []
+        recorder = _TruthRecorder(model, truth) if articulated else None
+        with _plant(model, course, args.seed, start_y=BSPLINE_START_Y) as plant:
+            r = drive(plant, kin, s_curve(args.speed, scale=0.5 if args.quick else 1.0),
+                      heading_source=args.heading, max_time=400.0, on_step=recorder)
+        rows.append((f'{name} S-curve', course, r))
+        figures.update(_figures(name, r))
+        if articulated:
+            fig = model_against_truth(model, name, course, np.array(truth))
+            model_rows.append((name, fig))
+            figures.update({f'{name}_model_{k}': v for k, v in fig.items()})
+    figures['terrains_goal_met'] = all(figures[f'{name}_error_pct'] <= GOAL_TERRAIN_PCT
+                                       for name in terrains)
+    if model_rows:
+        figures['model_goal_met'] = all(
+            f['roll_rms_deg'] <= GOAL_MODEL_DEG and f['pitch_rms_deg'] <= GOAL_MODEL_DEG
+            for _, f in model_rows)
     if args.contact_angles:
         with _plant(model, args.rough_course, args.seed, start_x=args.rough_start_x) as plant:
             rough_ca = drive(plant, kin, _rough_segments(rough_len, args.speed),
@@ -388,7 +507,21 @@ def run(args) -> tuple:
     lines.append(f'rough course: {args.rough_course}; resid: mean FK residual rms, m/s; '
                  "sigma: the odometry's own final 1-sigma xy, m")
     met = {True: 'met', False: 'NOT met'}
+    if model_rows:
+        lines.append("3D kinematic model (model/articulated_3d.py) along the plant's front-point "
+                     'path, against its truth (deg, mm; rms / max):')
+        lines.append(f'{"terrain":14s} {"roll":>13s} {"pitch":>13s} {"elevation":>13s} '
+                     f'{"steering":>13s} {"roll joint":>13s} {"us/step":>8s}')
+        for name, f in model_rows:
+            lines.append(f'{name:14s} ' + ' '.join(
+                f'{f[k + "_rms_" + u]:6.3f}/{f[k + "_max_" + u]:6.3f}'
+                for k, u in (('roll', 'deg'), ('pitch', 'deg'), ('z', 'mm'), ('theta', 'deg'),
+                             ('gamma', 'deg'))) + f' {f["us_per_step"]:8.0f}')
+        lines.append(f'goal: roll and pitch RMS <= {GOAL_MODEL_DEG:g} deg '
+                     f'({met[figures["model_goal_met"]]})')
     lines.append(f'goals: flat <= {GOAL_FLAT_PCT:g}% ({met[figures["flat_goal_met"]]}), '
-                 f'rough <= {GOAL_ROUGH_PCT:g}% ({met[figures["rough_goal_met"]]})')
+                 f'rough <= {GOAL_ROUGH_PCT:g}% ({met[figures["rough_goal_met"]]})'
+                 + (f', B-spline terrains <= {GOAL_TERRAIN_PCT:g}% '
+                    f'({met[figures["terrains_goal_met"]]})' if terrains else ''))
     return '\n'.join(lines), {k: (round(v, 6) if isinstance(v, float) else v)
                               for k, v in figures.items()}
