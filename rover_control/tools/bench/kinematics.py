@@ -517,8 +517,13 @@ def run(args) -> tuple:
                 f'{f[k + "_rms_" + u]:6.3f}/{f[k + "_max_" + u]:6.3f}'
                 for k, u in (('roll', 'deg'), ('pitch', 'deg'), ('z', 'mm'), ('theta', 'deg'),
                              ('gamma', 'deg'))) + f' {f["us_per_step"]:8.0f}')
+        per_step = float(np.mean([f['us_per_step'] for _, f in model_rows]))
+        baseline = 1e6 / figures['link_poses_calls_per_s']
+        figures['model_step_per_link_poses'] = per_step / baseline
         lines.append(f'goal: roll and pitch RMS <= {GOAL_MODEL_DEG:g} deg '
-                     f'({met[figures["model_goal_met"]]})')
+                     f'({met[figures["model_goal_met"]]}); an RK4 step costs '
+                     f'{per_step / baseline:.0f} bare model.link_poses calls ({baseline:.0f} us '
+                     'each in this run)')
     lines.append(f'goals: flat <= {GOAL_FLAT_PCT:g}% ({met[figures["flat_goal_met"]]}), '
                  f'rough <= {GOAL_ROUGH_PCT:g}% ({met[figures["rough_goal_met"]]})'
                  + (f', B-spline terrains <= {GOAL_TERRAIN_PCT:g}% '
