@@ -1,4 +1,9 @@
-"""Planning: seed 001's path planner (Ben Amar et al. 1993, section 6), the geometry of the
-nominal path through the sub-goals, its deformations by heading offsets and the steering check
-of each candidate (``paths.py``). Pure numpy/scipy: never imports rclpy. Imports
-rover_control.model, .vehicles and .control (the steering law)."""
+"""Planning: seed 001's terrain-aware path planner (Ben Amar et al. 1993, section 6).
+
+``paths.py``: the nominal path through the sub-goals, its deformations by heading offsets and
+the steering check of each candidate. ``placement.py``: a vehicle's static pose on a terrain
+(every wheel touching). ``planner.py``: each candidate simulated statically along the path
+(placement, quasi-static contact forces, friction ellipse), rejected with its reason or ranked
+by distance, energy or risk. Pure numpy/scipy: never imports rclpy. Imports rover_control.model,
+.vehicles, .contact, .control (the steering law) and .optimization (the quasi-static model).
+"""
