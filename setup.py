@@ -35,6 +35,8 @@ setup(
             'kinematics = rover_control.nodes.kinematics_node:main',
             'traction_controller = rover_control.nodes.traction_node:main',
             'torque_optimizer = rover_control.nodes.torque_optimizer_node:main',
+            'path_planner = rover_control.nodes.path_planner_node:main',
+            'path_follower = rover_control.nodes.path_follower_node:main',
             'rover_bench = rover_control.tools.bench.cli:main',
             'rover_scenario = rover_control.tools.scenario:main',
             'rover_demo = rover_control.tools.demo:main',

@@ -15,6 +15,8 @@ NODE_MODULES = {
     'contact_angle_estimator': 'rover_control.nodes.contact_angle_node',
     'traction_controller': 'rover_control.nodes.traction_node',
     'torque_optimizer': 'rover_control.nodes.torque_optimizer_node',
+    'path_planner': 'rover_control.nodes.path_planner_node',
+    'path_follower': 'rover_control.nodes.path_follower_node',
 }
 
 
