@@ -35,6 +35,10 @@ Objectives (``objective``):
   default; it is seed 000's LP whenever no lateral force is needed).
 * ``min_power``: ``min sum Gamma_i^2 = r^2 sum T_i^2`` (+ ``lateral_weight`` r^2 ``sum L_i^2``),
   a QP.
+* ``symmetry`` (a closure, not an objective; two-axle vehicles only): seed 001's symmetry
+  assumptions determine the forces (``rover_control.optimization.symmetry``); the result says
+  whether they fit the friction polygon and the motor limits. ``required_friction`` is still
+  the least friction of any distribution, so the closure's price shows beside it.
 * ``min_friction_ratio``: ``min max_i friction_used_i``, the least friction the rover can stand
   on (the quantity seed 001's least-risk planner ranks paths by). Quasi-convex (each sublevel
   set is a polyhedron), solved exactly by the Dinkelbach-type algorithm for generalised
