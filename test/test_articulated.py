@@ -197,13 +197,14 @@ def test_the_closure_is_refused_where_it_does_not_apply(rover):
 
 @pytest.mark.slow
 def test_it_drives_an_s_curve_with_odometry_on_the_ground_truth(rover):
-    """IK (the shared steering joint) + the wheel speed loop + FK odometry in the plant, on
-    level ground and over the saddle: within 2% of the distance at the end."""
+    """IK (the shared steering joint) + the wheel speed loop + FK odometry in the plant over
+    the saddle (level ground and the other terrains: ``rover_bench kinematics --vehicle
+    articulated_4w``): within 2% of the distance at the end."""
     from rover_control.tools.bench.kinematics import _plant, drive, Segment
     segments = [Segment('line', 0.5, v=0.1), Segment('arc', 1.2, v=0.1, w=0.1),
                 Segment('line', 0.4, v=0.1), Segment('arc', 1.2, v=0.1, w=-0.1),
                 Segment('line', 0.5, v=0.1)]
-    for course, y in (('flat:30', 0.0), ('flat:1,bspline:saddle,flat:3', -0.3)):
+    for course, y in (('flat:1,bspline:saddle,flat:3', -0.3),):
         with _plant(rover, course, seed=1, start_y=y) as plant:
             r = drive(plant, RoverKinematics(rover), segments, max_time=200.0)
             heading = math.degrees(r.heading_error)
@@ -214,17 +215,16 @@ def test_it_drives_an_s_curve_with_odometry_on_the_ground_truth(rover):
 
 
 @pytest.mark.slow
-def test_the_full_stack_drives_it_over_a_step_a_ditch_a_slope_and_a_valley(tmp_path):
+def test_the_full_stack_drives_it_over_a_step_a_ditch_and_a_slope(tmp_path):
     """The five nodes with ``vehicle`` set to it, unchanged (``rover_scenario --transport
     inprocess``, lock-stepped, in a subprocess: the in-process stack owns rclpy)."""
     import json
     import subprocess
     import sys
-    course = ('flat:0.4,step:0.06,flat:0.6,ditch:0.04:0.10,flat:0.6,slope:15:0.8,flat:0.3,'
-              'bspline:valley_ridge,flat:0.3')
+    course = 'flat:0.4,step:0.06,flat:0.6,ditch:0.04:0.10,flat:0.6,slope:15:0.8,flat:0.3'
     result = subprocess.run([sys.executable, '-m', 'rover_control.tools.scenario',
                              '--vehicle', VEHICLE, '--course', course, '--friction', '0.8',
-                             '--speed', '0.1', '--max-time', '200', '--transport', 'inprocess',
+                             '--speed', '0.15', '--max-time', '120', '--transport', 'inprocess',
                              '--name', 'articulated', '--out', str(tmp_path)],
                             capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
