@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from stack_runs import run_course
 from test_torque_optimizer import check_loads_match, QUIET
 
 from rover_control.control.kinematics import RoverKinematics
@@ -216,20 +217,9 @@ def test_it_drives_an_s_curve_with_odometry_on_the_ground_truth(rover):
 
 @pytest.mark.slow
 def test_the_full_stack_drives_it_over_a_step_a_ditch_and_a_slope(tmp_path):
-    """The five nodes with ``vehicle`` set to it, unchanged (``rover_scenario --transport
-    inprocess``, lock-stepped, in a subprocess: the in-process stack owns rclpy)."""
-    import json
-    import subprocess
-    import sys
+    """The five nodes with ``vehicle`` set to it, unchanged (``stack_runs.run_course``)."""
     course = 'flat:0.4,step:0.06,flat:0.6,ditch:0.04:0.10,flat:0.6,slope:15:0.8,flat:0.3'
-    result = subprocess.run([sys.executable, '-m', 'rover_control.tools.scenario',
-                             '--vehicle', VEHICLE, '--course', course, '--friction', '0.8',
-                             '--speed', '0.15', '--max-time', '120', '--transport', 'inprocess',
-                             '--name', 'articulated', '--out', str(tmp_path)],
-                            capture_output=True, text=True, timeout=900)
-    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-    summary = json.loads((tmp_path / 'summary.json').read_text())[0]
-    print(json.dumps({k: v for k, v in summary.items() if not isinstance(v, (dict, list))}))
+    summary = run_course(VEHICLE, course, 0.15, tmp_path, 'articulated')
     assert summary['outcome'] == 'crossed', summary
     assert 0.0 < summary['peak_torque_Nm'] <= load_rover(VEHICLE).wheel_torque_limit
     assert summary['odometry_error_pct'] < 2.0

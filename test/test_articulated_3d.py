@@ -16,11 +16,11 @@ import yaml
 from rover_control.control.kinematics import RoverKinematics
 from rover_control.control.steering import steering_on_circle
 from rover_control.model.articulated_3d import (Articulated3D, Articulated3DError, LATERAL,
-                                                PlaneSurface, Pose, SplineSurface, Surface)
-from rover_control.model.bspline_terrain import load_terrain
+                                                PlaneSurface, Pose, Surface)
 from rover_control.model.description import load_rover, rover_from_dict
 from rover_control.model.resources import vehicle_path
 from rover_control.model.spatial import euler_from_quaternion
+from rover_control.tools.bench.kinematics import course_surface, front_path
 from rover_control.vehicles import layout_of
 
 VEHICLE = 'articulated_4w'
@@ -35,15 +35,6 @@ def rover():
 @pytest.fixture(scope='module')
 def flat(rover):
     return Articulated3D(rover, PlaneSurface())
-
-
-def course_surface(name: str, course: str) -> SplineSurface:
-    """The world surface of a plant course holding one bspline feature, as the plant lays it."""
-    from rover_sim.terrain import Terrain
-    terrain = Terrain(course)
-    (patch,) = terrain.patches
-    return SplineSurface(load_terrain(name), x_start=patch.x0, level=0.0,
-                         extent=(-3.0, terrain.x_end, -terrain.width / 2, terrain.width / 2))
 
 
 @pytest.fixture(scope='module')
@@ -435,20 +426,6 @@ def plant_run(request, rover):
     name = request.param
     course = f'flat:1,bspline:{name},flat:3'
     return name, course, drive_plant(rover, course, RUNS[name])
-
-
-def front_path(truth: np.ndarray, spacing: float = 0.02) -> tuple:
-    """(row indices, path points (N, 2), their chord arc length) of the plant's front point,
-    from where it starts moving, every ``spacing`` m."""
-    front = truth[:, 9:11]
-    arc = np.r_[0.0, np.cumsum(np.hypot(*np.diff(front, axis=0).T))]
-    rows = [int(np.searchsorted(arc, 0.002))]
-    for i in range(rows[0], len(front)):
-        if arc[i] - arc[rows[-1]] >= spacing:
-            rows.append(i)
-    rows = np.array(rows)
-    path = front[rows]
-    return rows, path, np.r_[0.0, np.cumsum(np.hypot(*np.diff(path, axis=0).T))]
 
 
 def errors(tr, truth: np.ndarray, rows: np.ndarray, s_path: np.ndarray) -> dict:

@@ -2,12 +2,9 @@
 file against the fork design, its turning line, its stance in the plant against the
 quasi-static model, skid steering, odometry on a square and the full stack over obstacles."""
 
-import json
-import subprocess
-import sys
-
 import numpy as np
 import pytest
+from stack_runs import run_course
 from test_torque_optimizer import check_loads_match, stand   # shared with the 6-wheel
 
 from rover_control.control.kinematics import RoverKinematics
@@ -121,18 +118,9 @@ def test_odometry_on_a_2m_square(rover):
 
 
 def test_the_full_stack_drives_it_over_a_step_a_ditch_and_a_slope(tmp_path):
-    """The five nodes with ``vehicle`` set to it, unchanged: ``rover_scenario --vehicle
-    four_bar_fork_5w --transport inprocess`` (lock-stepped) in a subprocess (the in-process
-    stack owns rclpy; this pytest process may have it initialised for other tests)."""
+    """The five nodes with ``vehicle`` set to it, unchanged (``stack_runs.run_course``)."""
     course = 'flat:0.4,step:0.05,flat:0.6,ditch:0.03:0.07,flat:0.6,slope:15:0.8,flat:0.3'
-    result = subprocess.run([sys.executable, '-m', 'rover_control.tools.scenario',
-                             '--vehicle', VEHICLE, '--course', course, '--friction', '0.8',
-                             '--speed', '0.08', '--max-time', '120', '--transport', 'inprocess',
-                             '--name', 'five_wheel', '--out', str(tmp_path)],
-                            capture_output=True, text=True, timeout=900)
-    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-    summary = json.loads((tmp_path / 'summary.json').read_text())[0]
-    print(json.dumps({k: v for k, v in summary.items() if not isinstance(v, (dict, list))}))
+    summary = run_course(VEHICLE, course, 0.08, tmp_path, 'five_wheel')
     assert summary['outcome'] == 'crossed', summary
     assert 0.0 < summary['peak_torque_Nm'] <= load_rover(VEHICLE).wheel_torque_limit
     assert summary['distance_m'] == pytest.approx(summary['finish_x_m'], abs=0.15)

@@ -379,31 +379,43 @@ class _TruthRecorder:
                           q[self.steering], q[self.roll], front[0], front[1]))
 
 
-def model_against_truth(model: RoverModel, name: str, course: str, truth: np.ndarray,
-                        spacing: float = 0.02, ds: float = 0.02) -> dict:
-    """Seed 001's 3D kinematic model fed the plant's front-point path (every ``spacing`` m from
-    where it starts moving), started from the plant's pose, steering by its 'track' law (the
-    angle the 3D vehicle needs to follow that path): RMS and max of model - truth of roll,
-    pitch, the steering and roll joints (deg) and elevation (mm) over the path (the truth
-    interpolated at the model's arc lengths), and the model's cost per RK4 step (us)."""
-    from rover_control.model.articulated_3d import Articulated3D, Pose, SplineSurface
+def course_surface(name: str, course: str):
+    """The world surface (``model.articulated_3d.SplineSurface``) of plant course ``course``
+    holding one ``bspline:NAME`` feature, placed and bounded as the plant lays it."""
+    from rover_control.model.articulated_3d import SplineSurface
     from rover_control.model.bspline_terrain import load_terrain
     from rover_sim.terrain import Terrain
     terrain = Terrain(course)
     (patch,) = terrain.patches
-    surface = SplineSurface(load_terrain(name), x_start=patch.x0, level=0.0,
-                            extent=(-3.0, terrain.x_end, -terrain.width / 2,
-                                    terrain.width / 2))
-    m3 = Articulated3D(model, surface)
+    return SplineSurface(load_terrain(name), x_start=patch.x0, level=0.0,
+                         extent=(-3.0, terrain.x_end, -terrain.width / 2, terrain.width / 2))
+
+
+def front_path(truth: np.ndarray, spacing: float = 0.02) -> tuple:
+    """(row indices, path points (N, 2), their chord arc length, m) of the front point's
+    positions in ``truth`` (``_TruthRecorder`` rows), from where it starts moving, a point
+    every ``spacing`` m."""
     front = truth[:, 9:11]
     arc = np.r_[0.0, np.cumsum(np.hypot(*np.diff(front, axis=0).T))]
-    keep = [int(np.searchsorted(arc, 0.002))]
-    for i in range(keep[0], len(front)):
-        if arc[i] - arc[keep[-1]] >= spacing:
-            keep.append(i)
-    keep = np.array(keep)
-    path = front[keep]
-    s_path = np.r_[0.0, np.cumsum(np.hypot(*np.diff(path, axis=0).T))]
+    rows = [int(np.searchsorted(arc, 0.002))]
+    for i in range(rows[0], len(front)):
+        if arc[i] - arc[rows[-1]] >= spacing:
+            rows.append(i)
+    rows = np.array(rows)
+    path = front[rows]
+    return rows, path, np.r_[0.0, np.cumsum(np.hypot(*np.diff(path, axis=0).T))]
+
+
+def model_against_truth(model: RoverModel, name: str, course: str, truth: np.ndarray,
+                        spacing: float = 0.02, ds: float = 0.02) -> dict:
+    """Seed 001's 3D kinematic model fed the plant's front-point path (``front_path``), started
+    from the plant's pose, steering by its 'track' law (the angle the 3D vehicle needs to
+    follow that path): RMS and max of model - truth of roll, pitch, the steering and roll
+    joints (deg) and elevation (mm) over the path (the truth interpolated at the model's arc
+    lengths), and the model's cost per RK4 step (us)."""
+    from rover_control.model.articulated_3d import Articulated3D, Pose
+    m3 = Articulated3D(model, course_surface(name, course))
+    keep, path, s_path = front_path(truth, spacing)
     t0 = time.perf_counter()
     tr = m3.follow_path(path, start=Pose(*truth[keep[0], 1:9]), law='track', ds=ds)
     cost = (time.perf_counter() - t0) / max(len(tr.s) - 1, 1)
