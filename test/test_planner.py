@@ -16,11 +16,11 @@ from rover_control.model.articulated_3d import (Articulated3D, PlaneSurface, Spl
                                                 Surface)
 from rover_control.model.bspline_terrain import load_terrain
 from rover_control.model.description import load_rover
-from rover_control.optimization.symmetry import symmetry_closure
+from rover_control.optimization.symmetry import symmetry_closure, symmetry_closure_batch
 from rover_control.planning.paths import candidates
 from rover_control.planning.placement import PlacementError, Placer
 from rover_control.planning.planner import (least_tangential, Planner, PlannerError,
-                                            PlannerSettings, symmetry_batch)
+                                            PlannerSettings)
 
 VEHICLES = ('articulated_4w', 'rocker_bogie_6w')
 START = (0.0, 0.0, 0.0)                          # m, m, rad: x, y, path heading
@@ -186,7 +186,8 @@ def test_batched_rows_closure_and_bound_match_the_quasi_static_model(models, nam
         assert np.abs(null @ x[j, n:]).max() < 1e-9 * np.abs(x[j, n:]).max()
     if name == 'articulated_4w':
         front, rear = planner._axles.front, planner._axles.rear
-        xs, ok = symmetry_batch(rows['matrix'], rows['rhs'], rows['weight'], front, rear)
+        xs, ok, *_ = symmetry_closure_batch(rows['matrix'], rows['rhs'], rows['weight'], front,
+                                            rear)
         assert ok.all()
         for j in range(idx.size):
             eq = planner._equilibrium((rows['matrix'][j], rows['rhs'][j], rows['normal'][j],

@@ -80,9 +80,77 @@ def with_rolling_resistance(eq, coefficient: float, direction: float = 1.0):
     return replace(eq, matrix=a, pattern=np.asarray(eq.pattern) | (np.abs(a) > 0.0))
 
 
+def symmetry_closure_batch(matrix: np.ndarray, rhs: np.ndarray, weight, front: Sequence[int],
+                           rear: Sequence[int], tolerance: float = 1e-10,
+                           max_iterations: int = 20) -> tuple:
+    """The closed model (module docstring) for P equilibria at once, by Newton's method.
+
+    matrix (P, 7, 12), rhs (P, 7): the rows A x = b of four-wheel equilibria (x = [N, T, L]);
+    weight (P,) N, the scale of the residuals; front, rear: the wheel indices of each axle.
+    Returns (x (P, 12) N, converged (P,) bool, largest residual (P,) N or N m, Newton steps,
+    final Jacobian (P, 12, 12) with its traction-coefficient row divided by the weight). A pose
+    whose closed system is singular or that does not converge has converged False (its x is
+    not meaningful).
+    """
+    matrix, rhs = np.asarray(matrix, dtype=float), np.asarray(rhs, dtype=float)
+    p_count, _, cols = matrix.shape
+    n = cols // 3
+    (f1, f2), (r1, r2) = front, rear
+    sym = np.zeros((4, cols))
+    for row, (i, j, block) in enumerate(((f1, f2, 1), (r1, r2, 1), (f1, f2, 2), (r1, r2, 2))):
+        sym[row, block * n + i], sym[row, block * n + j] = 1.0, -1.0
+    lin = np.concatenate([matrix, np.broadcast_to(sym, (p_count, 4, cols))], axis=1)
+    b = np.concatenate([rhs, np.zeros((p_count, 4))], axis=1)
+    # Start: the linear rows with the traction split in proportion to equal loads (T_f = T_r).
+    start = np.zeros(cols)
+    start[[n + f1, n + f2]], start[[n + r1, n + r2]] = 1.0, -1.0
+    jac = np.concatenate([lin, np.broadcast_to(start, (p_count, 1, cols))], axis=1)
+    ok = np.ones(p_count, dtype=bool)
+
+    def solve(a, y):
+        try:
+            return np.linalg.solve(a, y[..., None])[..., 0]
+        except np.linalg.LinAlgError:         # a singular pose: solve them one by one
+            out = np.zeros(y.shape)
+            for k in range(a.shape[0]):
+                try:
+                    out[k] = np.linalg.solve(a[k], y[k])
+                except np.linalg.LinAlgError:
+                    ok[k] = False
+            return out
+
+    def traction_coefficient_row(x):
+        nf, nr = x[:, f1] + x[:, f2], x[:, r1] + x[:, r2]
+        tf, tr = x[:, n + f1] + x[:, n + f2], x[:, n + r1] + x[:, n + r2]
+        grad = np.zeros((p_count, cols))
+        grad[:, f1] = grad[:, f2] = -tr
+        grad[:, r1] = grad[:, r2] = tf
+        grad[:, n + f1] = grad[:, n + f2] = nr
+        grad[:, n + r1] = grad[:, n + r2] = -nf
+        return tf * nr - tr * nf, grad
+
+    x = solve(jac, np.concatenate([b, np.zeros((p_count, 1))], axis=1))
+    w = np.maximum(np.broadcast_to(np.asarray(weight, dtype=float), (p_count,)), 1e-9)
+    worst = np.full(p_count, np.inf)
+    steps = 0
+    for steps in range(1, max_iterations + 1):
+        g, grad = traction_coefficient_row(x)
+        res = np.concatenate([np.einsum('pij,pj->pi', lin, x) - b, (g / w)[:, None]], axis=1)
+        jac = np.concatenate([lin, (grad / w[:, None])[:, None, :]], axis=1)
+        x = x - solve(jac, res)
+        g, _ = traction_coefficient_row(x)
+        worst = np.maximum(np.abs(np.einsum('pij,pj->pi', lin, x) - b).max(axis=1),
+                           np.abs(g) / w)
+        if np.all(worst <= tolerance * w):
+            break
+    ok &= np.isfinite(worst) & (worst <= tolerance * w)
+    return x, ok, worst, steps, jac
+
+
 def symmetry_closure(eq, front: Sequence[int], rear: Sequence[int], tolerance: float = 1e-10,
                      max_iterations: int = 20) -> ClosureSolution:
-    """Solve seed 001's closed quasi-static model (module docstring) by Newton's method.
+    """Solve seed 001's closed quasi-static model (module docstring) by Newton's method
+    (``symmetry_closure_batch`` for the one equilibrium).
 
     Args:
         eq: the ``Equilibrium`` (its rows A x = b), of a four-wheel vehicle.
@@ -102,48 +170,19 @@ def symmetry_closure(eq, front: Sequence[int], rear: Sequence[int], tolerance: f
         raise ClosureError(f'{m} equilibrium rows + 5 closure rows do not make the {3 * n} '
                            f'unknowns determinate (a vehicle with one passive joint has 7)')
     weight = max(eq.weight, 1e-9)
-    (f1, f2), (r1, r2) = front, rear
-    sym = np.zeros((4, 3 * n))
-    for row, (i, j, block) in enumerate(((f1, f2, 1), (r1, r2, 1), (f1, f2, 2), (r1, r2, 2))):
-        sym[row, block * n + i], sym[row, block * n + j] = 1.0, -1.0
-    lin = np.vstack([a, sym])
-    rhs = np.concatenate([b, np.zeros(4)])
-
-    def g_and_grad(x):
-        nf, nr = x[f1] + x[f2], x[r1] + x[r2]
-        tf, tr = x[n + f1] + x[n + f2], x[n + r1] + x[n + r2]
-        grad = np.zeros(3 * n)
-        grad[[f1, f2]] = -tr
-        grad[[r1, r2]] = tf
-        grad[[n + f1, n + f2]] = nr
-        grad[[n + r1, n + r2]] = -nf
-        return tf * nr - tr * nf, grad
-
-    # Start: the linear rows with the traction split in proportion to equal loads (T_f = T_r).
-    start = np.zeros(3 * n)
-    start[[n + f1, n + f2]], start[[n + r1, n + r2]] = 1.0, -1.0
-    x = np.linalg.lstsq(np.vstack([lin, start]), np.concatenate([rhs, [0.0]]), rcond=None)[0]
-    cond = float('inf')
-    for it in range(1, max_iterations + 1):
-        g, grad = g_and_grad(x)
-        jac = np.vstack([lin, grad])
-        res = np.concatenate([lin @ x - rhs, [g / weight]])
-        cond = float(np.linalg.cond(jac))
-        if not np.isfinite(cond) or cond > 1e12:
-            raise ClosureError(f'the closed system is singular (condition {cond:.3g}): its '
-                               f'rows do not determine the contact forces')
-        scaled = jac.copy()
-        scaled[-1] /= weight
-        x = x - np.linalg.solve(scaled, res)
-        g, _ = g_and_grad(x)
-        worst = max(float(np.max(np.abs(lin @ x - rhs))), abs(g) / weight)
-        if worst <= tolerance * weight:
-            break
-    else:
+    x, ok, worst, steps, jac = symmetry_closure_batch(a[None], b[None], weight, front, rear,
+                                                      tolerance, max_iterations)
+    cond = float(np.linalg.cond(jac[0]))
+    if not np.isfinite(cond) or cond > 1e12:
+        raise ClosureError(f'the closed system is singular (condition {cond:.3g}): its '
+                           f'rows do not determine the contact forces')
+    if not ok[0]:
         raise ClosureError(f'Newton did not converge in {max_iterations} steps (residual '
-                           f'{worst:.3g})')
-    nf = x[f1] + x[f2]
-    coefficient = float((x[n + f1] + x[n + f2]) / nf) if abs(nf) > 1e-12 else float('nan')
+                           f'{worst[0]:.3g})')
+    x = x[0]
+    nf = x[front[0]] + x[front[1]]
+    coefficient = float((x[n + front[0]] + x[n + front[1]]) / nf) if abs(nf) > 1e-12 \
+        else float('nan')
     return ClosureSolution(normal=x[:n].copy(), traction=x[n:2 * n].copy(),
                            lateral=x[2 * n:].copy(), traction_coefficient=coefficient,
-                           residual=worst, iterations=it, condition=cond)
+                           residual=float(worst[0]), iterations=steps, condition=cond)

@@ -144,7 +144,8 @@ from rover_control.model.description import RoverModel
 from rover_control.model.settings import check, setting
 from rover_control.optimization.quasi_static import (ContactFrames, Equilibrium, GRAVITY,
                                                      QuasiStaticModel)
-from rover_control.optimization.symmetry import ClosureError, symmetry_closure
+from rover_control.optimization.symmetry import (ClosureError, symmetry_closure,
+                                                 symmetry_closure_batch)
 from rover_control.optimization.torque_optimizer import OptimizerSettings, TorqueOptimizer
 from rover_control.planning.paths import (check_articulated, check_turning_radius,
                                           HermitePath, nominal_headings, PathSamples,
@@ -379,63 +380,6 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
-def symmetry_batch(matrix: np.ndarray, rhs: np.ndarray, weight: np.ndarray, front: tuple,
-                   rear: tuple, tolerance: float = 1e-10, max_iterations: int = 20) -> tuple:
-    """Seed 001's symmetry closure (``optimization.symmetry.symmetry_closure``, the same
-    equations and Newton iteration) for P equilibria at once: matrix (P, 7, 12), rhs (P, 7),
-    weight (P,) N. Returns (x (P, 12) = [N, T, L] in N, converged (P,) bool); a pose whose
-    closed system is singular or does not converge has converged False (its x is not
-    meaningful)."""
-    p_count, m, cols = matrix.shape
-    n = 4
-    (f1, f2), (r1, r2) = front, rear
-    sym = np.zeros((4, cols))
-    for row, (i, j, block) in enumerate(((f1, f2, 1), (r1, r2, 1), (f1, f2, 2), (r1, r2, 2))):
-        sym[row, block * n + i], sym[row, block * n + j] = 1.0, -1.0
-    lin = np.concatenate([matrix, np.broadcast_to(sym, (p_count, 4, cols))], axis=1)
-    b = np.concatenate([rhs, np.zeros((p_count, 4))], axis=1)
-    start = np.zeros(cols)
-    start[[n + f1, n + f2]], start[[n + r1, n + r2]] = 1.0, -1.0
-    jac = np.concatenate([lin, np.broadcast_to(start, (p_count, 1, cols))], axis=1)
-    ok = np.ones(p_count, dtype=bool)
-
-    def solve(a, y):
-        try:
-            return np.linalg.solve(a, y[..., None])[..., 0]
-        except np.linalg.LinAlgError:         # one singular pose: solve them one by one
-            out = np.zeros(y.shape)
-            for k in range(a.shape[0]):
-                try:
-                    out[k] = np.linalg.solve(a[k], y[k])
-                except np.linalg.LinAlgError:
-                    ok[k] = False
-            return out
-
-    x = solve(jac, np.concatenate([b, np.zeros((p_count, 1))], axis=1))
-    w = np.maximum(weight, 1e-9)
-    worst = np.full(p_count, np.inf)
-    for _ in range(max_iterations):
-        nf, nr = x[:, f1] + x[:, f2], x[:, r1] + x[:, r2]
-        tf, tr = x[:, n + f1] + x[:, n + f2], x[:, n + r1] + x[:, n + r2]
-        grad = np.zeros((p_count, cols))
-        grad[:, f1] = grad[:, f2] = -tr
-        grad[:, r1] = grad[:, r2] = tf
-        grad[:, n + f1] = grad[:, n + f2] = nr
-        grad[:, n + r1] = grad[:, n + r2] = -nf
-        g = tf * nr - tr * nf
-        res = np.concatenate([np.einsum('pij,pj->pi', lin, x) - b, (g / w)[:, None]], axis=1)
-        jac = np.concatenate([lin, (grad / w[:, None])[:, None, :]], axis=1)
-        x = x - solve(jac, res)
-        nf, nr = x[:, f1] + x[:, f2], x[:, r1] + x[:, r2]
-        tf, tr = x[:, n + f1] + x[:, n + f2], x[:, n + r1] + x[:, n + r2]
-        worst = np.maximum(np.abs(np.einsum('pij,pj->pi', lin, x) - b).max(axis=1),
-                           np.abs(tf * nr - tr * nf) / w)
-        if np.all(worst <= tolerance * w):
-            break
-    ok &= np.isfinite(worst) & (worst <= tolerance * w)
-    return x, ok
 
 
 def least_tangential(matrix: np.ndarray, rhs: np.ndarray, n: int) -> tuple:
@@ -717,8 +661,8 @@ class Planner:
         angles = contact_angles(pl.normals[idx].reshape(-1, 3),
                                 pl.axles[idx].reshape(-1, 3)).reshape(idx.size, n)
         if self.closure == 'symmetry':
-            x, ok = symmetry_batch(matrix, rhs, eq['weight'], self._axles.front,
-                                   self._axles.rear)
+            x, ok, *_ = symmetry_closure_batch(matrix, rhs, eq['weight'], self._axles.front,
+                                               self._axles.rear)
         else:
             x, residual = least_tangential(matrix, rhs, n)
             feasible = ((residual <= 1e-8 * eq['weight']) & (x[:, :n].min(axis=1) > _N_FLOOR)
