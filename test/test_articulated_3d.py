@@ -1,4 +1,4 @@
-"""Seed 001's 3D kinematic model of the articulated vehicle (model/articulated_3d.py): its
+"""Seed 001's 3D kinematic model of the articulated vehicle (vehicles/articulated_3d.py): its
 geometry against the vehicle file, closed forms on level and tilted ground, the rolling
 constraints of the direct model (eqs. (6)-(8)), the projection back onto the terrain, the
 errors it raises, and the model against the pybullet plant over the shipped B-spline
@@ -15,13 +15,13 @@ import yaml
 
 from rover_control.control.kinematics import RoverKinematics
 from rover_control.control.steering import steering_on_circle
-from rover_control.model.articulated_3d import (Articulated3D, Articulated3DError, LATERAL,
-                                                PlaneSurface, Pose, Surface)
 from rover_control.model.description import load_rover, rover_from_dict
 from rover_control.model.resources import vehicle_path
 from rover_control.model.spatial import euler_from_quaternion
 from rover_control.tools.bench.kinematics import course_surface, front_path
 from rover_control.vehicles import layout_of
+from rover_control.vehicles.articulated_3d import (Articulated3D, Articulated3DError, LATERAL,
+                                                   PlaneSurface, Pose, Surface)
 
 VEHICLE = 'articulated_4w'
 SADDLE_COURSE = 'flat:1,bspline:saddle,flat:3'

@@ -12,8 +12,6 @@ import numpy as np
 import pytest
 
 from rover_control.control.kinematics import RoverKinematics
-from rover_control.model.articulated_3d import (Articulated3D, PlaneSurface, SplineSurface,
-                                                Surface)
 from rover_control.model.bspline_terrain import load_terrain
 from rover_control.model.description import load_rover
 from rover_control.optimization.symmetry import symmetry_closure, symmetry_closure_batch
@@ -21,6 +19,8 @@ from rover_control.planning.paths import candidates
 from rover_control.planning.placement import PlacementError, Placer
 from rover_control.planning.planner import (least_tangential, Planner, PlannerError,
                                             PlannerSettings)
+from rover_control.vehicles.articulated_3d import (Articulated3D, PlaneSurface, SplineSurface,
+                                                   Surface)
 
 VEHICLES = ('articulated_4w', 'rocker_bogie_6w')
 START = (0.0, 0.0, 0.0)                          # m, m, rad: x, y, path heading

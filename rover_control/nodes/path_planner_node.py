@@ -58,7 +58,6 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from rover_control.model.articulated_3d import PlaneSurface, SplineSurface
 from rover_control.model.bspline_terrain import load_terrain
 from rover_control.model.description import DEFAULT_VEHICLE, load_rover
 from rover_control.model.settings import from_values, params_of
@@ -67,6 +66,7 @@ from rover_control.planning.placement import PlacementError
 from rover_control.planning.planner import Planner, PlannerError, PlannerSettings
 from rover_control.ros.node_common import Diagnostics, ERROR, OK, Param, ParamSet, run
 from rover_control.vehicles import layout_of
+from rover_control.vehicles.articulated_3d import PlaneSurface, SplineSurface
 
 RUN_UP = 3.0          # m of level ground behind the start and after the course (rover_sim)
 COURSE_WIDTH = 4.0    # m, the plant's terrain width (rover_sim.terrain.Terrain's default)

@@ -11,7 +11,7 @@ description's cylinders are refused): it touches when its centre c_i lies at the
 from the surface along the surface normal at the foot point C_i, c_i = C_i + r n_i.
 
 Frames and units. World: the terrain's frame (REP 103, z up), the surface z = h(x, y) a
-``rover_control.model.articulated_3d.Surface``. base_link: the vehicle file's; its pose is
+``rover_control.vehicles.articulated_3d.Surface``. base_link: the vehicle file's; its pose is
 (x, y, z, roll, pitch, yaw) with R = Rz(yaw) Ry(pitch) Rx(roll) (URDF fixed axes). m, rad.
 
 Unknowns u = (z_ref, roll, pitch, q_free): the reference point's world height, the attitude,
@@ -67,9 +67,9 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from rover_control.model.articulated_3d import as_surface
 from rover_control.model.description import RoverModel
 from rover_control.model.spatial import rpy_matrix
+from rover_control.vehicles.articulated_3d import as_surface
 
 REASONS = ('off_terrain', 'curvature', 'no_contact', 'joint_limit')
 TOLERANCE = 1e-9          # m, largest contact error a converged pose keeps

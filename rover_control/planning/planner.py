@@ -139,7 +139,6 @@ from typing import Optional, Sequence
 import numpy as np
 
 from rover_control.contact import contact_law, friction_gauge
-from rover_control.model.articulated_3d import as_surface, contact_angles
 from rover_control.model.description import RoverModel
 from rover_control.model.settings import check, setting
 from rover_control.optimization.quasi_static import (ContactFrames, Equilibrium, GRAVITY,
@@ -152,6 +151,7 @@ from rover_control.planning.paths import (check_articulated, check_turning_radiu
                                           steering_limits)
 from rover_control.planning.placement import Placer, rpy_batch
 from rover_control.vehicles import layout_of
+from rover_control.vehicles.articulated_3d import as_surface, contact_angles
 
 OBJECTIVES = ('distance', 'energy', 'risk')
 CLOSURES = ('auto', 'symmetry', 'min_friction_ratio')

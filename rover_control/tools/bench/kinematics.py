@@ -380,9 +380,9 @@ class _TruthRecorder:
 
 
 def course_surface(name: str, course: str):
-    """The world surface (``model.articulated_3d.SplineSurface``) of plant course ``course``
+    """The world surface (``vehicles.articulated_3d.SplineSurface``) of plant course ``course``
     holding one ``bspline:NAME`` feature, placed and bounded as the plant lays it."""
-    from rover_control.model.articulated_3d import SplineSurface
+    from rover_control.vehicles.articulated_3d import SplineSurface
     from rover_control.model.bspline_terrain import load_terrain
     from rover_sim.terrain import Terrain
     terrain = Terrain(course)
@@ -413,7 +413,7 @@ def model_against_truth(model: RoverModel, name: str, course: str, truth: np.nda
     follow that path): RMS and max of model - truth of roll, pitch, the steering and roll
     joints (deg) and elevation (mm) over the path (the truth interpolated at the model's arc
     lengths), and the model's cost per RK4 step (us)."""
-    from rover_control.model.articulated_3d import Articulated3D, Pose
+    from rover_control.vehicles.articulated_3d import Articulated3D, Pose
     m3 = Articulated3D(model, course_surface(name, course))
     keep, path, s_path = front_path(truth, spacing)
     t0 = time.perf_counter()
@@ -520,8 +520,8 @@ def run(args) -> tuple:
                  "sigma: the odometry's own final 1-sigma xy, m")
     met = {True: 'met', False: 'NOT met'}
     if model_rows:
-        lines.append("3D kinematic model (model/articulated_3d.py) along the plant's front-point "
-                     'path, against its truth (deg, mm; rms / max):')
+        lines.append("3D kinematic model (vehicles/articulated_3d.py) along the plant's "
+                     'front-point path, against its truth (deg, mm; rms / max):')
         lines.append(f'{"terrain":14s} {"roll":>13s} {"pitch":>13s} {"elevation":>13s} '
                      f'{"steering":>13s} {"roll joint":>13s} {"us/step":>8s}')
         for name, f in model_rows:

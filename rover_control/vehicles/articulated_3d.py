@@ -120,6 +120,7 @@ from scipy.interpolate import CubicSpline, PchipInterpolator
 
 from rover_control.model.bspline_terrain import BSplineTerrain
 from rover_control.model.description import RoverModel
+from rover_control.vehicles import layout_of
 
 LATERAL = ('mean', 'left', 'right')
 LAWS = ('planar', 'heading', 'track')
@@ -518,35 +519,24 @@ class Articulated3D:
 
     # -- structure, from the vehicle file ----------------------------------------------------
     def _structure(self, m: RoverModel):
-        steer = {w.steering for w in m.wheels if w.steering}
-        if len(steer) != 1 or len(m.wheels) != 4:
+        """The axles from the vehicle's layout (``vehicles.articulated.Layout.axles``), plus
+        what this model needs beyond them: each front wheel hangs from steering -> roll ->
+        wheel joints, in that order."""
+        layout = layout_of(m)
+        if not hasattr(layout, 'axles'):
+            steer = sorted({w.steering for w in m.wheels if w.steering})
             raise Articulated3DError(f'{m.name}: needs four wheels, two of them on one '
-                                     f'steering joint; has {len(m.wheels)} wheels, steering '
-                                     f'joints {sorted(steer)}')
-        self.steering = steer.pop()
-        front = [k for k, w in enumerate(m.wheels) if w.steering == self.steering]
-        rear = [k for k, w in enumerate(m.wheels) if not w.steering]
-        if len(front) != 2 or len(rear) != 2:
-            raise Articulated3DError(f'{m.name}: needs two front (steered) and two rear wheels')
-        rolls = set()
-        for k in front:
-            chain = [j for j in m.chain(m.wheels[k].link) if j.kind != 'fixed']
-            kinds = [j.kind for j in chain]
+                                     f'steering joint (layout articulated); has '
+                                     f'{len(m.wheels)} wheels, steering joints {steer}')
+        axles = layout.axles()
+        self.steering, self.roll_joint = axles.steering, axles.roll
+        for k in axles.front:
+            kinds = [j.kind for j in m.chain(m.wheels[k].link) if j.kind != 'fixed']
             if kinds != ['steering', 'passive', 'wheel']:
                 raise Articulated3DError(f'{m.name}: a front wheel hangs from steering -> roll '
                                          f'(passive) -> wheel joints; its chain is {kinds}')
-            rolls.add(chain[1].name)
-        if len(rolls) != 1:
-            raise Articulated3DError(f'{m.name}: both front wheels must hang from one roll '
-                                     f'joint, found {sorted(rolls)}')
-        self.roll_joint = rolls.pop()
-        for k in rear:
-            if [j.kind for j in m.chain(m.wheels[k].link) if j.kind != 'fixed'] != ['wheel']:
-                raise Articulated3DError(f'{m.name}: rear wheel {m.wheels[k].name} must sit '
-                                         'on the platform')
+        self.front, self.rear = axles.front, axles.rear      # (left, right)
         centres = m.wheel_centres({})
-        by_y = lambda idx: tuple(sorted(idx, key=lambda k: -centres[k, 1]))  # noqa: E731
-        self.front, self.rear = by_y(front), by_y(rear)      # (left, right)
         frames = m.joint_frames({})
         self._S, self._zs = (np.array(v, dtype=float) for v in frames[self.steering])
         self._G0, self._zr0 = (np.array(v, dtype=float) for v in frames[self.roll_joint])
@@ -561,8 +551,7 @@ class Articulated3D:
         sj, rj = m.joints[self.steering], m.joints[self.roll_joint]
         self.theta_limits = (float(sj.lower), float(sj.upper))
         self.gamma_limits = (float(rj.lower), float(rj.upper))
-        rear_mid = 0.5 * (centres[self.rear[0]] + centres[self.rear[1]])
-        self.axle_distance = float(self._S[0] - rear_mid[0])          # l, m
+        self.axle_distance = axles.axle_distance          # l, m
         if not self.axle_distance > 0.0:
             raise Articulated3DError(f'{m.name}: the steering joint must lie ahead of the rear '
                                      f'axle (l = {self.axle_distance:g} m)')
