@@ -18,7 +18,8 @@ from rover_control.control.steering import steering_on_circle
 from rover_control.model.description import load_rover, rover_from_dict
 from rover_control.model.resources import vehicle_path
 from rover_control.model.spatial import euler_from_quaternion
-from rover_control.tools.bench.kinematics import course_surface, front_path
+from rover_control.planning.course import course_surface
+from rover_control.tools.bench.kinematics import front_path
 from rover_control.vehicles import layout_of
 from rover_control.vehicles.articulated_3d import (Articulated3D, Articulated3DError, LATERAL,
                                                    PlaneSurface, Pose, Surface)
@@ -39,7 +40,7 @@ def flat(rover):
 
 @pytest.fixture(scope='module')
 def saddle(rover):
-    return Articulated3D(rover, course_surface('saddle', SADDLE_COURSE))
+    return Articulated3D(rover, course_surface(SADDLE_COURSE))
 
 
 def circle(radius: float, arc: float, n: int = 200, start=(0.0, 0.0)) -> np.ndarray:
@@ -203,7 +204,7 @@ def kept(model: Articulated3D, slip: np.ndarray) -> np.ndarray:
 
 @pytest.mark.parametrize('lateral', LATERAL)
 def test_the_direct_models_twist_satisfies_every_kept_constraint(rover, lateral):
-    model = Articulated3D(rover, course_surface('saddle', SADDLE_COURSE), lateral=lateral)
+    model = Articulated3D(rover, course_surface(SADDLE_COURSE), lateral=lateral)
     rng = np.random.default_rng(7)
     relaxed = 0.0
     for x, y, yaw, theta in ((2.0, 0.5, 0.3, 0.2), (1.2, -0.6, -0.4, -0.45),
@@ -453,7 +454,7 @@ def test_the_model_follows_the_plant_over_a_bspline_terrain(rover, plant_run):
     slipping), which an open-loop law integrates into its theta; on level ground the planar
     law is the plant's to 0.12 deg."""
     name, course, truth = plant_run
-    model = Articulated3D(rover, course_surface(name, course))
+    model = Articulated3D(rover, course_surface(course))
     rows, path, s_path = front_path(truth)
     start = Pose(*truth[rows[0], 1:9])
     runs = {'track': dict(law='track'), 'prescribed': dict(theta=(s_path, truth[rows, 7])),

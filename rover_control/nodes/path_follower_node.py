@@ -45,11 +45,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rover_control.model.description import DEFAULT_VEHICLE, load_rover
 from rover_control.model.settings import from_values, params_of
 from rover_control.model.spatial import euler_from_quaternion
-from rover_control.planning.follower import (articulated_min_radius, FollowerSettings,
-                                             PathFollower)
-from rover_control.planning.paths import steering_limits
+from rover_control.planning.follower import follow_geometry, FollowerSettings, PathFollower
 from rover_control.ros.node_common import Diagnostics, OK, Param, ParamSet, run, WARN
-from rover_control.vehicles import layout_of
 
 PARAMS = [
     Param('vehicle', DEFAULT_VEHICLE, 'vehicle description: a file name in config/vehicles/ '
@@ -64,17 +61,6 @@ _LEVEL = {'idle': OK, 'following': OK, 'turning': OK, 'arrived': OK, 'stale': WA
 def settings_from(v) -> FollowerSettings:
     """FollowerSettings from a parameter snapshot."""
     return from_values(FollowerSettings, v)
-
-
-def follow_geometry(model) -> tuple:
-    """(followed point (x, y) in base_link in m, smallest turning radius in m) of a vehicle:
-    the steering joint's origin and ``articulated_min_radius`` for layout ``articulated``,
-    base_link's origin and 0 (turns in place) for every other."""
-    layout = layout_of(model)
-    if not hasattr(layout, 'axles'):
-        return (0.0, 0.0), 0.0
-    origin, _ = model.joint_frames({})[layout.axles().steering]
-    return (float(origin[0]), float(origin[1])), articulated_min_radius(*steering_limits(model))
 
 
 class PathFollowerNode(Node):

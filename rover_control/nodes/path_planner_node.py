@@ -28,11 +28,10 @@ friction use, energy and length, the planning time; no feasible path: ERROR with
 message (and a log line) and no plan, never a plan that breaks a limit.
 
 The terrain: ``terrain_course``, a plant course string (``rover_sim.terrain``), placed as the
-plant places it (the rover starts at the world origin, which is where odometry starts: odom is
-taken as the world frame, so odometry drift shifts the terrain under the plan). Only courses of
-``flat`` pieces and at most one ``bspline:NAME`` patch can be planned on (the level pieces at
-z = 0, the patch as ``SplineSurface`` places it, 3 m of run-up and run-out, 4 m wide as the
-plant's terrain); any other feature is refused at start-up.
+plant places it (``rover_control.planning.course``: the rover starts at the world origin, which
+is where odometry starts: odom is taken as the world frame, so odometry drift shifts the
+terrain under the plan). Only courses of ``flat`` pieces and at most one ``bspline:NAME`` patch
+can be planned on; any other feature is refused at start-up.
 
 Threading: planning takes up to a few seconds, so it runs in one worker thread; the node keeps
 answering (odometry, parameters, diagnostics) meanwhile. A goal arriving while a plan is being
@@ -53,23 +52,18 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
-import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from rover_control.model.bspline_terrain import load_terrain
 from rover_control.model.description import DEFAULT_VEHICLE, load_rover
 from rover_control.model.settings import from_values, params_of
 from rover_control.model.spatial import euler_from_quaternion
+from rover_control.planning.course import course_surface
+from rover_control.planning.paths import reference_offset, reference_point
 from rover_control.planning.placement import PlacementError
 from rover_control.planning.planner import Planner, PlannerError, PlannerSettings
 from rover_control.ros.node_common import Diagnostics, ERROR, OK, Param, ParamSet, run
-from rover_control.vehicles import layout_of
-from rover_control.vehicles.articulated_3d import PlaneSurface, SplineSurface
-
-RUN_UP = 3.0          # m of level ground behind the start and after the course (rover_sim)
-COURSE_WIDTH = 4.0    # m, the plant's terrain width (rover_sim.terrain.Terrain's default)
 
 PARAMS = [
     Param('vehicle', DEFAULT_VEHICLE, 'vehicle description: a file name in config/vehicles/ '
@@ -91,60 +85,9 @@ def settings_from(v) -> PlannerSettings:
     return from_values(PlannerSettings, v)
 
 
-def course_surface(course: str, width: float = COURSE_WIDTH):
-    """The ``Surface`` (world frame) of plant course ``course``: flat pieces (level at z = 0)
-    and at most one ``bspline:NAME`` patch (``SplineSurface`` placed at its x-start), bounded
-    as the plant's terrain (run-up and run-out of ``RUN_UP`` m, ``width`` m wide). ValueError
-    for any other feature or a malformed course."""
-    x, patch = 0.0, None
-    for item in (s.strip() for s in course.split(',')):
-        if not item:
-            continue
-        item = item.partition('@')[0]               # the ground does not change the shape
-        kind, _, arg = item.partition(':')
-        if kind == 'flat':
-            try:
-                length = float(arg)
-            except ValueError:
-                raise ValueError(f'terrain_course: {item!r}: flat takes a length') from None
-            if not (math.isfinite(length) and length > 0):
-                raise ValueError(f'terrain_course: {item!r}: length must be positive')
-            x += length
-        elif kind == 'bspline':
-            if patch is not None:
-                raise ValueError('terrain_course: at most one bspline patch can be planned on')
-            spline = load_terrain(arg)
-            sx0, sx1, _, _ = spline.bounds
-            patch = (spline, x)
-            x += sx1 - sx0
-        else:
-            raise ValueError(f'terrain_course: {kind!r} cannot be planned on (only flat and '
-                             f'bspline features), in {course!r}')
-    extent = (-RUN_UP, x + RUN_UP, -width / 2.0, width / 2.0)
-    if patch is None:
-        return PlaneSurface(bounds=extent, name=course)
-    return SplineSurface(patch[0], x_start=patch[1], level=0.0, extent=extent)
-
-
 def yaw_of_quaternion(q) -> float:
     """Yaw (rad) of a geometry_msgs Quaternion."""
     return float(euler_from_quaternion((q.x, q.y, q.z, q.w))[2])
-
-
-def reference_offset(model) -> np.ndarray:
-    """(x, y) in base_link (m) of the vehicle's reference point, the point its path is
-    planned for: the steering joint's origin for the articulated vehicle, else (0, 0)."""
-    layout = layout_of(model)
-    if not hasattr(layout, 'axles'):
-        return np.zeros(2)
-    origin, _ = model.joint_frames({})[layout.axles().steering]
-    return np.array(origin[:2], dtype=float)
-
-
-def reference_point(x: float, y: float, yaw: float, offset) -> tuple:
-    """The reference point (x, y) in odom of base_link at (x, y, yaw) (m, rad)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return x + c * offset[0] - s * offset[1], y + s * offset[0] + c * offset[1]
 
 
 def path_msg(plan, spacing: float, stamp, frame_id: str) -> Path:

@@ -65,6 +65,8 @@ from typing import Optional
 import numpy as np
 
 from rover_control.model.settings import check, setting
+from rover_control.planning.paths import reference_offset, steering_limits
+from rover_control.vehicles import layout_of
 
 STATES = ('idle', 'following', 'turning', 'arrived', 'stale')
 _MIN_STEP = 1e-9                        # m: consecutive path points closer than this are merged
@@ -126,6 +128,16 @@ class FollowerCommand:
     path_length: float = math.nan
     curvature: float = math.nan
     lookahead_point: tuple = (math.nan, math.nan)
+
+
+def follow_geometry(model) -> tuple:
+    """(followed point (x, y) in base_link in m, smallest turning radius in m) of a vehicle:
+    its ``paths.reference_offset`` and ``articulated_min_radius`` for an articulated vehicle,
+    base_link's origin and 0 (it turns in place) for every other."""
+    offset = reference_offset(model)
+    if not hasattr(layout_of(model), 'axles'):
+        return (0.0, 0.0), 0.0
+    return (float(offset[0]), float(offset[1])), articulated_min_radius(*steering_limits(model))
 
 
 def articulated_min_radius(axle_distance: float, steering_bound: float) -> float:

@@ -430,3 +430,21 @@ def steering_limits(model) -> tuple:
         raise VehicleError(f'{model.name}: steering joint {joint.name} needs limits '
                            f'lower < 0 < upper, has {joint.lower}, {joint.upper}')
     return axles.axle_distance, float(min(-joint.lower, joint.upper))
+
+
+def reference_offset(model) -> np.ndarray:
+    """(x, y) in base_link (m) of the vehicle's reference point, the point its path is planned
+    for and followed by: the steering joint's origin at zero joint angles for an articulated
+    vehicle (the front point of seed 001's steering law), else base_link's origin (0, 0)."""
+    layout = layout_of(model)
+    if not hasattr(layout, 'axles'):
+        return np.zeros(2)
+    origin, _ = model.joint_frames({})[layout.axles().steering]
+    return np.array(origin[:2], dtype=float)
+
+
+def reference_point(x: float, y: float, yaw: float, offset) -> tuple:
+    """The reference point (x, y) in odom (m) of base_link at (x, y, yaw) (m, rad), ``offset``
+    its ``reference_offset``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return x + c * offset[0] - s * offset[1], y + s * offset[0] + c * offset[1]

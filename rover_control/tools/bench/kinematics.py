@@ -379,18 +379,6 @@ class _TruthRecorder:
                           q[self.steering], q[self.roll], front[0], front[1]))
 
 
-def course_surface(name: str, course: str):
-    """The world surface (``vehicles.articulated_3d.SplineSurface``) of plant course ``course``
-    holding one ``bspline:NAME`` feature, placed and bounded as the plant lays it."""
-    from rover_control.vehicles.articulated_3d import SplineSurface
-    from rover_control.model.bspline_terrain import load_terrain
-    from rover_sim.terrain import Terrain
-    terrain = Terrain(course)
-    (patch,) = terrain.patches
-    return SplineSurface(load_terrain(name), x_start=patch.x0, level=0.0,
-                         extent=(-3.0, terrain.x_end, -terrain.width / 2, terrain.width / 2))
-
-
 def front_path(truth: np.ndarray, spacing: float = 0.02) -> tuple:
     """(row indices, path points (N, 2), their chord arc length, m) of the front point's
     positions in ``truth`` (``_TruthRecorder`` rows), from where it starts moving, a point
@@ -413,8 +401,9 @@ def model_against_truth(model: RoverModel, name: str, course: str, truth: np.nda
     follow that path): RMS and max of model - truth of roll, pitch, the steering and roll
     joints (deg) and elevation (mm) over the path (the truth interpolated at the model's arc
     lengths), and the model's cost per RK4 step (us)."""
+    from rover_control.planning.course import course_surface
     from rover_control.vehicles.articulated_3d import Articulated3D, Pose
-    m3 = Articulated3D(model, course_surface(name, course))
+    m3 = Articulated3D(model, course_surface(course))
     keep, path, s_path = front_path(truth, spacing)
     t0 = time.perf_counter()
     tr = m3.follow_path(path, start=Pose(*truth[keep[0], 1:9]), law='track', ds=ds)
