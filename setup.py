@@ -40,6 +40,7 @@ setup(
             'rover_bench = rover_control.tools.bench.cli:main',
             'rover_scenario = rover_control.tools.scenario:main',
             'rover_demo = rover_control.tools.demo:main',
+            'rover_goal = rover_control.tools.goal_run:main',
         ],
     },
 )
