@@ -23,6 +23,7 @@ BENCHMARKS = {
     'climb': 'rover_control.tools.bench.climb',
     'pipeline': 'rover_control.tools.bench.pipeline',
     'soil': 'rover_control.tools.bench.soil',
+    'planner': 'rover_control.tools.bench.planner',
 }
 
 
