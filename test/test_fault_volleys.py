@@ -7,12 +7,13 @@ plant's ``wheel_torque_cmd`` and ``steering_cmd``), three times: while driving, 
 400 bad messages in 0.2 s (2 kHz): impossible values (NaN, inf, zero quaternions, 1e12, wrong
 lengths, unknown or duplicate names, zero stamps) mixed with plausible-looking wrong ones (a
 non-unit quaternion, 50 m/s^2 of acceleration, a joint rate of 100 rad/s, a torque just beyond
-the motor limit, a stamp from the past or from the future); then 5 s of the good command. Then
+the motor limit, a stamp from the past or from the future); then 3 s of the good command. Then
 a last volley and 20 s with no command. Asserted on the rover's ground truth
 (``ground_truth/odom``, sim time), event-driven with generous deadlines:
 
-* after each volley the rover drives 0.40 m +- 20 % in the 5 s, and is back to tracking (its
-  speed, over every 0.25 s, within 20 % of the command) within 2 s of the volley's end;
+* after each volley the rover drives 0.24 m +- 20 % in the 3 s, and is back to tracking (its
+  speed, over every 0.25 s, within 20 % of the command) within 2 s of the volley's end (the
+  window is the 2 s recovery bound and 1 s of tracking after it: issue 22's trial used 5 s);
 * idle, it moves at most 5 mm in 20 s (counted from 1 s after the last command: the
   kinematics keeps a command for its cmd_timeout, 0.5 s, then ramps it down);
 * no torque above the motor limit, commanded (``wheel_torque_cmd`` from the controller) or
@@ -57,7 +58,7 @@ JOINTS = list(MODEL.movable_joints)
 WHEEL_JOINTS = [w.joint for w in MODEL.wheels]
 LIMIT = MODEL.wheel_torque_limit          # N m
 SPEED = 0.08                              # m/s, the good command
-WINDOW = 5.0                              # s of the good command after each volley
+WINDOW = 3.0                              # s of the good command after each volley
 RECOVERY = 2.0                            # s
 IDLE = 20.0                               # s without a command
 IDLE_TRAVEL = 0.005                       # m
