@@ -2,12 +2,14 @@
 
 The planner (``rover_control.planning.planner.Planner``) plans on the course's surface
 (``planning.course``) from the rover's first odometry pose to the goal through the sub-goals;
-the follower (``planning.follower.PathFollower``) turns each odometry message into ``cmd_vel``
-at 20 Hz of sim time; the plant and the five nodes run lock-stepped in this process
-(``tools.inprocess.InProcessStack``: the nodes' own classes, no DDS), as fast as the CPU
-allows. These are the pure modules the ``path_planner`` and ``path_follower`` nodes wrap, with
-the nodes' defaults; the nodes themselves run on the steady clock, which a lock-stepped run has
-no use for (their ROS behaviour is test_path_nodes').
+the follower (``planning.follower.PathFollower``) turns the latest odometry into ``cmd_vel``
+every ``COMMAND_EVERY`` control periods (20 Hz of sim time); the plant and the five nodes run
+lock-stepped in this process (``tools.inprocess.InProcessStack``: the nodes' own classes, no
+DDS), as fast as the CPU allows (``run_goal``). These are the pure modules the
+``path_planner`` and ``path_follower`` nodes wrap, with the nodes' defaults; the nodes
+themselves run their timers on the steady clock, which a lock-stepped run cannot drive (their
+ROS behaviour is test_path_nodes'). ``run_goal_nodes`` runs the nodes themselves as processes
+in real time (``make demo``).
 
 What is measured, from the plant's truth:
 
