@@ -15,6 +15,7 @@ from rover_control.control.kinematics import (CommandLimits, CommandShaper, FKNo
                                               KinematicsError, Odometry, rotation_from_attitude,
                                               RoverKinematics, steering_settled,
                                               wheel_ground_speeds)
+from rover_control.estimation.body_velocity import BodyVelocity
 from rover_control.model.spatial import yaw_of
 
 X, Y, R_W = 0.26, 0.215, 0.06     # rocker_bogie_6w.yaml: corner x, half track, wheel radius
@@ -473,6 +474,54 @@ def test_odometry_covariance_grows_with_distance_and_gaps_are_not_integrated(kin
     assert odom.state.position[0] == pytest.approx(x_before)
     odom.update(0.49 + 2.01, kin.forward({}, rates))
     assert odom.state.position[0] == pytest.approx(x_before + 0.003, abs=1e-9)
+
+
+def test_odometry_integrates_a_fresh_body_velocity_estimate_else_the_fk(kin, model):
+    # the wheels say 0.3 m/s; the estimate (the traction controller's filter) says 0.2 m/s and
+    # a little sideways: the odometry integrates the estimate while it is fresh, with its
+    # covariance, and the FK once it is older than velocity_timeout
+    pitch = math.radians(-10.0)
+    att = rotation_from_attitude(_rot_y(pitch))
+    fk = kin.forward({}, rates_dict(model, kin.inverse(0.3, 0.0)), attitude=att)
+    cov = np.diag([4e-6, 1e-6, 1e-6])
+    odom = Odometry(velocity_timeout=0.1)
+    for i in range(101):
+        t = i * 0.01
+        est = BodyVelocity(t - 0.01, np.array([0.2, 0.01, 0.0]), cov)   # one period behind
+        state = odom.update(t, fk, attitude=att, velocity=est)
+    assert odom.source == 'estimate'
+    # one second at the estimate's velocity, rotated by the attitude
+    assert state.position == pytest.approx(
+        [0.2 * math.cos(pitch), 0.01, -0.2 * math.sin(pitch)], abs=1e-9)
+    assert state.twist[:3] == pytest.approx([0.2, 0.01, 0.0])
+    assert state.twist[3:] == pytest.approx(fk.twist[3:])
+    assert state.twist_covariance[:3, :3] == pytest.approx(cov)
+    assert state.twist_covariance[3:, 3:] == pytest.approx(fk.covariance[3:, 3:])
+    # the position variance grows with the estimate's covariance (correlated, 1 + 2 tau / dt)
+    var_small = state.pose_covariance[0, 0]
+    big = Odometry(velocity_timeout=0.1)
+    for i in range(101):
+        t = i * 0.01
+        big.update(t, fk, attitude=att, velocity=BodyVelocity(t, np.array([0.2, 0.0, 0.0]),
+                                                              100.0 * cov))
+    assert big.state.pose_covariance[0, 0] == pytest.approx(100.0 * var_small, rel=0.05)
+    # stale: the FK's 0.3 m/s from then on, and the odometry says why
+    for i in range(101, 121):       # the last estimate (0.99 s) turns stale after 1.09 s
+        state = odom.update(i * 0.01, fk, attitude=att, velocity=est)
+    assert odom.source.startswith('wheels (body_velocity') and 'beyond 0.1 s' in odom.source
+    assert state.twist[:3] == pytest.approx(fk.twist[:3])
+    x0 = state.position[0]
+    for i in range(121, 141):
+        state = odom.update(i * 0.01, fk, attitude=att, velocity=est)
+    assert state.position[0] - x0 == pytest.approx(0.3 * math.cos(pitch) * 0.2, abs=1e-9)
+    # velocity_source 'wheels': the FK even with a fresh estimate
+    wheels = Odometry(velocity_source='wheels')
+    wheels.update(0.0, fk, attitude=att, velocity=BodyVelocity(0.0, np.zeros(3), cov))
+    state = wheels.update(0.01, fk, attitude=att, velocity=BodyVelocity(0.01, np.zeros(3), cov))
+    assert wheels.source == 'wheels (velocity_source)'
+    assert state.twist[:3] == pytest.approx(fk.twist[:3])
+    with pytest.raises(KinematicsError):
+        Odometry(velocity_source='gps')
 
 
 def test_odometry_rejects_bad_settings():

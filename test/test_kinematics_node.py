@@ -14,7 +14,7 @@ import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import Twist, TwistStamped, TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -27,6 +27,7 @@ from rover_control.control.kinematics import rotation_from_attitude
 from rover_control.model.description import load_rover
 from rover_control.model.spatial import yaw_of
 from rover_control.ros.node_common import ERROR
+from rover_control.ros.velocity_msgs import body_velocity_msg
 from rover_control.ros.wheel_msgs import wheel_array
 from rover_control.tools.bench.kinematics import WheelSpeedLoop
 from rover_sim.plant_node import sim_time_msg
@@ -330,6 +331,40 @@ class Feed:
             self.js.publish(fake_joint_states(self.t, angles=angles, **kw))
             self.ros.spin_for(0.01)
         self.ros.spin_for(0.05)
+
+
+def test_odometry_integrates_the_body_velocity_while_it_is_fresh(processes, ros, params_dir):
+    """The wheels stand still; body_velocity (the traction controller's estimate) says
+    0.1 m/s: odom moves at it, with its covariance, and says so in the diagnostics; a message
+    in the wrong frame is refused with why; once none is fresh, odom is the wheels' again."""
+    start_kinematics(processes, params_dir)
+    feed = Feed(ros)
+    od = ros.record('odom', Odometry)
+    pub = ros.publisher('body_velocity', TwistWithCovarianceStamped)
+    cov = np.diag([4e-6, 1e-6, 1e-6])
+    feed.wait_ready(processes)
+
+    def step(frame='base_link'):   # the estimate answering the latest state, then the next
+        pub.publish(body_velocity_msg(sim_time_msg(feed.t), frame, (0.1, 0.0, 0.0), cov))
+        feed.step()
+        return od.last is not None and od.last.twist.twist.linear.x == pytest.approx(0.1)
+    assert ros.wait_for(step, 30.0), processes.logs()
+    t0, x0 = stamp(od.last), od.last.pose.pose.position.x
+    for _ in range(50):
+        step()
+    assert stamp(od.last) - t0 == pytest.approx(0.5, abs=1e-6)
+    assert od.last.pose.pose.position.x - x0 == pytest.approx(0.05, rel=1e-3)
+    assert np.array(od.last.twist.covariance).reshape(6, 6)[:3, :3] == pytest.approx(cov)
+    assert ros.wait_for(lambda: status(feed.diag)[1].get('velocity') == 'estimate', 5.0)
+    # the wrong frame: refused, and after velocity_timeout (0.1 s) the wheels' 0 m/s again
+    for _ in range(20):
+        step(frame='odom')
+    assert od.last.twist.twist.linear.x == 0.0
+    assert ros.wait_for(lambda: int(status(feed.diag)[1].get('rejected.body_velocity', 0))
+                        >= 20, 5.0)
+    values = status(feed.diag)[1]
+    assert "frame 'odom'" in values['last_rejection']
+    assert values['velocity'].startswith('wheels (body_velocity'), values['velocity']
 
 
 @pytest.mark.parametrize('use_sim_time', [False, True])

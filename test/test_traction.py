@@ -9,12 +9,13 @@ import pytest
 from rover_control.contact import contact_law
 from rover_control.control.kinematics import RoverKinematics
 from rover_control.control.traction import (augmented_system, body_projection,
-                                            BodyVelocityEstimator, GainSchedule, ImuReading,
+                                            GainSchedule, ImuReading,
                                             lq_gains, lq_gains_closed_form, quaternion_matrix,
                                             RIGID_SLIP_SETPOINT,
                                             slip_linearisation, slip_ratio, straight_setpoints,
                                             TractionController, TractionError, TractionParams,
                                             WheelGeometry, WheelLoop, WheelSlipModel)
+from rover_control.estimation.body_velocity import BodyVelocityEstimator
 
 DT = 0.01   # s, the plant's control period
 

@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from rover_control.control.traction import (BIAS_LIMIT, BodyVelocityEstimator, IDLE_RATE,
-                                            ImuReading, SETTLE_TIME, straight_setpoints, supervise,
-                                            TractionController, TractionParams)
+from rover_control.control.traction import (IDLE_RATE, ImuReading, SETTLE_TIME,
+                                            straight_setpoints, supervise, TractionController,
+                                            TractionParams)
+from rover_control.estimation.body_velocity import BIAS_LIMIT, BodyVelocityEstimator
 from rover_control.model.plausibility import PhysicalBounds
 
 DT = 0.01

@@ -8,6 +8,7 @@ test the node alone; the slope test runs it with the plant node (sim time, lock-
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -199,6 +200,7 @@ def _slope_run(processes, ros, params_dir, mode, until=10.0, window=(7.5, 10.0))
     odom = ros.record('ground_truth/odom', Odometry)
     contacts = ros.record('ground_truth/contacts', JointState)
     slip = ros.record('slip', JointState)
+    velocity = ros.record('body_velocity', TwistWithCovarianceStamped)
     sp = ros.publisher('wheel_setpoints', JointState)
     try:
         assert ros.wait_for_node('traction_controller', 30.0), processes.logs()
@@ -237,7 +239,34 @@ def _slope_run(processes, ros, params_dir, mode, until=10.0, window=(7.5, 10.0))
         excess.extend(np.abs(R * omega - ground)[touching].tolist())
     est = [np.array(m.position) for m in slip.messages if window[0] <= stamp(m) <= window[1]]
     x = [m.pose.pose.position.x for m in odom.messages if window[0] <= stamp(m) <= window[1]]
+    _check_body_velocity(velocity, odom, joints, window)
     return np.array(s_true), np.array(est), float(np.mean(excess)), float(x[-1] - x[0])
+
+
+def _check_body_velocity(velocity, truth, joint_stamps, window):
+    """body_velocity: base_link, stamped with states, and honest against the truth while the
+    wheels roll on the flat (0.5-2.5 s) and while every wheel spins at the slope's foot
+    (``window``: the filter rides the IMU alone, so its covariance grows)."""
+    assert len(velocity) > 200
+    assert {m.header.frame_id for m in velocity.messages} == {'base_link'}
+    assert {round(stamp(m), 4) for m in velocity.messages} <= set(joint_stamps)
+    true = {round(stamp(m), 4): m.twist.twist.linear for m in truth.messages}
+    stats = {}
+    for name, (a, b) in (('rolling', (0.5, 2.5)), ('spinning', window)):
+        err, sigma = [], []
+        for m in velocity.messages:
+            t = round(stamp(m), 4)
+            if a <= t <= b and t in true:
+                lin, ref = m.twist.twist.linear, true[t]
+                err.append(math.hypot(lin.x - ref.x, lin.y - ref.y))
+                sigma.append(math.sqrt(max(m.twist.covariance[0], m.twist.covariance[7])))
+        assert len(err) > 100, name
+        stats[name] = (float(np.sqrt(np.mean(np.square(err)))), float(np.median(sigma)))
+    print(f'body_velocity: rms error / median sigma (m/s): {stats}')
+    for rms, sigma in stats.values():
+        assert rms < 0.01                       # m/s
+        assert rms < 3.0 * sigma * math.sqrt(2.0)   # x and y: the covariance is honest
+    assert stats['spinning'][1] > 2.0 * stats['rolling'][1]
 
 
 def test_on_a_slope_lq_holds_slip_where_speed_pi_spins(processes, ros, params_dir):

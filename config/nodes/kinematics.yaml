@@ -24,6 +24,8 @@
     gyro_noise: 0.002                # rad/s, 1 sigma (live)
     orientation_noise: 0.002         # rad, 1 sigma (live)
     residual_correlation_time: 1.0   # s a wheel disagreement persists: odometry covariance (live)
+    velocity_source: estimate        # odometry velocity: estimate (traction's body_velocity) | wheels (live)
+    velocity_timeout: 0.1            # s: an older body_velocity is not integrated (live)
     input_timeout: 0.5               # s: older imu / contact_angles are not used (live)
     odom_frame_id: odom
     base_frame_id: base_link

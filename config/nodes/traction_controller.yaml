@@ -1,8 +1,8 @@
 # Parameters of the `traction_controller` node
 #   ros2 run rover_control traction_controller --ros-args --params-file config/nodes/traction_controller.yaml
 # Every parameter, its unit and range: docs/parameters.md, or the node's descriptors
-# (ros2 param describe /traction_controller <name>). All but vehicle, compare_odom and
-# realtime_priority are live (ros2 param set); a change takes effect on the next tick and
+# (ros2 param describe /traction_controller <name>). All but vehicle, compare_odom,
+# base_frame_id and realtime_priority are live (ros2 param set); a change takes effect on the next tick and
 # re-designs the LQ gains.
 /**:   # any node name in any namespace (-r __ns:=/rover1 moves the node, and this file
        # still applies): this file is for the one node started with it
@@ -13,6 +13,7 @@
     mode: lq                       # speed_pi (per-wheel speed PI, the baseline) | lq
     use_feedforward: false         # add wheel_torque_feedforward to the speed loop
     compare_odom: false            # read-only: subscribe to odom for a diagnostics comparison
+    base_frame_id: base_link       # read-only: frame of the body_velocity estimate
     realtime_priority: 0           # read-only: opt-in SCHED_FIFO (README, "Scheduling")
     ground: rigid                  # read-only: set to the plant's ground (rigid or a soil preset)
     slip_setpoint: 0.0             # S*, driving slip a slipping wheel is held at (0: the ground's)

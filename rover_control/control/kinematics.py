@@ -39,6 +39,7 @@ from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
+from rover_control.estimation.body_velocity import BodyVelocity
 from rover_control.model.description import RoverModel
 from rover_control.model.settings import check, setting
 from rover_control.model.spatial import (as_mat9, as_vec3, cross3, IDENTITY9, mat9_quaternion,
@@ -1012,7 +1013,16 @@ class OdomState:
 
 @dataclass
 class Odometry:
-    """3D dead reckoning: FK body velocity rotated into odom and integrated (trapezoid rule).
+    """3D dead reckoning: the body velocity rotated into odom and integrated (trapezoid rule).
+
+    The body's linear velocity (``velocity_source``): 'estimate', the traction controller's
+    velocity filter (``rover_control.estimation.body_velocity``: the IMU integrated and corrected
+    by the wheels that do not slip), when one answering a state at most ``velocity_timeout`` s
+    before this one is given, else the FK's; 'wheels', the FK's always. The angular velocity is
+    the FK's (gyro-fused) either way. With the estimate, the position covariance grows by its
+    covariance, all of it taken as the persistent (correlated) part below: the filter's error
+    changes slowly, and while no wheel corrects it (every wheel slipping: dead reckoning on the
+    IMU alone) its covariance, and so the odometry's, grows with the IMU's noise and bias.
 
     odom starts at the first update: its origin at base_link's position then, its z up and its x
     the rover's heading then (REP 105). Orientation:
@@ -1049,6 +1059,12 @@ class Odometry:
     residual_correlation_time: float = setting(1.0, 'how long a wheel disagreement (slip, '
                                                'bumps) persists: odometry covariance growth '
                                                'from the FK residual', 's', 0.0, 60.0)
+    velocity_source: str = setting('estimate', "odometry's linear velocity: 'estimate' (the "
+                                   "traction controller's body_velocity, slip-aware and "
+                                   "IMU-fused; the wheels' FK while none is fresh) or 'wheels' "
+                                   '(the FK always)', choices=('estimate', 'wheels'))
+    velocity_timeout: float = setting(0.1, 'oldest body_velocity the odometry integrates (its '
+                                      'stamp behind the state), older: the FK', 's', 0.005, 1.0)
     _state: Optional[OdomState] = field(default=None, repr=False)
     _yaw0: float = 0.0
     _yaw: float = 0.0
@@ -1056,6 +1072,7 @@ class Odometry:
     _v_odom: tuple = field(default=(0.0, 0.0, 0.0), repr=False)
     _wz: float = 0.0
     _anchored: bool = False
+    source: str = field(default='', repr=False)   # where the last update's velocity came from
 
     def __post_init__(self):
         check(self, KinematicsError)
@@ -1070,13 +1087,32 @@ class Odometry:
         self._cov = np.zeros((4, 4))
         self._anchored = False
 
-    def update(self, stamp: float, fk: FKResult, attitude=None) -> OdomState:
-        """Integrate to ``stamp`` (s) with the FK result and the attitude (base_link -> world).
+    def update(self, stamp: float, fk: FKResult, attitude=None,
+               velocity: Optional[BodyVelocity] = None) -> OdomState:
+        """Integrate to ``stamp`` (s) with the FK result, the attitude (base_link -> world) and
+        the latest body-velocity estimate (or None); ``source`` then says which velocity was
+        used, and why not the estimate.
 
         A stamp that does not advance, or a gap longer than ``max_gap``, integrates nothing.
         (Rotations and vectors in plain floats; the covariance products in numpy.)
         """
         stamp = _finite('stamp', stamp)
+        twist, sig, noise_cov = fk.twist, fk.covariance, fk.noise_covariance
+        if self.velocity_source == 'wheels':
+            self.source = 'wheels (velocity_source)'
+        elif velocity is None:
+            self.source = 'wheels (no body_velocity yet)'
+        elif not -1e-9 <= stamp - velocity.stamp <= self.velocity_timeout:
+            self.source = (f'wheels (body_velocity {stamp - velocity.stamp:.3f} s behind, '
+                           f'beyond {self.velocity_timeout:g} s)')
+        else:
+            self.source = 'estimate'
+            twist = twist.copy()
+            twist[:3] = velocity.linear
+            sig, noise_cov = sig.copy(), noise_cov.copy()
+            sig[:3, :] = sig[:, :3] = 0.0
+            sig[:3, :3] = velocity.covariance
+            noise_cov[:3, :] = noise_cov[:, :3] = 0.0
         have_attitude = attitude is not None
         r = _rotation9(attitude)
         yaw_imu = math.atan2(r[3], r[0])
@@ -1099,8 +1135,6 @@ class Odometry:
             cov = self._cov.copy()
         # The IMU's yaw is used relative to where it was when odometry first had it, so the
         # odom yaw stays continuous across a start without IMU or a dropout.
-        twist = fk.twist
-        sig = fk.covariance
         vx, vy, vz, wx, wy, wz = twist.tolist()
         wz_world_new = tilt[6] * wx + tilt[7] * wy + tilt[8] * wz  # world z of the body rate
         yaw = self._yaw + (0.5 * (self._wz + wz_world_new) * dt if integrate else 0.0)
@@ -1128,7 +1162,6 @@ class Odometry:
             g[3, 3:] = (tilt[6] * dt, tilt[7] * dt, tilt[8] * dt)
             f = np.eye(4)
             f[0, 3], f[1, 3] = -dp[1], dp[0]   # e_z x dp
-            noise_cov = fk.noise_covariance
             q = noise_cov + (sig - noise_cov) * (1.0 + 2.0 * self.residual_correlation_time / dt)
             cov = f @ cov @ f.T + g @ q @ g.T
         if imu_yaw:

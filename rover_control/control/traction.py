@@ -6,11 +6,12 @@ rad, N, N m); vectors in ``base_link`` (REP 103) unless named ``_world``. Per-wh
 the rover config's wheel order. The derivations and the reasons for each choice are in
 docs/design.md, "Slip and traction control" and "Estimator health and the supervisor".
 
-* ``BodyVelocityEstimator``: Kalman filter of the base_link origin's world velocity (3, m/s)
-  and the accelerometer's body-frame bias (3, m/s^2): ``dv/dt = R (f - b) + g``, corrected per
-  wheel by the rolling constraint (FK-1, ``rover_control.control.kinematics``) and by the
-  no-side-slip and no-penetration constraints; slipping wheels are not trusted
-  (``trust_holdoff``, a one-sided chi-square gate).
+* The body-velocity estimate: ``rover_control.estimation.body_velocity.BodyVelocityEstimator``
+  (the base_link origin's world velocity and the accelerometer bias, ``dv/dt = R (f - b) + g``)
+  corrected here per wheel by the rolling constraint (FK-1, ``rover_control.control.kinematics``)
+  and by the no-side-slip and no-penetration constraints (``TractionController._correct``);
+  slipping wheels are not trusted (``trust_holdoff``, a one-sided chi-square gate). Its verified
+  value is ``TractionOutput.body_velocity``, which the node publishes for the odometry.
 * ``slip_ratio``: seed 002 eq. (20), ``S = (r omega - v) / (r omega)`` driving and
   ``(r omega - v) / v`` braking, in the direction of travel, the denominator floored at
   ``speed_floor``.
@@ -41,6 +42,7 @@ from scipy.linalg import solve_continuous_are
 
 from rover_control.contact import ContactLaw, ground_law, GROUNDS
 from rover_control.contact.base import slip_and_direction
+from rover_control.estimation.body_velocity import BodyVelocityEstimator
 from rover_control.model.description import RoverModel
 from rover_control.model.plausibility import PhysicalBounds
 from rover_control.model.settings import check, setting
@@ -61,7 +63,6 @@ IDLE_RATE = 1e-3         # rad/s: every set-point at most this is no command: br
 RIGID_SLIP_SETPOINT = 0.2   # S* on rigid ground when slip_setpoint is 0 (seed 002 section 7)
 MIN_SLIP_SETPOINT = 0.02    # smallest S* an operator may set
 SOIL_SLIP_SIGMA = 0.05   # 1-sigma error of the slip a soil law predicts from a wheel's torque
-BIAS_LIMIT = 1.0         # m/s^2, largest plausible accelerometer bias estimate (docs/design.md)
 # s of the wheels disagreeing with the estimate before it is in doubt: a contact shock, or an
 # IMU sample a period late, makes them disagree for a tick or two
 DOUBT_TIME = 0.02
@@ -73,7 +74,6 @@ SETTLE_TIME = 0.1
 # started from rest; one 15 m/s^2 glitch makes 0.15 m/s of it.
 DISAGREE_SPEED = 0.05
 _EPS = 1e-12
-_DIAG6 = np.arange(6)
 
 
 class TractionError(ValueError):
@@ -886,184 +886,6 @@ def _norm_rows(a: np.ndarray) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------------
-# Body velocity estimate: IMU integration corrected by the wheels that do not slip
-# --------------------------------------------------------------------------------------------
-
-class BodyVelocityEstimator:
-    """Kalman filter for the base_link origin's velocity (world frame) and the accelerometer
-    bias (body frame). See docs/design.md, "Slip and traction control", item 1.
-
-    Process: ``dv/dt = R (f - b) + g`` with ``f`` the IMU specific force (body), ``R`` the
-    attitude (body -> world), ``g = (0, 0, -9.81)``; ``db/dt`` a random walk. Measurements: scalar
-    rows ``h . v = y`` with variance ``var``, each gated (chi-square, 1 dof) against the prediction
-    before it is used; rows are taken most-consistent first.
-
-    Health (docs/design.md, "Estimator health"): ``predict`` does not integrate a sample whose
-    acceleration exceeds its gate and adds the velocity change it claimed to the covariance
-    instead; ``problem`` says why the state is implausible (not finite, faster than the rover
-    can move, a bias no accelerometer has, a covariance not positive definite), or None.
-
-    Args:
-        accel_noise: m/s^2 per sample, 1 sigma (white noise of f, attitude error times g).
-        bias_walk: m/s^2/sqrt(s). initial_speed_sigma: m/s (large: at start-up nothing says
-            whether the rover moves, so the first wheel rows set the velocity).
-            initial_bias_sigma: m/s^2.
-    """
-
-    def __init__(self, accel_noise: float = 0.05, bias_walk: float = 2e-4,
-                 initial_speed_sigma: float = 0.5, initial_bias_sigma: float = 0.03):
-        self.accel_noise = float(accel_noise)
-        self.bias_walk = float(bias_walk)
-        self.initial_speed_sigma = float(initial_speed_sigma)
-        self.initial_bias_sigma = float(initial_bias_sigma)
-        self.reset()
-
-    def reset(self, velocity=None):
-        """Start again at ``velocity`` (world, m/s; default at rest) with the initial
-        uncertainties."""
-        self.x = np.zeros(6)
-        if velocity is not None:
-            self.x[:3] = _vector('velocity', velocity, 3)
-        self.P = np.diag([self.initial_speed_sigma ** 2] * 3 + [self.initial_bias_sigma ** 2] * 3)
-        self._F = np.eye(6)
-
-    @property
-    def velocity(self) -> np.ndarray:
-        """World-frame velocity of the base_link origin, m/s."""
-        return self.x[:3].copy()
-
-    @property
-    def bias(self) -> np.ndarray:
-        """Accelerometer bias estimate, body frame, m/s^2."""
-        return self.x[3:].copy()
-
-    @property
-    def speed_sigma(self) -> float:
-        """1-sigma of the velocity estimate (largest axis), m/s."""
-        P = self.P
-        return math.sqrt(max(P[0, 0], P[1, 1], P[2, 2], 0.0))
-
-    def predict(self, dt: float, rotation: np.ndarray, specific_force,
-                accel_gate: float = math.inf) -> bool:
-        """Propagate by ``dt`` s with the IMU's specific force (body, m/s^2).
-
-        ``P <- F P F' + Qd`` with ``F = [[I, -R dt], [0, I]]`` (velocity driven by the bias).
-        Innovation gate: a sample whose acceleration ``|R (f - b) + g|`` exceeds ``accel_gate``
-        (m/s^2; what the motors can do, ``PhysicalBounds.acceleration``) is an impact or a
-        glitch, and either way what it says about the velocity is not to be trusted: it is not
-        integrated, and the velocity change it claimed, ``(|a| dt)^2``, goes into each velocity
-        variance instead, so the wheels decide. Returns whether the sample was gated.
-        """
-        if dt <= 0.0:
-            return False
-        f = _vector('specific_force', specific_force, 3)
-        R = np.asarray(rotation, dtype=float)
-        acc = R @ (f - self.x[3:])
-        acc[2] -= GRAVITY
-        a2 = float(acc @ acc)
-        gated = not a2 <= accel_gate * accel_gate
-        if not gated:
-            self.x[:3] += acc * dt
-        F = self._F
-        F[:3, 3:] = R * -dt
-        P = F @ self.P @ F.T
-        q_v = (self.accel_noise * dt) ** 2 + (a2 * dt * dt if gated else 0.0)
-        q_b = self.bias_walk ** 2 * dt
-        P[_DIAG6, _DIAG6] += q_v, q_v, q_v, q_b, q_b, q_b
-        self.P = P
-        return gated
-
-    def problem(self, speed_limit: float, bias_limit: float = BIAS_LIMIT) -> Optional[str]:
-        """Why the state is implausible, or None: velocity and bias finite, speed at most
-        ``speed_limit`` (m/s, ``PhysicalBounds.speed``), bias at most ``bias_limit`` (m/s^2),
-        covariance finite, symmetric and positive definite."""
-        x, P = self.x, self.P
-        if not (math.isfinite(float(x.sum())) and math.isfinite(float(P.sum()))):
-            return 'velocity estimate or its covariance not finite'
-        speed = math.sqrt(float(x[:3] @ x[:3]))
-        if speed > speed_limit:
-            return (f'estimated speed {speed:.3g} m/s beyond the {speed_limit:.3g} m/s the rover '
-                    'can move at')
-        bias = math.sqrt(float(x[3:] @ x[3:]))
-        if bias > bias_limit:
-            return (f'estimated accelerometer bias {bias:.3g} m/s^2 beyond the plausible '
-                    f'{bias_limit:g} m/s^2')
-        try:
-            np.linalg.cholesky(P)
-        except np.linalg.LinAlgError:
-            return 'velocity covariance not positive definite'
-        return None
-
-    def update(self, H, y, var, gate: float = 9.0, sides=None) -> np.ndarray:
-        """Sequential gated scalar updates ``H[k] . v = y[k]`` (variance var[k], m^2/s^2).
-
-        A row is refused when its innovation ``nu`` fails the chi-square ``gate``; with
-        ``sides[k] = +1`` (or -1) only a positive (negative) outlier is refused and one of the
-        other sign is always taken (a wheel can only slip the way its torque pushes it, so an
-        innovation the other way says the estimate, not the wheel, is off). Rows are taken
-        most-consistent first. Returns the (m,) mask of rows accepted.
-
-        How it is computed. Every row observes the velocity only (``h = (h_v, 0)``), so after
-        any number of scalar updates the covariance is ``P = P0 - C A C'`` with ``C = P0[:, :3]``
-        (6x3, the prior's velocity columns) and ``A`` a symmetric 3x3; by induction, with
-        ``b = P0_vv h_v``, ``u = h_v - A b``: ``P h' = C u``, ``s = h P h' + var = b . u + var``,
-        ``x += C u nu / s`` and ``A += u u' / s``. So the sequential loop (gates included) runs
-        in three dimensions on plain floats, and the 6x6 covariance is formed once: exactly the
-        sequential Kalman update, without a 6x6 product per row.
-        """
-        H = np.atleast_2d(np.asarray(H, dtype=float))
-        y = np.asarray(y, dtype=float).reshape(-1)
-        var = np.asarray(var, dtype=float).reshape(-1)
-        m = len(y)
-        sides = np.zeros(m) if sides is None else np.asarray(sides, dtype=float).reshape(-1)
-        accepted = np.zeros(m, dtype=bool)
-        if m == 0:
-            return accepted
-        P = self.P
-        (p00, p01, p02), (_, p11, p12), (_, _, p22) = P[:3, :3].tolist()
-        x0, x1, x2 = self.x[:3].tolist()
-        order = np.argsort(np.abs(y - H @ self.x[:3])).tolist()
-        rows, yl, varl, sidel = H.tolist(), y.tolist(), var.tolist(), sides.tolist()
-        a00 = a01 = a02 = a11 = a12 = a22 = 0.0     # A
-        w0 = w1 = w2 = 0.0                           # x - x0 = C w
-        for k in order:
-            h0, h1, h2 = rows[k]
-            b0 = p00 * h0 + p01 * h1 + p02 * h2
-            b1 = p01 * h0 + p11 * h1 + p12 * h2
-            b2 = p02 * h0 + p12 * h1 + p22 * h2
-            u0 = h0 - (a00 * b0 + a01 * b1 + a02 * b2)
-            u1 = h1 - (a01 * b0 + a11 * b1 + a12 * b2)
-            u2 = h2 - (a02 * b0 + a12 * b1 + a22 * b2)
-            s = b0 * u0 + b1 * u1 + b2 * u2 + varl[k]
-            nu = yl[k] - (h0 * x0 + h1 * x1 + h2 * x2)
-            if not (s > 0 and math.isfinite(nu)):
-                continue
-            if nu * nu > gate * s and sidel[k] * nu >= 0.0:
-                continue
-            g = nu / s
-            x0 += (p00 * u0 + p01 * u1 + p02 * u2) * g
-            x1 += (p01 * u0 + p11 * u1 + p12 * u2) * g
-            x2 += (p02 * u0 + p12 * u1 + p22 * u2) * g
-            w0 += u0 * g
-            w1 += u1 * g
-            w2 += u2 * g
-            a00 += u0 * u0 / s
-            a01 += u0 * u1 / s
-            a02 += u0 * u2 / s
-            a11 += u1 * u1 / s
-            a12 += u1 * u2 / s
-            a22 += u2 * u2 / s
-            accepted[k] = True
-        if accepted.any():
-            C = P[:, :3]
-            A = np.array([[a00, a01, a02], [a01, a11, a12], [a02, a12, a22]])
-            self.x += C @ np.array([w0, w1, w2])
-            P = P - C @ A @ C.T
-        self.P = 0.5 * (P + P.T)
-        return accepted
-
-
-# --------------------------------------------------------------------------------------------
 # The whole controller
 # --------------------------------------------------------------------------------------------
 
@@ -1085,7 +907,8 @@ class TractionOutput:
     travelling speed, m/s. rim_speed: r omega, m/s. limited: +1 / -1 / 0 (driving limiter,
     braking limiter, speed PI in charge). saturated: the request exceeded the limit.
     trusted: the wheel's rolling constraint corrected the velocity estimate this tick.
-    body_velocity: (3,) base_link origin velocity in base_link, m/s; velocity_sigma: m/s.
+    body_velocity: (3,) base_link origin velocity in base_link, m/s; velocity_sigma: m/s (its
+    largest axis); velocity_covariance: (3, 3) m^2/s^2 in base_link.
     dt: s since the previous tick. brake: why the wheels are to be braked this tick ('' to
     drive on ``torque``; else ``supervise``'s kind: 'estimate', 'input' or 'idle', with the
     text in brake_reason; torque is then zero). settling: the velocity estimate is being
@@ -1105,6 +928,7 @@ class TractionOutput:
     brake: str = ''
     brake_reason: str = ''
     settling: bool = False
+    velocity_covariance: Optional[np.ndarray] = None
 
 
 def supervise(setpoints, settling: bool, hold: Optional[str] = None,
@@ -1359,7 +1183,8 @@ class TractionController:
         return TractionOutput(torque=torque, slip=slip, ground_speed=ground, rim_speed=rim,
                               limited=limited, saturated=saturated, trusted=trusted,
                               body_velocity=v_body, velocity_sigma=sigma, dt=dt, brake=brake,
-                              brake_reason=reason, settling=self.settling)
+                              brake_reason=reason, settling=self.settling,
+                              velocity_covariance=rot.T @ est.P[:3, :3] @ rot)
 
     def _model_slip(self, rim: np.ndarray, load) -> np.ndarray:
         """The slip each wheel's traction torque makes on the assumed ground (docs/design.md,

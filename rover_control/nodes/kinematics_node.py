@@ -16,16 +16,21 @@ A thin wrapper of ``rover_control.control.kinematics`` (seed 002 sections 4-5). 
 3. forward kinematics (stacked wheel Jacobians, fused with the gyro, a spinning or sliding
    wheel down-weighted and named in the diagnostics) + 3D odometry with the IMU attitude ->
    ``odom`` (nav_msgs/Odometry, ``odom_frame_id`` -> ``base_frame_id``, twist in the
-   base frame, covariances from the FK residual and the noise parameters).
+   base frame). Its linear velocity is the traction controller's ``body_velocity`` estimate
+   when one is fresh (``velocity_source``, ``velocity_timeout``; the diagnostics' ``velocity``
+   says which), else the FK's; covariances from the estimate's, or from the FK residual and
+   the noise parameters.
 
 Inputs: ``cmd_vel`` (geometry_msgs/TwistStamped, or Twist when the read-only
 ``use_stamped_cmd_vel`` is false; only linear.x and angular.z are used, other components are
 counted in the diagnostics), ``joint_states``, ``imu`` (attitude and gyro; without it the
 kinematics assume a level body and a diagnostic says so) and, optionally, ``contact_angles``
 (position = angle, velocity = 1 when observed; unobserved wheels fall back to the ground
-parallel to the body). ``imu`` and ``contact_angles`` older than ``input_timeout`` are not
-used. Ages are measured on the ``joint_states`` stamps (the time of the data), so the node
-behaves the same with sim time, wall time, or unstamped inputs.
+parallel to the body) and ``body_velocity`` (geometry_msgs/TwistWithCovarianceStamped in the
+base frame, ``rover_control.ros.velocity_msgs``; checked: frame, finite, the rover's speed, a
+valid covariance, stamps in order). ``imu`` and ``contact_angles`` older than
+``input_timeout`` are not used. Ages are measured on the ``joint_states`` stamps (the time of
+the data), so the node behaves the same with sim time, wall time, or unstamped inputs.
 
 Bad ``joint_states`` (a missing joint, NaN, wrong lengths): the diagnostic names the joints,
 the last good ``wheel_setpoints`` / ``steering_cmd`` are re-sent with the new stamp, and if that
@@ -45,7 +50,7 @@ from __future__ import annotations
 import math
 import time
 
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import Twist, TwistStamped, TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry as OdometryMsg
 import numpy as np
 from rclpy.node import Node
@@ -54,12 +59,14 @@ from sensor_msgs.msg import Imu, JointState
 from rover_control.control.kinematics import (CommandLimits, CommandShaper, FKNoise,
                                               KinematicsError, Odometry, RoverKinematics,
                                               steering_settled)
+from rover_control.estimation.body_velocity import BodyVelocity
 from rover_control.model.description import DEFAULT_VEHICLE, load_rover
 from rover_control.model.plausibility import ImuCheck, PhysicalBounds, StampOrder, Timeline
 from rover_control.model.settings import from_values, params_of
 from rover_control.ros.node_common import (accepted_contact_angles, Diagnostics, ERROR,
                                            imu_values, OK, Param, ParamSet, run, stamp_seconds,
                                            WARN)
+from rover_control.ros.velocity_msgs import read_body_velocity, VelocityMsgError
 from rover_control.ros.wheel_msgs import read_joint_state, wheel_array, WheelArrayError
 
 
@@ -139,6 +146,8 @@ class KinematicsNode(Node):
         self._timeline = Timeline('joint_states')
         self._imu_check = ImuCheck(bounds)
         self._contact_order = StampOrder('contact_angles')
+        self._velocity_order = StampOrder('body_velocity')
+        self._speed_limit = bounds.speed
         self._cmd_order = StampOrder('cmd_vel', ahead=math.inf)   # users' clocks may differ
         self.shaper = CommandShaper(limits_from(v))
         self._params_seen = self.params.version
@@ -157,10 +166,13 @@ class KinematicsNode(Node):
         self.create_subscription(JointState, 'joint_states', self._on_joints, 1)
         self.create_subscription(Imu, 'imu', self._on_imu, 1)
         self.create_subscription(JointState, 'contact_angles', self._on_contact_angles, 1)
+        self.create_subscription(TwistWithCovarianceStamped, 'body_velocity',
+                                 self._on_body_velocity, 1)
 
         self._data_time = None        # latest joint_states stamp seen (s): the node's "now"
         self._imu = None              # (arrival data time, rotation quaternion or None, gyro)
         self._contact = None          # (arrival data time, angles with NaN where unobserved)
+        self._velocity = None         # the latest accepted body_velocity (BodyVelocity)
         self._last_good = None        # (rates, steering) of the last good cycle
         self._last_good_time = None
         self._extra_components = 0
@@ -217,6 +229,20 @@ class KinematicsNode(Node):
             return
         self._contact = (self._now(), angles, int(np.isfinite(angles).sum()))
 
+    def _on_body_velocity(self, msg: TwistWithCovarianceStamped):
+        try:
+            linear, cov = read_body_velocity(msg, self.params.values.base_frame_id,
+                                             self._speed_limit)
+        except VelocityMsgError as exc:
+            self.diag.reject('body_velocity', str(exc))
+            return
+        stamp = stamp_seconds(msg.header.stamp)
+        reason = self._velocity_order.check(stamp, self._data_time)
+        if reason:
+            self.diag.reject('body_velocity', reason)
+            return
+        self._velocity = BodyVelocity(stamp, linear, cov)
+
     # -- the cycle ----------------------------------------------------------------------------
     def _on_joints(self, msg: JointState):
         wall0 = time.perf_counter()
@@ -229,9 +255,10 @@ class KinematicsNode(Node):
             self.get_logger().warning(f'{why}: odometry and command reset')
             self.odom.reset()
             self.shaper = CommandShaper(limits_from(self.params.values))
-            self._imu = self._contact = None
+            self._imu = self._contact = self._velocity = None
             self._imu_check.reset()
             self._contact_order.reset()
+            self._velocity_order.reset()
             self._cmd_order.reset()
         self._data_time = t
         v = self.params.values
@@ -240,6 +267,8 @@ class KinematicsNode(Node):
             self.shaper.set_limits(limits_from(v))
             self.odom.orientation_noise = v.orientation_noise
             self.odom.residual_correlation_time = v.residual_correlation_time
+            self.odom.velocity_source = v.velocity_source
+            self.odom.velocity_timeout = v.velocity_timeout
             self._noise = from_values(FKNoise, v)
         try:
             data = read_joint_state(msg, self.needed, ('position', 'velocity'),
@@ -272,7 +301,7 @@ class KinematicsNode(Node):
         self._last_good = (rates.copy(), ik.steering.copy())
         self._last_good_time = t
 
-        state = self.odom.update(t, fk, attitude=attitude)
+        state = self.odom.update(t, fk, attitude=attitude, velocity=self._velocity)
         self.pub_odom.publish(odometry_msg(state, msg.header.stamp, v.odom_frame_id,
                                            v.base_frame_id))
         self._cycles += 1
@@ -349,7 +378,7 @@ class KinematicsNode(Node):
                          speed_scale=ik.speed_scale, fk_residual_rms=fk.residual_rms,
                          fk_chi2_dof=fk.chi2_dof,
                          fk_outlier_wheels=','.join(outliers) or 'none',
-                         odom_distance=state.distance,
+                         odom_distance=state.distance, velocity=self.odom.source,
                          imu=imu_state, contact_angles=ca_state,
                          cmd_vel_ignored_components=self._extra_components,
                          cycle_ms=self._cycle_ms)

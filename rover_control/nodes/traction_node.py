@@ -34,6 +34,10 @@ Outputs, at the joint_states rate:
   supervisor brakes.
 * ``slip`` (JointState, wheel names): position = slip ratio S, velocity = the wheel's estimated
   ground speed m/s, effort = r * omega m/s.
+* ``body_velocity`` (geometry_msgs/TwistWithCovarianceStamped, ``base_frame_id``; the format is
+  ``rover_control.ros.velocity_msgs``): the velocity filter's estimate with its covariance,
+  stamped with the state it answers, for the kinematics node's odometry; only while the
+  estimate is verified (not while it settles after a start or a reset).
 * ``diagnostics``: mode, which wheels the slip limiters hold, saturation, the velocity estimate
   and its sigma, the wheels trusted by the filter, input states, cycle time. The key/values
   are refreshed every ``DIAG_EVERY`` ticks (the status is published at 1 Hz) and at once when
@@ -84,6 +88,7 @@ import math
 import time
 
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -98,6 +103,7 @@ from rover_control.model.plausibility import (GRAVITY, ImuCheck, PhysicalBounds,
 from rover_control.model.settings import from_values, params_of
 from rover_control.ros.node_common import (Diagnostics, ERROR, imu_values, OK, Param, ParamSet,
                                            REALTIME_PRIORITY, run, stamp_seconds, WARN)
+from rover_control.ros.velocity_msgs import body_velocity_msg, imu_angular_covariance
 from rover_control.ros.wheel_msgs import (observed_contact_angles, read_joint_state,
                                           read_wheel_array, wheel_array, WheelArrayError)
 
@@ -113,7 +119,10 @@ PARAMS = [
     Param('vehicle', DEFAULT_VEHICLE, 'vehicle description: a file name in config/vehicles/ '
           '(without .yaml) or a path to one', read_only=True),
     Param('compare_odom', False, 'subscribe to odom and report its forward speed minus the '
-          "filter's in diagnostics (read at start)", read_only=True),
+          "filter's in diagnostics (read at start; zero while the odometry integrates this "
+          "node's body_velocity)", read_only=True),
+    Param('base_frame_id', 'base_link', 'frame of the body_velocity estimate (the rover body)',
+          read_only=True),
     REALTIME_PRIORITY,
     # torque_limit's range: the default vehicle's motor limit here (the docs); the node's own
     # vehicle's when it declares it
@@ -165,6 +174,7 @@ class TractionNode(Node):
 
         self.pub_cmd = self.create_publisher(JointState, 'wheel_torque_cmd', 10)
         self.pub_slip = self.create_publisher(JointState, 'slip', 10)
+        self.pub_velocity = self.create_publisher(TwistWithCovarianceStamped, 'body_velocity', 10)
         self.diag = Diagnostics(self)
         # joint_states and imu first: the executor runs the ready callbacks in the order the
         # subscriptions were made, so the tick (on the second of the two) comes before the
@@ -191,6 +201,7 @@ class TractionNode(Node):
         self._ff = None            # (data time, ((n,) N m, (n,) N predicted normal forces))
         self._odom = None          # (data time, forward speed m/s)
         self._imu_stamp = None     # stamp of the latest imu, s
+        self._gyro_cov = None      # (3, 3) rad^2/s^2 the latest imu gives its gyro, or None
         self._pending = None       # a joint_states waiting for the imu of its own period
         self._pending_t = 0.0
         self._pending_wall = 0.0
@@ -285,6 +296,7 @@ class TractionNode(Node):
             self._reject('imu', reason)
             return
         self._imu = (self._now(), ImuReading(np.array(quat), np.array(gyro), np.array(accel)))
+        self._gyro_cov = imu_angular_covariance(msg)
         self._imu_stamp = stamp
         if self._pending is not None and self._imu_stamp >= self._pending_t - 1e-9:
             self._flush_pending()
@@ -416,6 +428,10 @@ class TractionNode(Node):
         slip.velocity = out.ground_speed.tolist()
         slip.effort = out.rim_speed.tolist()
         self.pub_slip.publish(slip)
+        if not out.settling:
+            self.pub_velocity.publish(body_velocity_msg(
+                msg.header.stamp, v.base_frame_id, out.body_velocity, out.velocity_covariance,
+                imu.angular_velocity, self._gyro_cov))
         if out.brake in ('estimate', 'input') and out.brake != self._braking:
             self.get_logger().warning(f'braking at {t:.3f} s: {out.brake_reason}')
         self._braking = out.brake
