@@ -4,7 +4,8 @@
 kinematics calls per second (with a baseline measured side by side: ``model.link_poses`` calls
 per second, so the ratio is comparable across loaded machines), and the odometry error against
 ``RoverPlant.base_state()`` as % of distance travelled on flat ground (a 2 m square) and on a
-rough course, with the heading drift in degrees per metre.
+rough course, with the heading drift in degrees per metre; and the full stack's odometry on
+courses where the wheels' kinematics fail (``stack_odometry``).
 
 The rover is driven in-process (no ROS): the kinematics' IK turns (v, w) into wheel rates and
 steering, a minimal per-wheel PI loop (wheel rate -> torque; a stand-in for the traction
@@ -17,6 +18,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+from pathlib import Path
+import tempfile
 import time
 from typing import Optional, Sequence
 
@@ -39,6 +42,13 @@ BSPLINE_TERRAINS = ('saddle', 'valley_ridge', 'random_patch')
 BSPLINE_START_Y = -0.3
 GOAL_TERRAIN_PCT = 5.0
 GOAL_MODEL_DEG = 1.0        # the 3D model's roll and pitch RMS against the plant's
+# The full stack's odometry (stack_odometry): course (a wheel-diameter step, {d}; 3D hills; the
+# rough patch) and friction
+STACK_COURSES = {'step': ('flat:0.5,step:{d},flat:1.0', 0.75),
+                 'hills': ('flat:0.5,hills:3:0.08:0.6:7:10,flat:0.5', 0.7),
+                 'rough': (ROUGH_COURSE, 0.8)}
+STACK_CONTROLLERS = {'speed_pi': ('speed_pi', False), 'lq+ff': ('lq', True)}
+GOAL_STACK_PCT = 2.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -343,6 +353,9 @@ def add_arguments(parser):
                         help='B-spline terrains (config/terrains/) to drive the S-curve over, '
                         'comma separated; "" for none')
     parser.add_argument('--quick', action='store_true', help='shorter runs (a smoke test)')
+    parser.add_argument('--stack-courses', default=','.join(STACK_COURSES),
+                        help="the full stack's odometry on these courses (comma-separated, of "
+                        f"{', '.join(STACK_COURSES)}; '' for none)")
 
 
 def s_curve(v: float = 0.1, radius: float = 1.5, scale: float = 1.0) -> list:
@@ -437,6 +450,33 @@ def _figures(prefix: str, r: DriveResult) -> dict:
                 r.alt_heading_drift_deg_per_m}
 
 
+def stack_odometry(vehicle: str, courses: Sequence[str], speed: float = 0.055,
+                   progress=print) -> list:
+    """The five nodes lock-stepped in one process (``rover_scenario --transport inprocess``) on
+    each of ``courses`` (keys of STACK_COURSES), with both controllers, the odometry from the
+    traction controller's body_velocity (``velocity_source`` 'estimate', the default) and from
+    the wheels alone ('wheels'), side by side. Rows: (course, controller, {source: summary})."""
+    from rover_control.tools.scenario import run_scenario, Scenario
+    model = load_rover(vehicle)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix='rover_bench_kinematics_') as out:
+        for name in courses:
+            course, friction = STACK_COURSES[name]
+            course = course.format(d=f'{2.0 * model.wheel_radius:g}')
+            for label, (mode, ff) in STACK_CONTROLLERS.items():
+                runs = {}
+                for source in ('estimate', 'wheels'):
+                    progress(f'stack odometry: {name}, {label}, velocity from the {source}')
+                    sc = Scenario(name=f'{name}_{mode}_{source}', course=course,
+                                  friction=friction, mode=mode, feedforward=ff, speed=speed,
+                                  vehicle=vehicle, transport='inprocess',
+                                  params={'kinematics': {'velocity_source': source}})
+                    runs[source] = run_scenario(sc, Path(out), outputs=False)
+                    runs[source].pop('table', None)
+                rows.append((name, course, label, runs))
+    return rows
+
+
 def run(args) -> tuple:
     model = load_rover(args.rover)
     kin = RoverKinematics(model)
@@ -492,6 +532,16 @@ def run(args) -> tuple:
                     'goal_flat_pct': GOAL_FLAT_PCT, 'goal_rough_pct': GOAL_ROUGH_PCT,
                     'flat_goal_met': flat.error_pct <= GOAL_FLAT_PCT,
                     'rough_goal_met': rough.error_pct <= GOAL_ROUGH_PCT})
+    stack_rows = stack_odometry(args.rover, [c for c in args.stack_courses.split(',') if c])
+    for name, course, label, runs in stack_rows:
+        for source, summary in runs.items():
+            key = f'stack_{name}_{label.replace("+", "_")}_{source}'
+            figures[f'{key}_odometry_error_pct'] = summary['odometry_error_pct']
+            figures[f'{key}_outcome'] = summary['outcome']
+            figures[f'{key}_contact_angle_rms_deg'] = summary['contact_angle_rms_deg']
+    if stack_rows:
+        figures['stack_goal_met'] = all(runs['estimate']['odometry_error_pct'] <= GOAL_STACK_PCT
+                                        for _, _, _, runs in stack_rows)
     alt = flat.alt_heading_source
     lines = [f'IK {figures["ik_calls_per_s"]:.0f} calls/s, FK {figures["fk_calls_per_s"]:.0f} '
              f'calls/s (baseline model.link_poses {figures["link_poses_calls_per_s"]:.0f}/s: '
@@ -525,6 +575,21 @@ def run(args) -> tuple:
                      f'({met[figures["model_goal_met"]]}); an RK4 step costs '
                      f'{per_step / baseline:.0f} bare model.link_poses calls ({baseline:.0f} us '
                      'each in this run)')
+    if stack_rows:
+        lines.append('full stack (five nodes, in-process, 0.055 m/s): odometry error, % of '
+                     'distance, velocity from the estimate [from the wheels alone]')
+        lines.append(f'{"course":8s} {"controller":10s} {"outcome":>8s} {"odom %":>7s} '
+                     f'{"[wheels %]":>10s} {"dist m":>7s}')
+        for name, course, label, runs in stack_rows:
+            e, w = runs['estimate'], runs['wheels']
+            lines.append(f'{name:8s} {label:10s} {e["outcome"]:>8s} '
+                         f'{e["odometry_error_pct"]:7.2f} {w["odometry_error_pct"]:10.2f} '
+                         f'{e["distance_m"]:7.2f}')
+        named = [f'{name} {course}' for name, course, label, _ in stack_rows
+                 if label == 'speed_pi']
+        lines.append('courses: ' + '; '.join(named))
+        lines.append(f'goal: full stack <= {GOAL_STACK_PCT:g}% on every course '
+                     f'({met[figures["stack_goal_met"]]})')
     lines.append(f'goals: flat <= {GOAL_FLAT_PCT:g}% ({met[figures["flat_goal_met"]]}), '
                  f'rough <= {GOAL_ROUGH_PCT:g}% ({met[figures["rough_goal_met"]]})'
                  + (f', B-spline terrains <= {GOAL_TERRAIN_PCT:g}% '
