@@ -22,10 +22,12 @@ Inputs:
   normal forces are the load shares its integral's body demand is distributed by; otherwise
   ignored (diagnostics say so).
 * ``odom`` (nav_msgs/Odometry), only with ``compare_odom`` (default off: every subscription
-  costs the executor about 0.35 ms of CPU per message): the kinematics node's odometry, which
-  trusts every wheel. Not used for control (its twist cannot reject a single slipping wheel,
-  and it is built from the same encoders); its forward speed is compared with the filter's in
-  the diagnostics (``odom_speed_minus_estimate``), which is the slip-induced odometry error.
+  costs the executor about 0.35 ms of CPU per message): the kinematics node's odometry. Not
+  used for control; its forward speed is compared with the filter's in the diagnostics
+  (``odom_speed_minus_estimate``). With the kinematics node's ``velocity_source: wheels`` its
+  twist is the wheels' FK, which trusts every wheel, and the difference is the slip-induced
+  odometry error; with the default (``estimate``) its twist is this node's own
+  ``body_velocity`` and the difference is zero.
 
 Outputs, at the joint_states rate:
 

@@ -1,6 +1,6 @@
 """Contact-angle estimation against pybullet truth: closed form vs filter over a fixed course.
 
-The rover drives a course with a step, a ditch, a rough patch and a slope at 0.05 m/s (a
+The rover drives a course with a step, a ditch, a rough patch, a slope and 3D hills at 0.05 m/s (a
 minimal per-wheel PI speed loop, wheel rate -> torque, every wheel at v / r: the real traction
 controller lives elsewhere) with the plant's encoder and IMU noise on. The estimator sees only
 ``plant.joint_state()`` and ``plant.imu()``; truth is ``plant.contacts().angle``. Both the
@@ -26,9 +26,10 @@ SPEED = 0.05        # m/s, the issue's benchmark speed
 PERIOD = 0.01       # s, control / estimation period (the plant node's default 100 Hz)
 # feature spacing: the 0.52 m wheelbase plus a wheel clears one feature before the next
 COURSE = ('flat:0.35,step:0.06,flat:0.75,ditch:0.032:0.073,flat:0.75,'
-          'rough:1.2:0.03:0.3:3,flat:0.7,slope:20:1.5')
+          'rough:1.2:0.03:0.3:3,flat:0.7,slope:20:1.5,flat:0.7,hills:3:0.08:0.6:7:10')
+# base_link x ranges (m) in which each feature is crossed (the hills: 6.02-9.02 m of course)
 SEGMENTS = (('step', 0.0, 1.05), ('ditch', 1.05, 1.90), ('rough', 1.90, 3.15),
-            ('slope', 3.15, 4.20))   # base_link x ranges (m) in which each feature is crossed
+            ('slope', 3.15, 4.20), ('hills', 5.72, 9.32))
 
 
 class WheelSpeedLoop:
@@ -124,7 +125,7 @@ def add_arguments(parser):
     parser.add_argument('--course', default=COURSE, help='terrain course string')
     parser.add_argument('--speed', type=float, default=SPEED, help='m/s')
     parser.add_argument('--period', type=float, default=PERIOD, help='estimation period, s')
-    parser.add_argument('--duration', type=float, default=90.0, help='longest drive, s')
+    parser.add_argument('--duration', type=float, default=220.0, help='longest drive, s')
     parser.add_argument('--seed', type=int, default=0, help='sensor noise seed')
     parser.add_argument('--friction', type=float, default=0.8, help='wheel-ground mu')
 
@@ -146,6 +147,9 @@ def run(args):
     rows, figures = [], {}
     x = log['x']
     segs = [(name, (x >= lo) & (x < hi)) for name, lo, hi in SEGMENTS]
+    # 'planar': the course up to the slope (step, ditch, rough, slope: no lateral slope), the
+    # course of the first goals; 'all': the whole drive
+    segs.append(('planar', x < SEGMENTS[3][2]))
     segs.append(('all', np.ones(len(x), dtype=bool)))
     for name, rows_mask in segs:
         valid = log['in_contact'] & rows_mask[:, None]
@@ -165,9 +169,16 @@ def run(args):
             f'{"segment":7s} {"estimator":12s} {"rms_obs":>8s} {"worst":>8s} {"obs%":>7s} '
             f'{"rms_all":>8s} {"samples":>8s}')
     all_kf, rough_kf = figures['all.filter'], figures['rough.filter']
-    goals = {'rms_observed_le_2deg': all_kf['rms_observed_deg'] <= 2.0,
+    planar_kf = figures['planar.filter']
+    step_kf, hills_kf = figures['step.filter'], figures['hills.filter']
+    goals = {'planar_rms_observed_le_2deg': planar_kf['rms_observed_deg'] <= 2.0,
              'rough_observed_ge_80pct': rough_kf['observed_fraction'] >= 0.8,
-             'worst_observed_le_10deg': all_kf['worst_observed_deg'] <= 10.0}
+             'planar_worst_observed_le_10deg': planar_kf['worst_observed_deg'] <= 10.0,
+             # every in-contact sample, observed or not (issue 21)
+             'rms_all_le_2deg': all_kf['rms_all_deg'] <= 2.0,
+             'step_rms_all_le_2deg': step_kf['rms_all_deg'] <= 2.0,
+             'hills_rms_all_le_2_5deg': hills_kf['rms_all_deg'] <= 2.5,
+             'observed_ge_90pct': all_kf['observed_fraction'] >= 0.9}
     figures['goals_met'] = goals
     rows.append('goals (filter): ' + ', '.join(f'{k} {"met" if ok else "NOT met"}'
                                                for k, ok in goals.items()))
