@@ -1,20 +1,22 @@
 """Volleys of bad messages on every input topic, and what the rover does afterwards.
 
-The five nodes run as processes in real time on a long flat course; this process drives them
-at 0.08 m/s with ``cmd_vel``. Per input topic (the controllers' ``imu``, ``joint_states``,
-``wheel_setpoints``, ``contact_angles``, ``wheel_torque_feedforward``, ``cmd_vel``, and the
-plant's ``wheel_torque_cmd`` and ``steering_cmd``), three times: while driving, a volley of
-400 bad messages in 0.2 s (2 kHz): impossible values (NaN, inf, zero quaternions, 1e12, wrong
-lengths, unknown or duplicate names, zero stamps) mixed with plausible-looking wrong ones (a
-non-unit quaternion, 50 m/s^2 of acceleration, a joint rate of 100 rad/s, a torque just beyond
-the motor limit, a stamp from the past or from the future); then 3 s of the good command. Then
-a last volley and 20 s with no command. Asserted on the rover's ground truth
-(``ground_truth/odom``, sim time), event-driven with generous deadlines:
+The five nodes run as processes in real time on a long flat course; this process drives them at
+0.08 m/s with ``cmd_vel``. Per input topic (the controllers' ``imu``, ``joint_states``,
+``wheel_setpoints``, ``contact_angles``, ``wheel_torque_feedforward``, ``cmd_vel``,
+``body_velocity``, and the plant's ``wheel_torque_cmd`` and ``steering_cmd``), three times:
+while driving, a volley of 400 bad messages in 0.2 s (2 kHz): impossible values (NaN, inf, zero
+quaternions, 1e12, wrong lengths, unknown or duplicate names, zero stamps) mixed with
+plausible-looking wrong ones (a non-unit quaternion, 50 m/s^2 of acceleration, a joint rate of
+100 rad/s, a torque just beyond the motor limit, a stamp from the past or from the future);
+then 3 s of the good command. Then a last volley and 10 s with no command. Asserted on the
+rover's ground truth (``ground_truth/odom``, sim time), event-driven with generous deadlines:
 
-* after each volley the rover drives 0.24 m +- 20 % in the 3 s, and is back to tracking (its
-  speed, over every 0.25 s, within 20 % of the command) within 2 s of the volley's end (the
-  window is the 2 s recovery bound and 1 s of tracking after it: issue 22's trial used 5 s);
-* idle, it moves at most 5 mm in 20 s (counted from 1 s after the last command: the
+* after each volley the rover is back to tracking (its speed, over every 0.25 s, within 20 %
+  of the command) within 2 s of the volley's end, and in the 3 s it drives at most 20 % more
+  than the 0.24 m commanded (no runaway) and at least what tracking from the 2 s bound on
+  gives (0.8 x 0.08 m/s x 1 s); the window is the 2 s recovery bound and 1 s of tracking
+  after it (issue 22's trial used 5 s);
+* idle, it moves at most 2.5 mm in 10 s (counted from 1 s after the last command: the
   kinematics keeps a command for its cmd_timeout, 0.5 s, then ramps it down);
 * no torque above the motor limit, commanded (``wheel_torque_cmd`` from the controller) or
   applied (the wheel efforts in ``joint_states``);
@@ -38,7 +40,7 @@ import os
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import TwistStamped
+from geometry_msgs.msg import TwistStamped, TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -60,10 +62,13 @@ LIMIT = MODEL.wheel_torque_limit          # N m
 SPEED = 0.08                              # m/s, the good command
 WINDOW = 3.0                              # s of the good command after each volley
 RECOVERY = 2.0                            # s
-IDLE = 20.0                               # s without a command
-IDLE_TRAVEL = 0.005                       # m
+IDLE = 10.0                               # s without a command
+IDLE_TRAVEL = 0.0025                      # m
 VOLLEY = 400                              # messages, at 2 kHz
 MARK = 'fault_volley'                     # frame_id of this test's own messages
+# body_velocity is checked for its frame: this test's own carry this instead, as the variance of
+# the angular z rate (a part of the message the kinematics node does not read)
+VELOCITY_MARK = -7.0
 # which nodes subscribe to each topic, and the diagnostics key their rejections count under
 SUBSCRIBERS = {
     'imu': {'traction_controller': 'imu', 'kinematics': 'imu',
@@ -75,12 +80,14 @@ SUBSCRIBERS = {
                        'kinematics': 'contact_angles', 'torque_optimizer': 'contact_angles'},
     'wheel_torque_feedforward': {'traction_controller': 'wheel_torque_feedforward'},
     'cmd_vel': {'kinematics': 'cmd_vel'},
+    'body_velocity': {'kinematics': 'body_velocity'},
     'wheel_torque_cmd': {'plant': 'wheel_torque_cmd'},
     'steering_cmd': {'plant': 'steering_cmd'},
 }
 OUTPUTS = {'wheel_torque_cmd': JointState, 'wheel_setpoints': JointState,
            'steering_cmd': JointState, 'odom': Odometry, 'contact_angles': JointState,
-           'slip': JointState, 'wheel_torque_feedforward': JointState}
+           'slip': JointState, 'wheel_torque_feedforward': JointState,
+           'body_velocity': TwistWithCovarianceStamped}
 
 
 def stamp(msg) -> float:
@@ -116,8 +123,10 @@ class Rover:
                                      200)
         self.cmd = ros.publisher('cmd_vel', TwistStamped)
         self.pubs = {'imu': ros.publisher('imu', Imu, 100)}
+        self.pubs['body_velocity'] = ros.publisher('body_velocity', TwistWithCovarianceStamped,
+                                                   100)
         for topic in SUBSCRIBERS:
-            if topic not in ('imu', 'cmd_vel'):
+            if topic not in ('imu', 'cmd_vel', 'body_velocity'):
                 self.pubs[topic] = ros.publisher(topic, JointState, 100)
         self.pubs['cmd_vel'] = self.cmd
         start_stack(processes, {'plant': {'terrain': 'course', 'terrain_course': 'flat:40'}})
@@ -142,7 +151,8 @@ class Rover:
             self.applied.append(max(abs(msg.effort[i]) for i in idx))
 
     def _on_output(self, topic, msg):
-        if msg.header.frame_id == MARK:
+        if msg.header.frame_id == MARK or (topic == 'body_velocity'
+                                           and msg.twist.covariance[35] == VELOCITY_MARK):
             return
         self.outputs[topic] += 1
         if not np.all(np.isfinite(numbers(msg))):
@@ -302,6 +312,33 @@ def bad_message(topic: str, k: int, now: float, js: JointState):
             m = JointState(name=JOINTS, position=[1e9] * n, velocity=[0.0] * n)   # unstamped
         m.header.frame_id = MARK
         return m
+    if topic == 'body_velocity':
+        # in the base frame (a wrong frame is one case): every check has its own case
+        m = TwistWithCovarianceStamped()
+        m.header.frame_id = 'base_link'
+        m.header.stamp = soon
+        m.twist.twist.linear.x = 0.3
+        cov = [0.0] * 36
+        cov[0] = cov[7] = cov[14] = 1e-6
+        if v == 0:
+            m.twist.twist.linear.x = math.nan
+        elif v == 1:
+            cov[7] = math.inf
+        elif v == 2:
+            m.twist.twist.linear.x = 1e12
+        elif v == 3:
+            cov[0] = -1e-4                                      # a negative variance
+        elif v == 4:
+            m.header.frame_id = 'odom'
+        elif v == 5:
+            cov[1] = 1e-3                                       # not symmetric
+        elif v == 6:
+            m.header.stamp = past                               # plausible, a second old
+        else:
+            m.header.stamp = stamp_msg(now + 5.0)               # from the future
+        cov[35] = VELOCITY_MARK
+        m.twist.covariance = cov
+        return m
     if topic == 'cmd_vel':
         m = TwistStamped()
         m.header.frame_id = MARK
@@ -392,7 +429,8 @@ def test_a_volley_leaves_the_rover_tracking_and_idle_braked(rover, topic):
         report.append(f'volley {rep + 1}: {distance:.3f} m in {WINDOW:g} s, back to tracking '
                       f'{recovery:.2f} s after it (longest gap between commands '
                       f'{rover.command_gap(t0, t0 + WINDOW):.2f} s)')
-        assert abs(distance - SPEED * WINDOW) <= 0.2 * SPEED * WINDOW, (topic, report, windows)
+        assert 0.8 * SPEED * (WINDOW - RECOVERY) <= distance <= 1.2 * SPEED * WINDOW, (
+            topic, report, windows)
         assert recovery <= RECOVERY, (topic, report, windows)
     # idle: a last volley as the command stops, then nothing
     t_stop = rover.now()

@@ -21,7 +21,7 @@ import signal
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import TwistStamped
+from geometry_msgs.msg import TwistStamped, TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -35,7 +35,8 @@ MODEL = load_rover()
 WHEELS = MODEL.wheel_names
 OUTPUTS = {'wheel_torque_cmd': JointState, 'wheel_setpoints': JointState,
            'steering_cmd': JointState, 'odom': Odometry, 'contact_angles': JointState,
-           'slip': JointState, 'wheel_torque_feedforward': JointState}
+           'slip': JointState, 'wheel_torque_feedforward': JointState,
+           'body_velocity': TwistWithCovarianceStamped}
 
 pytestmark = [pytest.mark.slow, pytest.mark.realtime]   # one worker (pytest.ini)
 
@@ -286,7 +287,12 @@ def test_garbage_on_every_input_leaves_every_node_up_and_every_output_finite(pro
 
 
 def numbers(msg) -> np.ndarray:
-    """Every number a JointState or Odometry carries, flattened (the finiteness checks)."""
+    """Every number a JointState, Odometry or TwistWithCovarianceStamped carries, flattened (the
+    finiteness checks)."""
+    if isinstance(msg, TwistWithCovarianceStamped):
+        t = msg.twist.twist
+        return np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y,
+                         t.angular.z, *msg.twist.covariance])
     if isinstance(msg, Odometry):
         p, o, t = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
         return np.array([p.x, p.y, p.z, o.x, o.y, o.z, o.w, t.linear.x, t.linear.y,
