@@ -42,7 +42,7 @@ from scipy.linalg import solve_continuous_are
 
 from rover_control.contact import ContactLaw, ground_law, GROUNDS
 from rover_control.contact.base import slip_and_direction
-from rover_control.estimation.body_velocity import BodyVelocityEstimator
+from rover_control.estimation.body_velocity import BodyVelocityEstimator, finite_vector
 from rover_control.model.description import RoverModel
 from rover_control.model.plausibility import PhysicalBounds
 from rover_control.model.settings import check, setting
@@ -674,13 +674,8 @@ def _psd_pinv(M: np.ndarray, rcond: float = 1e-9) -> np.ndarray:
 
 
 def _vector(name: str, values, n: int) -> np.ndarray:
-    arr = np.asarray(values, dtype=float).reshape(-1)
-    if arr.shape != (n,):
-        raise TractionError(f'{name}: need {n} values, got {arr.size}')
-    # one reduction in the usual case; a non-finite sum may still be an overflow of finite values
-    if not math.isfinite(arr.sum()) and not np.isfinite(arr).all():
-        raise TractionError(f'{name}: values must be finite, got {arr}')
-    return arr
+    """``estimation.body_velocity.finite_vector``, raising TractionError."""
+    return finite_vector(name, values, n, TractionError)
 
 
 # --------------------------------------------------------------------------------------------

@@ -33,13 +33,15 @@ class EstimationError(ValueError):
     """An estimator input of the wrong size or not finite."""
 
 
-def _vector(name: str, values, n: int) -> np.ndarray:
+def finite_vector(name: str, values, n: int, error: type = EstimationError) -> np.ndarray:
+    """``values`` as an (n,) float array; raises ``error`` (a ValueError type) naming ``name``
+    when it has another size or a value that is not finite."""
     a = np.asarray(values, dtype=float).reshape(-1)
     if a.shape != (n,):
-        raise EstimationError(f'{name}: need {n} values, got {a.size}')
+        raise error(f'{name}: need {n} values, got {a.size}')
     # one reduction in the usual case; a non-finite sum may still be an overflow of finite values
     if not math.isfinite(a.sum()) and not np.isfinite(a).all():
-        raise EstimationError(f'{name}: values must be finite, got {a}')
+        raise error(f'{name}: values must be finite, got {a}')
     return a
 
 
@@ -102,7 +104,7 @@ class BodyVelocityEstimator:
         uncertainties."""
         self.x = np.zeros(6)
         if velocity is not None:
-            self.x[:3] = _vector('velocity', velocity, 3)
+            self.x[:3] = finite_vector('velocity', velocity, 3)
         self.P = np.diag([self.initial_speed_sigma ** 2] * 3 + [self.initial_bias_sigma ** 2] * 3)
         self._F = np.eye(6)
 
@@ -135,7 +137,7 @@ class BodyVelocityEstimator:
         """
         if dt <= 0.0:
             return False
-        f = _vector('specific_force', specific_force, 3)
+        f = finite_vector('specific_force', specific_force, 3)
         R = np.asarray(rotation, dtype=float)
         acc = R @ (f - self.x[3:])
         acc[2] -= GRAVITY
