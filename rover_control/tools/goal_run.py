@@ -422,21 +422,16 @@ def report_nodes(run: GoalRun, out: Path) -> int:
     """``run_goal_nodes`` in a private ROS domain, printed and saved: ``<out>/goal.png`` (the
     planned and driven paths over the height map) and ``<out>/goal_summary.json``. 0 when the
     rover arrived within ``ARRIVAL`` of the goal."""
-    from rover_control.tools.launching import claim_ros_domain, ros_env
-    claim = claim_ros_domain()
-    os.environ.update(ros_env(claim.domain_id))
-    import rclpy
-    rclpy.init()
-    print(f'{run.name}: goal {run.goal} on {run.course} (ROS_DOMAIN_ID={claim.domain_id}): '
-          'the five nodes, path_planner and path_follower in real time', flush=True)
+    from rover_control.tools.launching import private_ros
     try:
-        summary = run_goal_nodes(run, out / f'{run.name}_logs', progress=_line)
+        with private_ros() as claim:
+            print(f'{run.name}: goal {run.goal} on {run.course} (ROS_DOMAIN_ID='
+                  f'{claim.domain_id}): the five nodes, path_planner and path_follower in real '
+                  'time', flush=True)
+            summary = run_goal_nodes(run, out / f'{run.name}_logs', progress=_line)
     except KeyboardInterrupt:
         print('\ninterrupted: every node this run started has been stopped')
         return 130
-    finally:
-        rclpy.try_shutdown()
-        claim.release()
     print()
     out.mkdir(parents=True, exist_ok=True)
     figure = out / f'{run.name}.png'

@@ -12,6 +12,7 @@ per id), so tests, benchmarks and demos running side by side never hear each oth
 from __future__ import annotations
 
 import atexit
+from contextlib import contextmanager
 import fcntl
 import os
 from pathlib import Path
@@ -19,7 +20,7 @@ import random
 import signal
 import subprocess
 import sys
-from typing import Iterable, Mapping, Optional
+from typing import Iterable, Iterator, Mapping, Optional, Sequence
 
 PACKAGE = 'rover_control'
 LOCK_DIR = Path(os.environ.get('ROVER_CONTROL_LOCK_DIR', '/tmp/rover_control_ros_domains'))
@@ -74,6 +75,24 @@ def ros_env(domain_id: int, base: Optional[Mapping[str, str]] = None) -> dict:
     env['PYTHONUNBUFFERED'] = '1'
     env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
     return env
+
+
+@contextmanager
+def private_ros(init: bool = True, args: Optional[Sequence[str]] = None) -> Iterator[DomainClaim]:
+    """This process (and the children it starts with ``os.environ``) in a domain of its own:
+    ``claim_ros_domain``, ``ros_env`` into ``os.environ``, and with ``init`` rclpy initialised
+    with ``args``. On leaving, rclpy is shut down (if anything initialised it) and the domain
+    released, also on an exception. Yields the DomainClaim."""
+    import rclpy
+    claim = claim_ros_domain()
+    try:
+        os.environ.update(ros_env(claim.domain_id))
+        if init:
+            rclpy.init(args=args)
+        yield claim
+    finally:
+        rclpy.try_shutdown()
+        claim.release()
 
 
 def executable(name: str) -> Path:

@@ -567,27 +567,21 @@ def run_and_report(scenarios: list, out: Path) -> int:
     """Run scenarios one after another in a private ROS domain; print and save summaries."""
     import json
 
-    from rover_control.tools.launching import claim_ros_domain, ros_env
-    claim = claim_ros_domain()
-    os.environ.update(ros_env(claim.domain_id))
-    import rclpy
-    if any(sc.transport == 'processes' for sc in scenarios):
-        rclpy.init()          # the driver's own node; an in-process stack owns rclpy itself
+    from rover_control.tools.launching import private_ros
     summaries = []
-    print(f'ROS_DOMAIN_ID={claim.domain_id} (export it to watch the topics with ros2 topic echo)',
-          flush=True)
+    # rclpy for the driver's own node; an in-process stack owns rclpy itself
     try:
-        for sc in scenarios:
-            print(f'{sc.name}: {sc.mode}, feedforward {sc.feedforward}, friction {sc.friction}, '
-                  f'{sc.speed} m/s over {sc.course}', flush=True)
-            summaries.append(run_scenario(sc, out, progress=_progress_line))
-            print()
+        with private_ros(init=any(sc.transport == 'processes' for sc in scenarios)) as claim:
+            print(f'ROS_DOMAIN_ID={claim.domain_id} (export it to watch the topics with ros2 '
+                  'topic echo)', flush=True)
+            for sc in scenarios:
+                print(f'{sc.name}: {sc.mode}, feedforward {sc.feedforward}, friction '
+                      f'{sc.friction}, {sc.speed} m/s over {sc.course}', flush=True)
+                summaries.append(run_scenario(sc, out, progress=_progress_line))
+                print()
     except KeyboardInterrupt:
         print('\ninterrupted: every node this run started has been stopped')
         return 130
-    finally:
-        rclpy.try_shutdown()
-        claim.release()
     print(summary_table(summaries))
     (out / 'summary.json').write_text(json.dumps(summaries, indent=2))
     for s in summaries:

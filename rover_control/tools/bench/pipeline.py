@@ -207,14 +207,9 @@ def _comparison(main: dict, base: dict, ratios: dict) -> list:
 
 
 def run(args):
-    import rclpy
-
-    from rover_control.tools.launching import claim_ros_domain, ros_env
-    claim = claim_ros_domain()
-    os.environ.update(ros_env(claim.domain_id))
-    rclpy.init()
+    from rover_control.tools.launching import private_ros
     lines = []
-    try:
+    with private_ros():
         timing, priority = args.command_timing, args.realtime_priority
         main = _run(args.rate, args.seconds, lockstep=False, timing=timing, priority=priority)
         base = (_run(args.rate, args.seconds, lockstep=False, relays=True, timing=timing,
@@ -232,9 +227,6 @@ def run(args):
                 best = max(best or 0.0, rate)
         batch = (_run(100.0, args.batch_seconds, lockstep=True, warmup=2.0)
                  if args.batch_seconds > 0 else None)
-    finally:
-        rclpy.try_shutdown()
-        claim.release()
     lines.append(f'run 1: {args.rate:g} Hz real time for {main["wall_s"]} s (five nodes, '
                  f'separate processes, commands applied on {args.command_timing}, '
                  f'realtime_priority {args.realtime_priority})')

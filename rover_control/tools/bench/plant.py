@@ -62,20 +62,14 @@ def _headless(args, drive: bool) -> dict:
 
 
 def _ros_held(args) -> dict:
-    import os
-
-    import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from rover_control.tools.launching import claim_ros_domain, ros_env
-    claim = claim_ros_domain()
-    os.environ.update(ros_env(claim.domain_id))
+    from rover_control.tools.launching import private_ros
     from rover_sim.plant_node import PlantNode
-    rclpy.init(args=['--ros-args', '-p', f'time_step:={args.time_step!r}', '-p',
-                     'real_time_factor:=0.0', '-p', f'terrain:={args.terrain}', '-p',
-                     'terrain_feature_x:=0.5', '-p',
-                     f'control_rate:={control_rate(args)!r}'])
-    try:
+    with private_ros(args=['--ros-args', '-p', f'time_step:={args.time_step!r}', '-p',
+                           'real_time_factor:=0.0', '-p', f'terrain:={args.terrain}', '-p',
+                           'terrain_feature_x:=0.5', '-p',
+                           f'control_rate:={control_rate(args)!r}']):
         node = PlantNode()
         assert node.params.values.real_time_factor == 0.0
         executor = SingleThreadedExecutor()
@@ -89,9 +83,6 @@ def _ros_held(args) -> dict:
         sim = node.plant.time - sim_start
         steps = node.plant.steps - steps_start
         node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
-        claim.release()
     return {'steps_per_s': steps / wall, 'real_time_factor': sim / wall}
 
 
