@@ -65,6 +65,7 @@ from rover_control.planning.placement import PlacementError
 from rover_control.planning.planner import Planner, PlannerError, PlannerSettings
 from rover_control.ros.node_common import Diagnostics, ERROR, OK, Param, ParamSet, run
 
+NO_ODOMETRY = 'no odometry yet'   # why a goal got no plan before any odom arrived
 PARAMS = [
     Param('vehicle', DEFAULT_VEHICLE, 'vehicle description: a file name in config/vehicles/ '
           '(without .yaml) or a path to one', read_only=True),
@@ -205,7 +206,7 @@ class PathPlannerNode(Node):
                              'odometry frame')
             return
         if self._odom is None or self._now() - self._odom[0] > v.odom_timeout:
-            why = ('no odometry yet' if self._odom is None else
+            why = (NO_ODOMETRY if self._odom is None else
                    f'odometry stale ({self._now() - self._odom[0]:.2f} s old, timeout '
                    f'{v.odom_timeout:g} s)')
             self.get_logger().error(f'goal ({goal.x:.2f}, {goal.y:.2f}): no plan: {why}')

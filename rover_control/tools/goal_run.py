@@ -300,6 +300,7 @@ def run_goal_nodes(run: GoalRun, log_dir: Path, progress: Optional[Callable[[str
     from rover_control.model.spatial import euler_from_quaternion
     from rover_control.planning.follower import follow_geometry
     from rover_control.planning.paths import reference_point
+    from rover_control.nodes.path_planner_node import NO_ODOMETRY
     from rover_control.tools.launching import ProcessGroup
     from rover_control.tools.ros_client import RosClient
     from rover_control.tools.scenario import NODES, start_stack
@@ -355,7 +356,7 @@ def run_goal_nodes(run: GoalRun, log_dir: Path, progress: Optional[Callable[[str
                 raise RuntimeError(f'{name} did not come up:\n' + group.logs())
         if not client.wait_for(lambda: len(odom) > 0, 60.0):
             raise RuntimeError('no odometry from the kinematics node:\n' + group.logs())
-        client.spin_for(1.0)     # the planner's odometry subscription has matched by now too
+        client.spin_for(1.0)     # the planner's odometry subscription has usually matched too
         summary.pop('planner_error', None)
         if progress:
             progress(f'{run.name}: nodes up; sending the goal')
@@ -383,6 +384,8 @@ def run_goal_nodes(run: GoalRun, log_dir: Path, progress: Optional[Callable[[str
             client.spin_for(0.2)
             goal_pub.publish(goal_msg())
             client.spin_for(2.0)
+            if summary.get('planner_error') == f'no plan: {NO_ODOMETRY}':
+                summary.pop('planner_error')   # its odometry had not arrived yet: send again
         if not plans:
             summary.update(outcome='no plan', message=summary['planner_error'])
             return summary
