@@ -143,6 +143,7 @@ def run_goal(run: GoalRun, progress: Optional[Callable[[str], None]] = None) -> 
     from rover_control.model.spatial import euler_from_quaternion
     from rover_control.planning.follower import follow_geometry, FollowerSettings, PathFollower
     from rover_control.planning.paths import reference_point
+    from rover_control.ros.node_common import stamp_seconds
     from rover_control.tools.inprocess import InProcessStack
     from rover_control.tools.ros_client import velocity_command
     from rover_control.tools.scenario import NODES
@@ -170,13 +171,13 @@ def run_goal(run: GoalRun, progress: Optional[Callable[[str], None]] = None) -> 
         return (*reference_point(p.x, p.y, yaw, offset), yaw)
 
     def on_odom(msg):
-        state['odom'] = (msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, pose_of(msg))
+        state['odom'] = (stamp_seconds(msg.header.stamp), pose_of(msg))
 
     def on_truth(msg):
         q = msg.pose.pose.orientation
         roll, pitch, _ = euler_from_quaternion((q.x, q.y, q.z, q.w))
         state.update(truth=pose_of(msg), tilt=max(abs(roll), abs(pitch)),
-                     stamp=msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+                     stamp=stamp_seconds(msg.header.stamp))
 
     def on_js(msg):      # commands are stamped with the state they answer
         state['js_stamp'] = msg.header.stamp
@@ -298,9 +299,10 @@ def run_goal_nodes(run: GoalRun, log_dir: Path, progress: Optional[Callable[[str
     from rover_control.model.description import load_rover
     from rover_control.model.resources import node_config
     from rover_control.model.spatial import euler_from_quaternion
+    from rover_control.nodes.path_planner_node import NO_ODOMETRY
     from rover_control.planning.follower import follow_geometry
     from rover_control.planning.paths import reference_point
-    from rover_control.nodes.path_planner_node import NO_ODOMETRY
+    from rover_control.ros.node_common import stamp_seconds
     from rover_control.tools.launching import ProcessGroup
     from rover_control.tools.ros_client import RosClient
     from rover_control.tools.scenario import NODES, start_stack
@@ -318,7 +320,7 @@ def run_goal_nodes(run: GoalRun, log_dir: Path, progress: Optional[Callable[[str
     def on_truth(msg):
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
         yaw = float(euler_from_quaternion((q.x, q.y, q.z, q.w))[2])
-        driven.append((msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,
+        driven.append((stamp_seconds(msg.header.stamp),
                        *reference_point(p.x, p.y, yaw, offset)))
 
     def on_diag(msg):
